@@ -1,0 +1,1 @@
+//! CAN transports (SocketCAN, cannelloni), the DAQ protocol codec (pneuma-daq.dbc), E2E checks and sensor scaling.

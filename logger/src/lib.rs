@@ -1,0 +1,1 @@
+//! pneuma-logger: records pneuma's shm streams to MCAP, exports CSV, plots.

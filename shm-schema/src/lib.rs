@@ -1,0 +1,1 @@
+//! iceoryx2 payload types and service names of pneuma, versioned; shared by every process.

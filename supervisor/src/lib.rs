@@ -1,0 +1,1 @@
+//! pneuma-supervisor: operator TUI and one-shot commands over shm.

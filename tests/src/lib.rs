@@ -1,0 +1,1 @@
+//! Multi-process integration tests: closed loop over UDP and vcan, fault injection.
