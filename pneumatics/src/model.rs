@@ -99,9 +99,15 @@ impl InvalidParam {
 /// Checks that `value` is finite and strictly positive, naming `field` otherwise.
 pub fn require_positive(field: &str, value: f64) -> Result<(), InvalidParam> {
     if !value.is_finite() {
-        Err(InvalidParam::new(field, format!("must be finite, got {value}")))
+        Err(InvalidParam::new(
+            field,
+            format!("must be finite, got {value}"),
+        ))
     } else if value <= 0.0 {
-        Err(InvalidParam::new(field, format!("must be > 0, got {value}")))
+        Err(InvalidParam::new(
+            field,
+            format!("must be > 0, got {value}"),
+        ))
     } else {
         Ok(())
     }

@@ -1,0 +1,503 @@
+//! The cascade controller with flow adaptation: one pure [`Controller::step`] per sampling
+//! instant, from a [`Measurement`] and a [`Reference`] to a [`ControlOutput`] (the valve
+//! command and everything worth logging). No allocation, no I/O, no clock.
+//!
+//! Order of one step at sampling instant k (command `u_{k-1}` was applied since k-1):
+//! 1. motion and flow estimators take the new samples (always run, so a switch of measurement
+//!    source is seamless);
+//! 2. velocity and acceleration: the plant's true ones when the measurement carries them
+//!    ("exact" mode, MODEL.md), else the estimates ("estimated" mode);
+//! 3. adaptation (eqs. 19-20) over the interval k-1..k: exact mode uses the regressors
+//!    `f(p_k, u_{k-1})` and the true flows, estimated mode the filtered pair of the
+//!    [`FlowEstimator`];
+//! 4. mechanical law (12)-(13) -> desired pressure difference and its rate;
+//! 5. pneumatic law (14) or (15)-(16), blended over `law_blend_s` after a switch;
+//! 6. inversion of eq. (6) with Q_hat (eq. 18) -> `u_k`, saturation reported.
+//!
+//! **Bumpless law switch.** Both laws are evaluated every step; after [`Controller::set_law`] the
+//! law output is `(1 - w) u_hat_old + w u_hat_new` with `w` rising linearly from 0 to 1 over
+//! `law_blend_s`. The switch itself therefore adds at most
+//! `|u_hat_prop - u_hat_vs| * dt / law_blend_s` to the change of u_hat within one step (on top
+//! of its normal variation), instead of the full difference; a switch back during a blend
+//! reverses it from where it is, so `w` stays continuous.
+
+use serde::{Deserialize, Serialize};
+
+use crate::adaptation::{AdaptationConfig, FlowAdaptation};
+use crate::estimators::{EstimatorConfig, FlowEstimator, MotionEstimate, MotionEstimator};
+use crate::inversion::invert_u_hat;
+use crate::laws::{
+    mechanical_law, proportional_law, variable_structure_law, LawKind, MechanicalOutput,
+};
+use crate::model::{CylinderParams, FlowMaxima, InvalidParam};
+use crate::trajectory::Reference;
+
+/// Gains and limits of the cascade laws (`[controller]`). Defaults: the paper's Table 2 in the
+/// unit reading documented in [`crate::laws`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerConfig {
+    /// Pneumatic law at start: "proportional" (eq. 14) or "variable_structure" (eqs. 15-16).
+    /// Default "proportional".
+    pub law: LawKind,
+    /// K_D of eq. (12), N s/m. Default 100.
+    pub k_d_n_s_per_m: f64,
+    /// lambda of eq. (13), 1/s. Default 50.
+    pub lambda_per_s: f64,
+    /// K_p of eq. (14), 1/s. Default 40.
+    pub k_p_per_s: f64,
+    /// k of eq. (15), Pa/s (Table 2's 2000 bar/s). Default 2e8.
+    pub vs_gain_pa_per_s: f64,
+    /// Phi of eqs. (15)-(16), Pa (Table 2's 20 bar). Default 2e6.
+    pub vs_boundary_layer_pa: f64,
+    /// Duration of the bumpless blend after a law switch, s (0 = switch at once). Default 0.05.
+    pub law_blend_s: f64,
+    /// Largest |u| the inversion may command, in (0, 1]. Default 1.
+    pub command_limit: f64,
+}
+
+impl Default for ControllerConfig {
+    fn default() -> Self {
+        Self {
+            law: LawKind::Proportional,
+            k_d_n_s_per_m: 100.0,
+            lambda_per_s: 50.0,
+            k_p_per_s: 40.0,
+            vs_gain_pa_per_s: 2e8,
+            vs_boundary_layer_pa: 2e6,
+            law_blend_s: 0.05,
+            command_limit: 1.0,
+        }
+    }
+}
+
+impl ControllerConfig {
+    /// Checks the config; errors name the key relative to `[controller]`.
+    pub fn validate(&self) -> Result<(), InvalidParam> {
+        use crate::model::require_positive;
+        require_positive("k_d_n_s_per_m", self.k_d_n_s_per_m)?;
+        require_positive("lambda_per_s", self.lambda_per_s)?;
+        require_positive("k_p_per_s", self.k_p_per_s)?;
+        require_positive("vs_gain_pa_per_s", self.vs_gain_pa_per_s)?;
+        require_positive("vs_boundary_layer_pa", self.vs_boundary_layer_pa)?;
+        if !(self.law_blend_s.is_finite() && self.law_blend_s >= 0.0) {
+            return Err(InvalidParam::new(
+                "law_blend_s",
+                format!("must be finite and >= 0, got {}", self.law_blend_s),
+            ));
+        }
+        if !(self.command_limit > 0.0 && self.command_limit <= 1.0) {
+            return Err(InvalidParam::new(
+                "command_limit",
+                format!("must be in (0, 1], got {}", self.command_limit),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Everything the controller needs to be built: the model it assumes and its three sections.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ControllerSettings {
+    /// The cylinder the controller assumes (`[cylinder]`).
+    pub cylinder: CylinderParams,
+    /// Gains and limits (`[controller]`).
+    pub controller: ControllerConfig,
+    /// Flow adaptation (`[adaptation]`).
+    pub adaptation: AdaptationConfig,
+    /// Estimators (`[estimator]`).
+    pub estimator: EstimatorConfig,
+}
+
+impl ControllerSettings {
+    /// Checks all sections for loop period `period_s`; the error's field is the dotted key
+    /// (`controller.k_p_per_s`, `adaptation.initial_information_s`, ...).
+    pub fn validate(&self, period_s: f64) -> Result<(), InvalidParam> {
+        fn prefix(section: &'static str) -> impl Fn(InvalidParam) -> InvalidParam {
+            move |e| InvalidParam::new(format!("{section}.{}", e.field), e.reason)
+        }
+        self.cylinder.validate().map_err(prefix("cylinder"))?;
+        self.controller.validate().map_err(prefix("controller"))?;
+        self.adaptation.validate().map_err(prefix("adaptation"))?;
+        self.estimator
+            .validate(period_s)
+            .map_err(prefix("estimator"))?;
+        Ok(())
+    }
+}
+
+/// What the plant's simulation knows and a rig does not ("exact" mode, MODEL.md).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct TrueSignals {
+    /// Velocity y', m/s.
+    pub velocity_mps: f64,
+    /// Acceleration y'', m/s^2.
+    pub acceleration_mps2: f64,
+    /// Mass flow into chamber 1 under the command applied since the previous sample, kg/s.
+    pub flow_1_kgps: f64,
+    /// Mass flow into chamber 2 likewise, kg/s.
+    pub flow_2_kgps: f64,
+}
+
+/// One sample of the DAQ, scaled to SI, plus the truth in exact mode.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Measurement {
+    /// Position y, m.
+    pub position_m: f64,
+    /// Chamber 1 pressure, Pa absolute.
+    pub pressure_1_pa: f64,
+    /// Chamber 2 pressure, Pa absolute.
+    pub pressure_2_pa: f64,
+    /// Supply pressure, Pa absolute (used in the flow model when plausible).
+    pub supply_pressure_pa: f64,
+    /// True velocity, acceleration and flows ("exact" mode); `None` on a rig.
+    pub truth: Option<TrueSignals>,
+}
+
+/// The result of one controller step.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ControlOutput {
+    /// Valve command u in [-1, 1] (normalized).
+    pub command: f64,
+    /// The inversion could not reach the desired u_hat (u at its limit), or the input was invalid.
+    pub saturated: bool,
+    /// The measurement was not finite: the command is the safe 0 and nothing was updated.
+    pub invalid_input: bool,
+    /// The law the controller is switching to or running.
+    pub law: LawKind,
+    /// Weight of `law` in the blended u_hat (1 = fully switched).
+    pub law_weight: f64,
+    /// The (blended) law output u_hat, Pa/s.
+    pub u_hat_desired_pa_per_s: f64,
+    /// The u_hat the command gives by the model with Q_hat, Pa/s.
+    pub u_hat_achieved_pa_per_s: f64,
+    /// Mechanical law outputs (errors, s, g_d, p_Delta_d and its rate).
+    pub mechanical: MechanicalOutput,
+    /// Measured pressure difference p_Delta = p1 - p2, Pa.
+    pub p_delta_pa: f64,
+    /// p~_Delta = p_Delta - p_Delta_d, Pa (eq. 8).
+    pub p_delta_error_pa: f64,
+    /// h_hat of eq. (7), Pa/s.
+    pub h_hat_pa_per_s: f64,
+    /// Velocity used by the laws, m/s (true or estimated).
+    pub velocity_mps: f64,
+    /// Acceleration used by the laws, m/s^2 (true or estimated).
+    pub acceleration_mps2: f64,
+    /// The motion estimator's output (whether used or not).
+    pub motion_estimate: MotionEstimate,
+    /// Q_hat after this step's update, kg/s.
+    pub q_hat_kgps: FlowMaxima,
+    /// Regressors fed to the adaptation this step.
+    pub regressors: [f64; 4],
+    /// Flows into chambers 1 and 2 fed to the adaptation this step, kg/s.
+    pub flows_kgps: (f64, f64),
+    /// Whether the adaptation updated this step.
+    pub adapted: bool,
+}
+
+/// Law selection with a bumpless blend.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct LawBlend {
+    from: LawKind,
+    to: LawKind,
+    /// weight of `to`, 0..=1
+    weight: f64,
+}
+
+/// The cascade controller of the paper with flow adaptation and estimators. Plain data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Controller {
+    settings: ControllerSettings,
+    law: LawBlend,
+    adaptation: FlowAdaptation,
+    motion: MotionEstimator,
+    flows: FlowEstimator,
+    previous_command: f64,
+}
+
+impl Controller {
+    /// A controller for loop period `period_s` (used only for validation of bandwidths).
+    /// Errors name the dotted config key.
+    pub fn new(settings: ControllerSettings, period_s: f64) -> Result<Self, InvalidParam> {
+        crate::model::require_positive("loop.period", period_s)?;
+        settings.validate(period_s)?;
+        let law = settings.controller.law;
+        Ok(Self {
+            settings,
+            law: LawBlend {
+                from: law,
+                to: law,
+                weight: 1.0,
+            },
+            adaptation: FlowAdaptation::new(settings.adaptation),
+            motion: MotionEstimator::from_config(&settings.estimator),
+            flows: FlowEstimator::new(settings.estimator.flow_filter_bandwidth_rad_s),
+            previous_command: 0.0,
+        })
+    }
+
+    /// The settings in use.
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.settings
+    }
+
+    /// The law running or being blended to.
+    pub fn law(&self) -> LawKind {
+        self.law.to
+    }
+
+    /// Switches the pneumatic law, bumplessly (see the module docs).
+    pub fn set_law(&mut self, law: LawKind) {
+        if law == self.law.to {
+            return;
+        }
+        self.law = LawBlend {
+            from: self.law.to,
+            to: law,
+            weight: 1.0 - self.law.weight,
+        };
+    }
+
+    /// Current Q_hat, kg/s.
+    pub fn q_hat(&self) -> &FlowMaxima {
+        self.adaptation.q_hat()
+    }
+
+    /// The adaptation state (Q_hat, P).
+    pub fn adaptation(&self) -> &FlowAdaptation {
+        &self.adaptation
+    }
+
+    /// Turns the adaptation on or off.
+    pub fn set_adaptation_enabled(&mut self, enabled: bool) {
+        self.adaptation.set_enabled(enabled);
+    }
+
+    /// Resets Q_hat and P to their initial values.
+    pub fn reset_adaptation(&mut self) {
+        self.adaptation.reset();
+    }
+
+    /// The command sent last (u_{k-1}).
+    pub fn previous_command(&self) -> f64 {
+        self.previous_command
+    }
+
+    /// Forgets estimator state and the last command (e.g. before re-arming); keeps Q_hat.
+    pub fn reset_estimators(&mut self) {
+        self.motion.reset();
+        self.flows.reset();
+        self.previous_command = 0.0;
+    }
+
+    /// One control step at a sampling instant, `dt_s` after the previous one.
+    pub fn step(
+        &mut self,
+        measurement: &Measurement,
+        reference: &Reference,
+        dt_s: f64,
+    ) -> ControlOutput {
+        let m = measurement;
+        let finite =
+            m.position_m.is_finite() && m.pressure_1_pa.is_finite() && m.pressure_2_pa.is_finite();
+        if !finite || dt_s.is_nan() || dt_s <= 0.0 {
+            self.previous_command = 0.0;
+            return ControlOutput {
+                invalid_input: true,
+                saturated: true,
+                law: self.law.to,
+                law_weight: self.law.weight,
+                q_hat_kgps: *self.adaptation.q_hat(),
+                ..Default::default()
+            };
+        }
+        let settings = &self.settings;
+        let mut cylinder = settings.cylinder;
+        if m.supply_pressure_pa.is_finite()
+            && m.supply_pressure_pa > 1.05 * cylinder.atm_pressure_pa
+        {
+            cylinder.supply_pressure_pa = m.supply_pressure_pa;
+        }
+        let gains = &settings.controller;
+        let (y, p1, p2) = (m.position_m, m.pressure_1_pa, m.pressure_2_pa);
+        let p_delta_pa = p1 - p2;
+        let u_prev = self.previous_command;
+
+        // 1. estimators
+        let pressure_accel = cylinder.area_m2 * p_delta_pa / cylinder.mass_kg;
+        let motion_estimate = self.motion.update(y, pressure_accel, dt_s);
+        let flow_estimate = self.flows.update(&cylinder, y, p1, p2, u_prev, dt_s);
+
+        // 2.-3. measurement source, adaptation
+        let (velocity_mps, acceleration_mps2, adaptation_input) = match m.truth {
+            Some(truth) => (
+                truth.velocity_mps,
+                truth.acceleration_mps2,
+                Some((
+                    cylinder.flow_regressors(p1, p2, u_prev),
+                    (truth.flow_1_kgps, truth.flow_2_kgps),
+                )),
+            ),
+            None => (
+                motion_estimate.velocity_mps,
+                motion_estimate.acceleration_mps2,
+                flow_estimate.map(|e| (e.regressors, e.flows_kgps)),
+            ),
+        };
+        let (regressors, flows_kgps, adapted) = match adaptation_input {
+            Some((f, q)) => (f, q, self.adaptation.update(&f, q, dt_s)),
+            None => ([0.0; 4], (0.0, 0.0), false),
+        };
+        let q_hat = *self.adaptation.q_hat();
+
+        // 4. mechanical law (12)-(13)
+        let mechanical = mechanical_law(
+            reference,
+            y,
+            velocity_mps,
+            acceleration_mps2,
+            cylinder.mass_kg,
+            cylinder.area_m2,
+            gains.k_d_n_s_per_m,
+            gains.lambda_per_s,
+        );
+        let p_delta_error_pa = p_delta_pa - mechanical.p_delta_desired_pa; // eq. (8)
+        let h_hat_pa_per_s = cylinder.h_hat(y, velocity_mps, p1, p2); // eq. (7)
+
+        // 5. pneumatic laws, blended
+        let law_output = |law: LawKind| match law {
+            LawKind::Proportional => proportional_law(
+                mechanical.p_delta_desired_rate_pa_per_s,
+                h_hat_pa_per_s,
+                gains.k_p_per_s,
+                p_delta_error_pa,
+                cylinder.area_m2,
+                mechanical.sliding_mps,
+            ),
+            LawKind::VariableStructure => variable_structure_law(
+                h_hat_pa_per_s,
+                cylinder.area_m2,
+                mechanical.sliding_mps,
+                gains.vs_gain_pa_per_s,
+                gains.vs_boundary_layer_pa,
+                p_delta_error_pa,
+            ),
+        };
+        if self.law.weight < 1.0 {
+            self.law.weight = if gains.law_blend_s > 0.0 {
+                (self.law.weight + dt_s / gains.law_blend_s).min(1.0)
+            } else {
+                1.0
+            };
+        }
+        let w = self.law.weight;
+        let u_hat_desired_pa_per_s = if w >= 1.0 {
+            law_output(self.law.to)
+        } else {
+            (1.0 - w) * law_output(self.law.from) + w * law_output(self.law.to)
+        };
+
+        // 6. diffeomorphism: invert eq. (6) with Q_hat (eq. 18)
+        let inversion = invert_u_hat(
+            &cylinder,
+            y,
+            p1,
+            p2,
+            &q_hat,
+            u_hat_desired_pa_per_s,
+            gains.command_limit,
+        );
+        self.previous_command = inversion.command;
+
+        ControlOutput {
+            command: inversion.command,
+            saturated: inversion.saturated,
+            invalid_input: false,
+            law: self.law.to,
+            law_weight: w,
+            u_hat_desired_pa_per_s,
+            u_hat_achieved_pa_per_s: inversion.u_hat_achieved_pa_per_s,
+            mechanical,
+            p_delta_pa,
+            p_delta_error_pa,
+            h_hat_pa_per_s,
+            velocity_mps,
+            acceleration_mps2,
+            motion_estimate,
+            q_hat_kgps: q_hat,
+            regressors,
+            flows_kgps,
+            adapted,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn measurement() -> Measurement {
+        Measurement {
+            position_m: 0.5,
+            pressure_1_pa: 4.0e5,
+            pressure_2_pa: 4.0e5,
+            supply_pressure_pa: 7.0e5,
+            truth: Some(TrueSignals::default()),
+        }
+    }
+
+    #[test]
+    fn first_step_of_the_paper_fills_chamber_1() {
+        let mut c = Controller::new(ControllerSettings::default(), 1e-3).unwrap();
+        let r = crate::trajectory::Trajectory::paper_sine().sample(0.0);
+        let out = c.step(&measurement(), &r, 1e-3);
+        assert!(out.command > 0.0, "{out:?}");
+        assert!(out.mechanical.p_delta_desired_pa > 3e5);
+    }
+
+    #[test]
+    fn invalid_input_commands_closed_centre() {
+        let mut c = Controller::new(ControllerSettings::default(), 1e-3).unwrap();
+        let mut m = measurement();
+        m.pressure_1_pa = f64::NAN;
+        let out = c.step(&m, &Reference::hold(0.5), 1e-3);
+        assert!(out.invalid_input && out.command == 0.0);
+    }
+
+    #[test]
+    fn law_switch_is_blended() {
+        let mut settings = ControllerSettings::default();
+        settings.controller.law_blend_s = 0.01;
+        let mut c = Controller::new(settings, 1e-3).unwrap();
+        let r = Reference::hold(0.6);
+        let m = measurement();
+        c.step(&m, &r, 1e-3);
+        c.set_law(LawKind::VariableStructure);
+        let out = c.step(&m, &r, 1e-3);
+        assert!((out.law_weight - 0.1).abs() < 1e-12);
+        assert_eq!(out.law, LawKind::VariableStructure);
+        // switching back mid-blend continues from the current mix
+        c.set_law(LawKind::Proportional);
+        let out = c.step(&m, &r, 1e-3);
+        // (weight of proportional: 1 - 0.1 = 0.9, plus one step of 0.1)
+        assert_eq!(out.law, LawKind::Proportional);
+        assert!((out.law_weight - 1.0).abs() < 1e-12, "{}", out.law_weight);
+    }
+
+    #[test]
+    fn validation_names_dotted_keys() {
+        let mut settings = ControllerSettings::default();
+        settings.controller.k_p_per_s = -1.0;
+        assert_eq!(
+            Controller::new(settings, 1e-3).unwrap_err().field,
+            "controller.k_p_per_s"
+        );
+        let mut settings = ControllerSettings::default();
+        settings.estimator.observer_bandwidth_rad_s = 1e5;
+        assert_eq!(
+            Controller::new(settings, 1e-3).unwrap_err().field,
+            "estimator.observer_bandwidth_rad_s"
+        );
+    }
+}
