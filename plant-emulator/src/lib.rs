@@ -1,1 +1,34 @@
-//! The simulated plant (pneumatics + LuGre + valve + sensors + faults) and the pneuma-plant DAQ emulator.
+//! The simulated plant of the pneumatic servo axis (MODEL.md): a double-acting cylinder driven
+//! by a proportional 5/3 valve, with LuGre friction, inelastic end stops, optional spool
+//! dynamics and the sensors as a CAN DAQ sees them. Pure and deterministic: `Plant::advance`
+//! steps a plain `PlantState` with fixed-step RK4 and allocates nothing; threads, sockets and
+//! clocks live in the `pneuma-plant` binary.
+//!
+//! - [`config`]: [`PlantConfig`], every parameter (TOML, defaults = MODEL.md), validation;
+//! - [`plant`]: [`Plant`], [`PlantState`], [`PlantSignals`]: eqs. (1)-(3) in time;
+//! - [`valve`]: the reference polynomial valve (eq. 17) and the ISO 6358 valve, spool dynamics;
+//! - [`friction`]: LuGre;
+//! - [`sensors`]: 16-bit counts, noise, faults ([`SensorModel`]);
+//! - [`command`]: open-loop command profiles ([`CommandProfile`]);
+//! - [`offline`]: an open-loop run to a CSV trace (`pneuma-plant offline`);
+//! - [`rng`]: the seeded generator behind the noise.
+
+pub mod command;
+pub mod config;
+pub mod friction;
+pub mod offline;
+pub mod plant;
+pub mod rng;
+pub mod sensors;
+pub mod valve;
+
+pub use command::{CommandProfile, CommandSpecError};
+pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
+pub use friction::{FrictionConfig, LuGre};
+pub use offline::{run_offline, OfflineSummary, CSV_HEADER};
+pub use plant::{EndStop, Plant, PlantSignals, PlantState};
+pub use sensors::{
+    parse_fault_spec, SensorChannel, SensorConfig, SensorCounts, SensorFault, SensorModel,
+    SensorReadings,
+};
+pub use valve::{IsoOpening, SpoolConfig, Valve, ValveConfig, ValveKind};

@@ -1,0 +1,277 @@
+//! All plant parameters in one serde/TOML struct whose defaults are MODEL.md's reference.
+//! `plant-emulator/plant.example.toml` lists every key with its default (a test keeps the two
+//! in step). Validation names the bad key by its dotted path, e.g. `cylinder.mass_kg`.
+
+use crate::friction::FrictionConfig;
+use crate::sensors::SensorConfig;
+use crate::valve::{SpoolConfig, ValveConfig};
+use pneumatics::model::{require_positive, CylinderParams, InvalidParam};
+use serde::{Deserialize, Serialize};
+
+/// The fixed-step integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct IntegratorConfig {
+    /// RK4 step, s (default 10 us). The plant splits a step into equal sub-steps where the
+    /// dynamics are stiffer than the step allows (see `Plant`), so any step stays stable.
+    pub step_s: f64,
+}
+
+impl Default for IntegratorConfig {
+    fn default() -> Self {
+        Self { step_s: 1.0e-5 }
+    }
+}
+
+/// The state the plant starts from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InitialConfig {
+    /// Piston position y, m (in [0, L]).
+    pub position_m: f64,
+    /// Piston velocity, m/s.
+    pub velocity_mps: f64,
+    /// Chamber 1 pressure, Pa absolute (default (p_s + p_atm)/2).
+    pub p1_pa: f64,
+    /// Chamber 2 pressure, Pa absolute (default (p_s + p_atm)/2).
+    pub p2_pa: f64,
+    /// LuGre bristle deflection z, m.
+    pub bristle_z_m: f64,
+}
+
+impl Default for InitialConfig {
+    fn default() -> Self {
+        let mid = 0.5 * (7.0e5 + 1.013e5);
+        Self {
+            position_m: 0.5,
+            velocity_mps: 0.0,
+            p1_pa: mid,
+            p2_pa: mid,
+            bristle_z_m: 0.0,
+        }
+    }
+}
+
+/// Every parameter of the plant. Sections mirror the TOML tables.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlantConfig {
+    /// Constant external force on the piston, N, acting like friction (against positive y):
+    /// `M y_dd = A (p1 - p2) - F_friction - external_force_n`, eq. (1).
+    pub external_force_n: f64,
+    /// Geometry, gas and supply (the paper's Section 7 and MODEL.md).
+    pub cylinder: CylinderParams,
+    /// Valve flow law and its parameters.
+    pub valve: ValveConfig,
+    /// LuGre friction.
+    pub friction: FrictionConfig,
+    /// Optional spool dynamics.
+    pub spool: SpoolConfig,
+    /// Sensor ranges and noise.
+    pub sensors: SensorConfig,
+    /// Integrator step.
+    pub integrator: IntegratorConfig,
+    /// Initial state.
+    pub initial: InitialConfig,
+}
+
+/// A config that cannot be used.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// Not valid TOML, or a key that does not exist, or a value of the wrong type.
+    #[error("plant config: {0}")]
+    Parse(String),
+    /// Parsed, but values out of range (each names its dotted key).
+    #[error("plant config: {}", join_problems(.0))]
+    Invalid(Vec<InvalidParam>),
+}
+
+fn join_problems(problems: &[InvalidParam]) -> String {
+    problems
+        .iter()
+        .map(ToString::to_string)
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
+fn prefixed(section: &str, problems: Vec<InvalidParam>) -> impl Iterator<Item = InvalidParam> + '_ {
+    problems
+        .into_iter()
+        .map(move |p| InvalidParam::new(format!("{section}.{}", p.field), p.reason))
+}
+
+impl PlantConfig {
+    /// Every problem found, each naming its dotted key (`cylinder.mass_kg`, ...).
+    pub fn problems(&self) -> Vec<InvalidParam> {
+        let mut out = Vec::new();
+        if !self.external_force_n.is_finite() {
+            out.push(InvalidParam::new(
+                "external_force_n",
+                format!("must be finite, got {}", self.external_force_n),
+            ));
+        }
+        out.extend(prefixed("cylinder", self.cylinder.problems()));
+        out.extend(prefixed("valve", self.valve.problems()));
+        out.extend(prefixed("friction", self.friction.problems()));
+        out.extend(prefixed("spool", self.spool.problems()));
+        out.extend(prefixed("sensors", self.sensors.problems()));
+        if let Err(e) = require_positive("integrator.step_s", self.integrator.step_s) {
+            out.push(e);
+        } else if self.integrator.step_s > 1e-3 {
+            out.push(InvalidParam::new(
+                "integrator.step_s",
+                format!("must be <= 1e-3 s, got {}", self.integrator.step_s),
+            ));
+        }
+        let init = &self.initial;
+        let stroke = self.cylinder.stroke_m;
+        if !(init.position_m.is_finite() && init.position_m >= 0.0 && init.position_m <= stroke) {
+            out.push(InvalidParam::new(
+                "initial.position_m",
+                format!(
+                    "must be in [0, cylinder.stroke_m = {stroke}], got {}",
+                    init.position_m
+                ),
+            ));
+        }
+        for (name, value) in [
+            ("initial.velocity_mps", init.velocity_mps),
+            ("initial.bristle_z_m", init.bristle_z_m),
+        ] {
+            if !value.is_finite() {
+                out.push(InvalidParam::new(
+                    name,
+                    format!("must be finite, got {value}"),
+                ));
+            }
+        }
+        for (name, value) in [("initial.p1_pa", init.p1_pa), ("initial.p2_pa", init.p2_pa)] {
+            if let Err(e) = require_positive(name, value) {
+                out.push(e);
+            }
+        }
+        out
+    }
+
+    /// `Ok` when valid, else every problem.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let problems = self.problems();
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid(problems))
+        }
+    }
+
+    /// Parses and validates a TOML document (missing keys take their defaults).
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// The config as a TOML document.
+    pub fn to_toml_string(&self) -> String {
+        // Serializing plain numbers, bools and unit enums into TOML cannot fail.
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const EXAMPLE: &str = include_str!("../plant.example.toml");
+
+    #[test]
+    fn example_file_parses_and_equals_the_defaults() {
+        let parsed = PlantConfig::from_toml_str(EXAMPLE).unwrap();
+        assert_eq!(parsed, PlantConfig::default());
+    }
+
+    /// The dotted keys of a TOML document.
+    fn keys(value: &toml::Value, prefix: &str, out: &mut Vec<String>) {
+        if let toml::Value::Table(table) = value {
+            for (key, v) in table {
+                let dotted = if prefix.is_empty() {
+                    key.clone()
+                } else {
+                    format!("{prefix}.{key}")
+                };
+                if v.is_table() {
+                    keys(v, &dotted, out);
+                } else {
+                    out.push(dotted);
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn example_file_lists_every_key() {
+        let mut expected = Vec::new();
+        let default: toml::Value =
+            toml::from_str(&PlantConfig::default().to_toml_string()).unwrap();
+        keys(&default, "", &mut expected);
+        let mut listed = Vec::new();
+        keys(&toml::from_str(EXAMPLE).unwrap(), "", &mut listed);
+        expected.sort();
+        listed.sort();
+        assert_eq!(listed, expected);
+        assert!(expected.len() > 40, "{expected:?}");
+    }
+
+    #[test]
+    fn defaults_are_valid_and_round_trip_through_toml() {
+        let config = PlantConfig::default();
+        assert!(config.problems().is_empty(), "{:?}", config.problems());
+        assert_eq!(
+            PlantConfig::from_toml_str(&config.to_toml_string()).unwrap(),
+            config
+        );
+        assert_eq!(PlantConfig::from_toml_str("").unwrap(), config);
+    }
+
+    #[test]
+    fn invalid_values_name_their_dotted_key() {
+        for (toml_text, key) in [
+            ("[cylinder]\nmass_kg = -1.0", "cylinder.mass_kg"),
+            ("[cylinder]\nstroke_m = 0.0", "cylinder.stroke_m"),
+            (
+                "[cylinder]\nsupply_pressure_pa = 1.0e5",
+                "cylinder.supply_pressure_pa",
+            ),
+            ("[valve]\nq1_fill_kgps = 0.0", "valve.q1_fill_kgps"),
+            ("[friction]\ncoulomb_n = -2.0", "friction.coulomb_n"),
+            ("[spool]\ndamping_ratio = -0.1", "spool.damping_ratio"),
+            (
+                "[sensors]\npressure_max_pa = 0.0",
+                "sensors.pressure_max_pa",
+            ),
+            ("[integrator]\nstep_s = 0.0", "integrator.step_s"),
+            ("[integrator]\nstep_s = 0.01", "integrator.step_s"),
+            ("[initial]\nposition_m = 1.5", "initial.position_m"),
+            ("[initial]\np2_pa = -3.0", "initial.p2_pa"),
+            ("external_force_n = nan", "external_force_n"),
+        ] {
+            match PlantConfig::from_toml_str(toml_text) {
+                Err(ConfigError::Invalid(problems)) => {
+                    assert_eq!(problems[0].field, key, "{toml_text}");
+                    assert!(ConfigError::Invalid(problems).to_string().contains(key));
+                }
+                other => panic!("{toml_text}: expected Invalid, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn unknown_keys_and_bad_kinds_are_parse_errors_naming_them() {
+        let err = PlantConfig::from_toml_str("[cylinder]\nmas_kg = 1.0").unwrap_err();
+        assert!(matches!(err, ConfigError::Parse(_)));
+        assert!(err.to_string().contains("mas_kg"), "{err}");
+        let err = PlantConfig::from_toml_str("[valve]\nkind = \"magic\"").unwrap_err();
+        assert!(err.to_string().contains("magic"), "{err}");
+        let parsed = PlantConfig::from_toml_str("[valve]\nkind = \"iso6358\"").unwrap();
+        assert_eq!(parsed.valve.kind, crate::valve::ValveKind::Iso6358);
+    }
+}

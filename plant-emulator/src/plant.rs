@@ -1,0 +1,445 @@
+//! The plant in time: state, derivatives and the fixed-step RK4 integrator.
+//!
+//! State `x = [y, y_dot, p1, p2, z, spool position, spool velocity]` (m, m/s, Pa, Pa, m, 1, 1/s):
+//! - mechanics, eq. (1): `M y_dd = A (p1 - p2) - F_friction(y_dot, z) - F_external`;
+//! - chambers, eqs. (2)-(3) with the valve's mass flows (`pneumatics::model::pressure_rates`);
+//! - LuGre bristle state `z` (see [`crate::friction`]);
+//! - optional spool dynamics (see [`crate::valve::SpoolConfig`]).
+//!
+//! End stops at 0 and L are inelastic: while the piston is at a stop and moving or pushed into
+//! it, its velocity (as seen by the friction and the chambers) is 0 and its acceleration into
+//! the stop is 0; after each step the position is clamped to [0, L] and a velocity into the
+//! stop is zeroed. The piston never passes through.
+//!
+//! Integration: classical RK4 with the configured step `h` (default 10 us), the command held
+//! constant over the step (zero-order hold, as the DAQ does). Stiffness guard: before each
+//! step the fastest local rate `lambda` is bounded (LuGre bristles `sigma0 |v| / F_c`, chamber
+//! pressure `(r R T |dq/dp| + r A |v|) / V_i`, mechanical `sqrt(k/M) + (sigma1+sigma2)/M` with
+//! the bristle and gas-spring stiffness `k`), and the step is split into `n = ceil(lambda h /
+//! 0.5)` equal sub-steps (RK4 is stable to `lambda h = 2.78` and accurate to about 1e-4 per step
+//! at 0.5). With the reference values at 10 us, `lambda h` stays below 0.1 up to 4 m/s (no
+//! sub-steps); a coarse step (e.g. 100 us) is sub-stepped only where needed. This keeps the
+//! explicit method deterministic and allocation-free without an implicit solve for `z`.
+
+use crate::config::{ConfigError, PlantConfig};
+use crate::friction::LuGre;
+use crate::sensors::SensorModel;
+use crate::valve::Valve;
+use pneumatics::model::{CylinderParams, FlowMaxima};
+use serde::{Deserialize, Serialize};
+
+/// The plant's state: plain data, `Copy`, everything SI.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct PlantState {
+    /// Simulated time, s.
+    pub time_s: f64,
+    /// Piston position y, m, in [0, L].
+    pub position_m: f64,
+    /// Piston velocity, m/s.
+    pub velocity_mps: f64,
+    /// Chamber 1 pressure, Pa absolute.
+    pub p1_pa: f64,
+    /// Chamber 2 pressure, Pa absolute.
+    pub p2_pa: f64,
+    /// LuGre bristle deflection z, m.
+    pub bristle_z_m: f64,
+    /// Spool position (normalized opening, 1 = fully open towards chamber 1); equals the
+    /// command after each step when the spool dynamics are off.
+    pub spool_position: f64,
+    /// Spool velocity, 1/s.
+    pub spool_velocity_per_s: f64,
+}
+
+/// Which end stop the piston rests against, if any.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum EndStop {
+    /// Not at a stop (or leaving one).
+    None,
+    /// At y = 0, moving or pushed towards it.
+    Lower,
+    /// At y = L, moving or pushed towards it.
+    Upper,
+}
+
+/// True values of the plant at one instant, for logs and the controller's "exact" mode.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlantSignals {
+    /// Piston acceleration y_dd, m/s^2 (eq. 1, 0 into an end stop).
+    pub acceleration_mps2: f64,
+    /// LuGre friction force, N (positive opposes positive motion).
+    pub friction_n: f64,
+    /// Mass flow into chamber 1, kg/s.
+    pub q1_kgps: f64,
+    /// Mass flow into chamber 2, kg/s.
+    pub q2_kgps: f64,
+    /// Chamber 1 pressure rate, Pa/s (eq. 2).
+    pub p1_rate_pa_per_s: f64,
+    /// Chamber 2 pressure rate, Pa/s (eq. 3).
+    pub p2_rate_pa_per_s: f64,
+    /// Bristle deflection rate z_dot, m/s.
+    pub bristle_rate_mps: f64,
+    /// Valve opening in [-1, 1] that produced the flows (command, or spool position).
+    pub valve_opening: f64,
+    /// Regressors `[f1^1 f1^2 f2^1 f2^2]` with `q_i^j = Q_i^j f_i^j` (eq. 17; for the ISO valve
+    /// the effective ones, see [`crate::valve`]).
+    pub regressors: [f64; 4],
+    /// Flow maxima `[Q1^1 Q1^2 Q2^1 Q2^2]`, kg/s (true ones; effective for the ISO valve).
+    pub flow_maxima: FlowMaxima,
+    /// End stop the piston rests against.
+    pub end_stop: EndStop,
+}
+
+/// Integrated variables, in state order.
+type Vector = [f64; 7];
+const Y: usize = 0;
+const V: usize = 1;
+const P1: usize = 2;
+const P2: usize = 3;
+const Z: usize = 4;
+const SPOOL_X: usize = 5;
+const SPOOL_V: usize = 6;
+
+/// RK4's accuracy target for `lambda h` per (sub-)step.
+const STIFFNESS_STEP_LIMIT: f64 = 0.5;
+/// At most this many sub-steps per step (reached only by absurd configs).
+const MAX_SUBSTEPS: u32 = 1000;
+
+/// Everything a derivative evaluation computes besides the rates.
+#[derive(Debug, Clone, Copy)]
+struct Evaluation {
+    rates: Vector,
+    friction_n: f64,
+    q1_kgps: f64,
+    q2_kgps: f64,
+    opening: f64,
+    end_stop: EndStop,
+}
+
+/// The plant: parameters plus run-time switches. Stepping is `&self` and pure.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    config: PlantConfig,
+    cylinder: CylinderParams,
+    valve: Valve,
+    friction: LuGre,
+    external_force_n: f64,
+    piston_locked: bool,
+    inverse_mass: f64,
+    spool_omega: f64,
+    /// Bound of |dq/dp| times r R T, (Pa m^3/kg)(kg/(s Pa)) = m^3/s.
+    pneumatic_gain_bound: f64,
+}
+
+impl Plant {
+    /// A plant for a config; fails with every problem named when the config is invalid.
+    pub fn new(config: PlantConfig) -> Result<Self, ConfigError> {
+        config.validate()?;
+        let cylinder = config.cylinder;
+        let valve = Valve::new(&config.valve, &cylinder);
+        Ok(Self {
+            config,
+            cylinder,
+            valve,
+            friction: LuGre::new(config.friction),
+            external_force_n: config.external_force_n,
+            piston_locked: false,
+            inverse_mass: 1.0 / cylinder.mass_kg,
+            spool_omega: std::f64::consts::TAU * config.spool.natural_frequency_hz,
+            pneumatic_gain_bound: cylinder.rrt() * valve.flow_pressure_slope_bound(),
+        })
+    }
+
+    /// The config the plant was built from.
+    pub fn config(&self) -> &PlantConfig {
+        &self.config
+    }
+
+    /// The valve model.
+    pub fn valve(&self) -> &Valve {
+        &self.valve
+    }
+
+    /// The friction model.
+    pub fn friction(&self) -> &LuGre {
+        &self.friction
+    }
+
+    /// The integrator step, s.
+    pub fn step_s(&self) -> f64 {
+        self.config.integrator.step_s
+    }
+
+    /// Changes the integrator step, s (must be finite and > 0; ignored otherwise).
+    pub fn set_step_s(&mut self, step_s: f64) {
+        if step_s.is_finite() && step_s > 0.0 {
+            self.config.integrator.step_s = step_s;
+        }
+    }
+
+    /// The external force now acting, N.
+    pub fn external_force_n(&self) -> f64 {
+        self.external_force_n
+    }
+
+    /// Sets the external force on the piston, N (against positive y, as friction).
+    pub fn set_external_force_n(&mut self, force_n: f64) {
+        if force_n.is_finite() {
+            self.external_force_n = force_n;
+        }
+    }
+
+    /// Locks the piston in place (a brake or a test fixture): velocity 0, position held,
+    /// while the chambers go on filling and exhausting.
+    pub fn set_piston_locked(&mut self, locked: bool) {
+        self.piston_locked = locked;
+    }
+
+    /// The sensors of this plant with the given noise seed (temperature from the cylinder).
+    pub fn sensor_model(&self, seed: u64) -> SensorModel {
+        let mut sensors = SensorModel::new(&self.config.sensors, seed);
+        sensors.set_temperature_k(self.cylinder.temperature_k);
+        sensors
+    }
+
+    /// The configured initial state at time 0.
+    pub fn initial_state(&self) -> PlantState {
+        let init = &self.config.initial;
+        PlantState {
+            time_s: 0.0,
+            position_m: init.position_m,
+            velocity_mps: init.velocity_mps,
+            p1_pa: init.p1_pa,
+            p2_pa: init.p2_pa,
+            bristle_z_m: init.bristle_z_m,
+            spool_position: 0.0,
+            spool_velocity_per_s: 0.0,
+        }
+    }
+
+    /// Advances `state` by `duration_s` at the command `command` (held constant), in fixed
+    /// steps of [`Self::step_s`] (the last one shortened to land on the duration). A
+    /// non-finite command counts as 0 (closed centre). Allocation-free.
+    pub fn advance(&self, state: &mut PlantState, command: f64, duration_s: f64) {
+        if !(duration_s.is_finite() && duration_s > 0.0) {
+            return;
+        }
+        let h = self.step_s();
+        // number of steps, tolerant of rounding (1e-3 / 1e-5 = 100.00000000000001)
+        let steps = ((duration_s / h - 1e-6).ceil() as u64).max(1);
+        for _ in 1..steps {
+            self.step_by(state, command, h);
+        }
+        self.step_by(state, command, duration_s - (steps - 1) as f64 * h);
+    }
+
+    /// One integrator step of [`Self::step_s`].
+    #[inline]
+    pub fn step(&self, state: &mut PlantState, command: f64) {
+        self.step_by(state, command, self.step_s());
+    }
+
+    /// One step of `h` seconds (sub-stepped where stiff, see the module docs).
+    pub fn step_by(&self, state: &mut PlantState, command: f64, h: f64) {
+        let command = if command.is_finite() {
+            command.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
+        let mut x = to_vector(state, command, self.config.spool.enabled);
+        let substeps = self.substeps(&x, h);
+        let sub_h = h / f64::from(substeps);
+        for _ in 0..substeps {
+            self.rk4(&mut x, command, sub_h);
+        }
+        from_vector(state, &x);
+        state.time_s += h;
+    }
+
+    /// How many sub-steps the step `h` needs at `x` (see the module docs).
+    #[inline]
+    fn substeps(&self, x: &Vector, h: f64) -> u32 {
+        let c = &self.cylinder;
+        let speed = x[V].abs();
+        let y = x[Y].clamp(0.0, c.stroke_m);
+        let (v1, v2) = c.volumes(y);
+        let smallest_volume = v1.min(v2);
+        let pneumatic =
+            (self.pneumatic_gain_bound + c.heat_ratio * c.area_m2 * speed) / smallest_volume;
+        let bristle = self.friction.stiffness_bound_per_s(speed);
+        let f = self.friction.config();
+        let highest_pressure = x[P1].max(x[P2]).max(c.supply_pressure_pa);
+        let gas_stiffness =
+            c.heat_ratio * highest_pressure * c.area_m2 * c.area_m2 * (1.0 / v1 + 1.0 / v2);
+        let (bristle_stiffness, damping) = if f.enabled {
+            (f.sigma0_n_per_m, f.sigma1_ns_per_m + f.sigma2_ns_per_m)
+        } else {
+            (0.0, 0.0)
+        };
+        let mechanical = ((bristle_stiffness + gas_stiffness) * self.inverse_mass).sqrt()
+            + damping * self.inverse_mass;
+        let spool = if self.config.spool.enabled {
+            self.spool_omega
+        } else {
+            0.0
+        };
+        let rate = pneumatic.max(bristle).max(mechanical).max(spool);
+        let needed = (rate * h / STIFFNESS_STEP_LIMIT).ceil();
+        if needed.is_finite() && needed > 1.0 {
+            (needed as u32).min(MAX_SUBSTEPS)
+        } else {
+            1
+        }
+    }
+
+    /// One classical RK4 step of `h` on `x`, then the end-stop clamp.
+    #[inline]
+    fn rk4(&self, x: &mut Vector, command: f64, h: f64) {
+        let k1 = self.evaluate(x, command).rates;
+        let k2 = self.evaluate(&axpy(x, 0.5 * h, &k1), command).rates;
+        let k3 = self.evaluate(&axpy(x, 0.5 * h, &k2), command).rates;
+        let k4 = self.evaluate(&axpy(x, h, &k3), command).rates;
+        let sixth = h / 6.0;
+        for i in 0..7 {
+            x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        }
+        // inelastic end stops: no pass-through, velocity into the stop is lost
+        let stroke = self.cylinder.stroke_m;
+        if x[Y] <= 0.0 {
+            x[Y] = 0.0;
+            x[V] = x[V].max(0.0);
+        } else if x[Y] >= stroke {
+            x[Y] = stroke;
+            x[V] = x[V].min(0.0);
+        }
+        if self.piston_locked {
+            x[V] = 0.0;
+        }
+    }
+
+    /// The state derivative at `x` and the quantities it is made of.
+    #[inline]
+    fn evaluate(&self, x: &Vector, command: f64) -> Evaluation {
+        let c = &self.cylinder;
+        let stroke = c.stroke_m;
+        let end_stop = if x[Y] <= 0.0 && x[V] <= 0.0 {
+            EndStop::Lower
+        } else if x[Y] >= stroke && x[V] >= 0.0 {
+            EndStop::Upper
+        } else {
+            EndStop::None
+        };
+        let held = self.piston_locked || end_stop != EndStop::None;
+        let velocity = if held { 0.0 } else { x[V] };
+        let position = x[Y].clamp(0.0, stroke);
+
+        // valve opening: the command, or the spool position (2nd order lag)
+        let (opening, spool_x_rate, spool_v_rate) = if self.config.spool.enabled {
+            let w = self.spool_omega;
+            let zeta = self.config.spool.damping_ratio;
+            (
+                x[SPOOL_X].clamp(-1.0, 1.0),
+                x[SPOOL_V],
+                w * w * (command - x[SPOOL_X]) - 2.0 * zeta * w * x[SPOOL_V],
+            )
+        } else {
+            (command, 0.0, 0.0)
+        };
+        let (q1_kgps, q2_kgps) = self.valve.mass_flows(x[P1], x[P2], opening);
+        // eqs. (2)-(3)
+        let (p1_rate, p2_rate) =
+            c.pressure_rates(position, velocity, x[P1], x[P2], q1_kgps, q2_kgps);
+        // LuGre
+        let bristle_rate = self.friction.bristle_rate_mps(velocity, x[Z]);
+        let friction_n = self.friction.force_n(velocity, x[Z], bristle_rate);
+        // eq. (1)
+        let mut acceleration =
+            (c.area_m2 * (x[P1] - x[P2]) - friction_n - self.external_force_n) * self.inverse_mass;
+        acceleration = match end_stop {
+            _ if self.piston_locked => 0.0,
+            EndStop::Lower => acceleration.max(0.0),
+            EndStop::Upper => acceleration.min(0.0),
+            EndStop::None => acceleration,
+        };
+        Evaluation {
+            rates: [
+                velocity,
+                acceleration,
+                p1_rate,
+                p2_rate,
+                bristle_rate,
+                spool_x_rate,
+                spool_v_rate,
+            ],
+            friction_n,
+            q1_kgps,
+            q2_kgps,
+            opening,
+            end_stop,
+        }
+    }
+
+    /// The true signals at `state` under `command` (what the state derivative is made of).
+    pub fn signals(&self, state: &PlantState, command: f64) -> PlantSignals {
+        let command = if command.is_finite() {
+            command.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        };
+        let x = to_vector(state, command, self.config.spool.enabled);
+        let e = self.evaluate(&x, command);
+        let detail = self.valve.flow_detail(x[P1], x[P2], e.opening);
+        PlantSignals {
+            acceleration_mps2: e.rates[V],
+            friction_n: e.friction_n,
+            q1_kgps: e.q1_kgps,
+            q2_kgps: e.q2_kgps,
+            p1_rate_pa_per_s: e.rates[P1],
+            p2_rate_pa_per_s: e.rates[P2],
+            bristle_rate_mps: e.rates[Z],
+            valve_opening: e.opening,
+            regressors: detail.regressors,
+            flow_maxima: detail.flow_maxima,
+            end_stop: e.end_stop,
+        }
+    }
+}
+
+#[inline]
+fn to_vector(state: &PlantState, command: f64, spool_enabled: bool) -> Vector {
+    let (spool_x, spool_v) = if spool_enabled {
+        (state.spool_position, state.spool_velocity_per_s)
+    } else {
+        (command, 0.0)
+    };
+    [
+        state.position_m,
+        state.velocity_mps,
+        state.p1_pa,
+        state.p2_pa,
+        state.bristle_z_m,
+        spool_x,
+        spool_v,
+    ]
+}
+
+#[inline]
+fn from_vector(state: &mut PlantState, x: &Vector) {
+    state.position_m = x[Y];
+    state.velocity_mps = x[V];
+    state.p1_pa = x[P1];
+    state.p2_pa = x[P2];
+    state.bristle_z_m = x[Z];
+    state.spool_position = x[SPOOL_X];
+    state.spool_velocity_per_s = x[SPOOL_V];
+}
+
+/// `x + a k`.
+#[inline]
+fn axpy(x: &Vector, a: f64, k: &Vector) -> Vector {
+    let mut out = *x;
+    for i in 0..7 {
+        out[i] += a * k[i];
+    }
+    out
+}
