@@ -1,0 +1,86 @@
+//! The vcan test convention shared by every crate of the workspace:
+//!
+//! 1. a test that needs a (v)can interface is named `vcan_...` (the suite runs the filter `vcan_`);
+//! 2. it reads the interface name from [`VCAN_IFACE_ENV`] (`PNEUMA_VCAN_IFACE`, e.g. `vcan0`);
+//! 3. when that is unset it prints `SKIPPED (no vcan): NAME` (to the real stderr, past libtest's
+//!    capture) and returns, so a plain `cargo test` without SocketCAN passes and says so;
+//! 4. the vcan tests of one binary run with `--test-threads=1` in the suite, since they share
+//!    the bus; a test must still tolerate frames it did not send (filter by CAN ID).
+//!
+//! ```no_run
+//! #[test]
+//! fn vcan_my_round_trip() {
+//!     let Some(iface) = pneuma_tests::vcan::iface_or_skip("vcan_my_round_trip") else {
+//!         return;
+//!     };
+//!     // ... open a socket on `iface` ...
+//! }
+//! ```
+
+/// Environment variable naming the vcan interface to test on (`vcan0`); unset = no vcan.
+pub const VCAN_IFACE_ENV: &str = "PNEUMA_VCAN_IFACE";
+
+/// Environment variable naming a second vcan interface (`vcan1`), for tests that need two buses.
+pub const VCAN_SECOND_IFACE_ENV: &str = "PNEUMA_VCAN_IFACE2";
+
+/// The marker a skipped vcan test prints (the suite and humans grep for it).
+pub const SKIP_MARKER: &str = "SKIPPED (no vcan)";
+
+/// The interface from `value` (the variable's content): `None` when unset or blank.
+pub fn iface_from(value: Option<&str>) -> Option<String> {
+    value
+        .map(str::trim)
+        .filter(|name| !name.is_empty())
+        .map(str::to_string)
+}
+
+/// The skip line of test `test_name`: `SKIPPED (no vcan): test_name`.
+pub fn skip_line(test_name: &str) -> String {
+    format!("{SKIP_MARKER}: {test_name} (set {VCAN_IFACE_ENV}=vcan0, or run scripts/vcan-suite)")
+}
+
+/// The vcan interface to test on, or `None` after printing the loud skip line for `test_name`.
+pub fn iface_or_skip(test_name: &str) -> Option<String> {
+    let iface = iface_from(std::env::var(VCAN_IFACE_ENV).ok().as_deref());
+    if iface.is_none() {
+        announce_skip(&skip_line(test_name));
+    }
+    iface
+}
+
+/// Prints a skip line where it is seen even under libtest's output capture: straight to the
+/// process's stderr (libtest captures only the `print!`/`eprint!` macros), and to stdout.
+fn announce_skip(line: &str) {
+    use std::io::Write;
+    println!("{line}");
+    let _ = writeln!(std::io::stderr().lock(), "{line}");
+}
+
+/// The second vcan interface (`PNEUMA_VCAN_IFACE2`), or `None` after the loud skip line.
+pub fn second_iface_or_skip(test_name: &str) -> Option<String> {
+    let iface = iface_from(std::env::var(VCAN_SECOND_IFACE_ENV).ok().as_deref());
+    if iface.is_none() {
+        announce_skip(&format!(
+            "{SKIP_MARKER}: {test_name} (needs {VCAN_SECOND_IFACE_ENV} too)"
+        ));
+    }
+    iface
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unset_or_blank_means_no_vcan() {
+        assert_eq!(iface_from(None), None);
+        assert_eq!(iface_from(Some("")), None);
+        assert_eq!(iface_from(Some("  ")), None);
+        assert_eq!(iface_from(Some(" vcan0\n")), Some("vcan0".to_string()));
+    }
+
+    #[test]
+    fn the_skip_line_starts_with_the_marker_and_names_the_test() {
+        assert!(skip_line("vcan_x").starts_with("SKIPPED (no vcan): vcan_x"));
+    }
+}
