@@ -1,1 +1,53 @@
 //! iceoryx2 payload types and service names of pneuma, versioned; shared by every process.
+//!
+//! The daemon publishes, the logger and the supervisor attach. Every payload is a fixed-size
+//! `#[repr(C)]` struct without heap data ([`iceoryx2::prelude::ZeroCopySend`]), so it lives in
+//! shared memory as is. Four services per axis, all under `pneuma/<axis>/v<SCHEMA_VERSION>/`:
+//!
+//! | service | pattern | payload | module |
+//! |---|---|---|---|
+//! | `state` | publish/subscribe, every cycle | [`StateSample`] | [`state`] |
+//! | `diagnostics` | publish/subscribe, about 1 Hz | [`Diagnostics`] | [`diagnostics`] |
+//! | `events` | publish/subscribe with history | [`EventRecord`] | [`events`] |
+//! | `command` | request/response | [`CommandRequest`] / [`CommandResponse`] | [`command`] |
+//!
+//! Versioning, three layers: the schema version is part of every service name (a v1 tool does
+//! not find a v2 daemon's services and says so, see [`ShmError::SchemaMismatch`]); each payload
+//! carries `schema_version` and receivers refuse a mismatch; and iceoryx2 itself refuses to open
+//! a service whose payload type name (`pneuma.StateSample.v1`, ...) or size differs.
+//!
+//! The iceoryx2 side: [`ShmNode`] is what the daemon's service thread owns (creates every
+//! service before the loop, publishes without ever blocking, serves commands); [`ClientNode`] is
+//! what the logger and the supervisor use. [`testpub`] is a synthetic daemon for tests and demos.
+//!
+//! Use iceoryx2 only through this crate (`shm_schema::iceoryx2`): it is built with the
+//! `tracing` logger, and a second copy with iceoryx2's default `console` logger would not link.
+
+pub mod client;
+pub mod command;
+pub mod diagnostics;
+pub mod error;
+pub mod events;
+pub mod names;
+pub mod node;
+mod serde_arrays;
+pub mod state;
+pub mod testpub;
+pub mod text;
+
+pub use iceoryx2;
+
+pub use client::{
+    ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber, StateSubscriber,
+};
+pub use command::{
+    AdaptationMode, Command, CommandKind, CommandLimits, CommandRequest, CommandResponse,
+    DecodeError, GainKey, RejectReason, Rejection,
+};
+pub use diagnostics::{Diagnostics, LATENCY_BUCKETS};
+pub use error::ShmError;
+pub use events::{EventKind, EventRecord};
+pub use names::{AxisName, ServiceNames, SCHEMA_VERSION};
+pub use node::{PublishStats, ShmNode, ShmNodeOptions};
+pub use state::{ControlLaw, FaultFlags, MachineState, StateSample};
+pub use text::FixedText;

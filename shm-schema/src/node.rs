@@ -1,0 +1,427 @@
+//! [`ShmNode`]: the daemon's end of the four services, for its (non real-time) service thread.
+//!
+//! Create it before the control loop starts: it cleans up what a crashed earlier run left,
+//! creates every service and port, and refuses to start when another daemon serves the axis.
+//! Then, per cycle, [`ShmNode::publish_state`] never blocks: when a subscriber's buffer is full
+//! the sample is discarded for that subscriber and counted ([`PublishStats`]). Commands are
+//! served by [`ShmNode::poll_commands`]; each is decoded, handed to the caller's handler
+//! (which applies [`crate::Command::validate`] and [`crate::Command::check_state`] and queues it to the
+//! RT thread), answered, and logged as an event.
+//!
+//! The node uses iceoryx2's `ipc_threadsafe` service flavour so that an `ShmNode` can be built
+//! in one thread and moved into another.
+
+use iceoryx2::node::{Node, NodeBuilder};
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::server::Server;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::{NodeName, ServiceName, SignalHandlingMode};
+use iceoryx2::service::builder::publish_subscribe::{
+    Builder as PubSubBuilder, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::builder::request_response::Builder as ReqResBuilder;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::port_factory::request_response::PortFactory as ReqResFactory;
+use iceoryx2::service::port_factory::server::ServerCreateError;
+use iceoryx2::service::port_factory::PortFactory as _;
+
+use crate::command::{Command, CommandRequest, CommandResponse};
+use crate::diagnostics::Diagnostics;
+use crate::error::ShmError;
+use crate::events::{EventKind, EventRecord};
+use crate::names::{AxisName, ServiceNames, SCHEMA_VERSION};
+use crate::state::{MachineState, StateSample};
+use crate::text::FixedText;
+
+/// The iceoryx2 service flavour every pneuma process uses (inter-process, ports are `Send`).
+pub type ShmService = iceoryx2::service::ipc_threadsafe::Service;
+
+/// Quality-of-service settings shared by the daemon (which creates the services) and the
+/// clients (which open them with the same settings, as iceoryx2 requires).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ShmNodeOptions {
+    /// Largest per-subscriber state buffer [samples] (4096 = 4 s at 1 kHz).
+    pub state_buffer_max: usize,
+    /// Most subscribers per service.
+    pub max_subscribers: usize,
+    /// Events kept for subscribers that attach late [events].
+    pub event_history: usize,
+    /// Most command clients at once.
+    pub max_clients: usize,
+}
+
+impl Default for ShmNodeOptions {
+    fn default() -> Self {
+        Self {
+            state_buffer_max: 4096,
+            max_subscribers: 8,
+            event_history: 64,
+            max_clients: 8,
+        }
+    }
+}
+
+/// Largest per-subscriber diagnostics buffer [records].
+pub(crate) const DIAGNOSTICS_BUFFER_MAX: usize = 16;
+
+pub(crate) fn service_name(name: &str) -> Result<ServiceName, ShmError> {
+    ServiceName::new(name).map_err(|error| ShmError::iceoryx(format!("service name {name}"), error))
+}
+
+/// Builds a node named `name` that leaves SIGINT/SIGTERM to the application, after removing
+/// the resources of dead nodes (a crashed earlier run).
+pub(crate) fn build_node(name: &str) -> Result<Node<ShmService>, ShmError> {
+    let node_name = NodeName::new(name)
+        .map_err(|error| ShmError::iceoryx(format!("node name {name}"), error))?;
+    let node = NodeBuilder::new()
+        .name(&node_name)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ShmService>()
+        .map_err(|error| ShmError::iceoryx(format!("create node {name}"), error))?;
+    let cleanup = node.try_cleanup_dead_nodes();
+    if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
+        tracing::info!(
+            cleaned = cleanup.cleanups,
+            failed = cleanup.failed_cleanups,
+            "removed shared-memory resources of dead iceoryx2 nodes"
+        );
+    }
+    Ok(node)
+}
+
+/// The `state` service's settings: no overflow (the publisher discards and counts instead of
+/// overwriting), deep per-subscriber buffers, one publisher.
+pub(crate) fn state_service_builder(
+    node: &Node<ShmService>,
+    names: &ServiceNames,
+    options: &ShmNodeOptions,
+) -> Result<PubSubBuilder<StateSample, (), ShmService>, ShmError> {
+    Ok(node
+        .service_builder(&service_name(&names.state)?)
+        .publish_subscribe::<StateSample>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(options.state_buffer_max)
+        .subscriber_max_borrowed_samples(4)
+        .history_size(0)
+        .max_publishers(1)
+        .max_subscribers(options.max_subscribers))
+}
+
+/// The `diagnostics` service's settings: the latest record kept for late subscribers.
+pub(crate) fn diagnostics_service_builder(
+    node: &Node<ShmService>,
+    names: &ServiceNames,
+    options: &ShmNodeOptions,
+) -> Result<PubSubBuilder<Diagnostics, (), ShmService>, ShmError> {
+    Ok(node
+        .service_builder(&service_name(&names.diagnostics)?)
+        .publish_subscribe::<Diagnostics>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(DIAGNOSTICS_BUFFER_MAX)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(1)
+        .max_publishers(1)
+        .max_subscribers(options.max_subscribers))
+}
+
+/// The `events` service's settings: a history of `options.event_history` events.
+pub(crate) fn event_service_builder(
+    node: &Node<ShmService>,
+    names: &ServiceNames,
+    options: &ShmNodeOptions,
+) -> Result<PubSubBuilder<EventRecord, (), ShmService>, ShmError> {
+    Ok(node
+        .service_builder(&service_name(&names.events)?)
+        .publish_subscribe::<EventRecord>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(options.event_history * 2)
+        .subscriber_max_borrowed_samples(2)
+        .history_size(options.event_history)
+        .max_publishers(1)
+        .max_subscribers(options.max_subscribers))
+}
+
+/// The `command` service's settings: one server, a few requests in flight per client.
+pub(crate) fn command_service_builder(
+    node: &Node<ShmService>,
+    names: &ServiceNames,
+    options: &ShmNodeOptions,
+) -> Result<ReqResBuilder<CommandRequest, (), CommandResponse, (), ShmService>, ShmError> {
+    Ok(node
+        .service_builder(&service_name(&names.command)?)
+        .request_response::<CommandRequest, CommandResponse>()
+        .enable_safe_overflow_for_requests(false)
+        .enable_safe_overflow_for_responses(true)
+        .enable_fire_and_forget_requests(false)
+        .max_active_requests_per_client(4)
+        .max_response_buffer_size(2)
+        .max_servers(1)
+        .max_clients(options.max_clients))
+}
+
+/// Counters of the daemon's publishing, for its diagnostics.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct PublishStats {
+    /// State samples handed to iceoryx2.
+    pub state_published: u64,
+    /// Deliveries skipped because a subscriber's buffer was full (one per subscriber per sample),
+    /// plus samples that could not be loaned or sent at all.
+    pub state_discarded: u64,
+    /// Diagnostics records published.
+    pub diagnostics_published: u64,
+    /// Events published.
+    pub events_published: u64,
+    /// Commands answered.
+    pub commands_answered: u64,
+}
+
+type StatePublisher = Publisher<ShmService, StateSample, ()>;
+
+/// The daemon's end of the services of one axis. See the module docs.
+pub struct ShmNode {
+    axis: AxisName,
+    names: ServiceNames,
+    node: Node<ShmService>,
+    state_service: PubSubFactory<ShmService, StateSample, ()>,
+    state_publisher: StatePublisher,
+    diagnostics_publisher: Publisher<ShmService, Diagnostics, ()>,
+    event_publisher: Publisher<ShmService, EventRecord, ()>,
+    _command_service: ReqResFactory<ShmService, CommandRequest, (), CommandResponse, ()>,
+    command_server: Server<ShmService, CommandRequest, (), CommandResponse, ()>,
+    next_event_sequence: u64,
+    last_state: StateSample,
+    stats: PublishStats,
+}
+
+impl std::fmt::Debug for ShmNode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ShmNode")
+            .field("axis", &self.axis)
+            .field("stats", &self.stats)
+            .finish()
+    }
+}
+
+impl ShmNode {
+    /// Creates the node and every service and port of `axis`.
+    /// Fails with [`ShmError::AlreadyServed`] when another daemon runs on the axis.
+    pub fn create(axis: &AxisName, options: &ShmNodeOptions) -> Result<Self, ShmError> {
+        let names = ServiceNames::for_axis(axis);
+        let node = build_node(&format!("pneumad-{axis}"))?;
+
+        let open_or_create_error = |service: &str, error: PublishSubscribeOpenOrCreateError| {
+            ShmError::iceoryx(format!("open or create service {service}"), error)
+        };
+        let state_service = state_service_builder(&node, &names, options)?
+            .open_or_create()
+            .map_err(|error| open_or_create_error(&names.state, error))?;
+        let diagnostics_service = diagnostics_service_builder(&node, &names, options)?
+            .open_or_create()
+            .map_err(|error| open_or_create_error(&names.diagnostics, error))?;
+        let event_service = event_service_builder(&node, &names, options)?
+            .open_or_create()
+            .map_err(|error| open_or_create_error(&names.events, error))?;
+        let command_service = command_service_builder(&node, &names, options)?
+            .open_or_create()
+            .map_err(|error| {
+                ShmError::iceoryx(format!("open or create service {}", names.command), error)
+            })?;
+
+        let publisher_error = |service: &str, error: PublisherCreateError| match error {
+            PublisherCreateError::ExceedsMaxSupportedPublishers => {
+                ShmError::AlreadyServed { axis: axis.clone() }
+            }
+            other => ShmError::iceoryx(format!("create publisher on {service}"), other),
+        };
+        let state_publisher = state_service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|error| publisher_error(&names.state, error))?;
+        let diagnostics_publisher = diagnostics_service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|error| publisher_error(&names.diagnostics, error))?;
+        let event_publisher = event_service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|error| publisher_error(&names.events, error))?;
+        let command_server = command_service
+            .server_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .create()
+            .map_err(|error| match error {
+                ServerCreateError::ExceedsMaxSupportedServers => {
+                    ShmError::AlreadyServed { axis: axis.clone() }
+                }
+                other => ShmError::iceoryx(format!("create server on {}", names.command), other),
+            })?;
+
+        tracing::info!(axis = %axis, schema = SCHEMA_VERSION, "shared-memory services created");
+        Ok(Self {
+            axis: axis.clone(),
+            names,
+            node,
+            state_service,
+            state_publisher,
+            diagnostics_publisher,
+            event_publisher,
+            _command_service: command_service,
+            command_server,
+            next_event_sequence: 0,
+            last_state: StateSample::default(),
+            stats: PublishStats::default(),
+        })
+    }
+
+    /// The axis served.
+    pub fn axis(&self) -> &AxisName {
+        &self.axis
+    }
+
+    /// The service names.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// Publishing counters so far.
+    pub fn stats(&self) -> PublishStats {
+        self.stats
+    }
+
+    /// Publishes one state sample; never blocks. Returns the number of subscribers that got it;
+    /// the ones whose buffer was full are counted in [`PublishStats::state_discarded`].
+    pub fn publish_state(&mut self, sample: &StateSample) -> usize {
+        self.last_state = *sample;
+        self.stats.state_published += 1;
+        let subscribers = self.state_service.dynamic_config().number_of_subscribers();
+        let (delivered, failed) = match self.state_publisher.loan_uninit() {
+            Ok(uninit) => match uninit.write_payload(*sample).send() {
+                Ok(delivered) => (delivered, false),
+                Err(error) => {
+                    tracing::debug!(?error, "state sample not sent");
+                    (0, true)
+                }
+            },
+            Err(error) => {
+                tracing::debug!(?error, "no state sample to loan");
+                (0, true)
+            }
+        };
+        let missed = subscribers.saturating_sub(delivered) as u64;
+        self.stats.state_discarded += if failed { missed.max(1) } else { missed };
+        delivered
+    }
+
+    /// Publishes a diagnostics record (keeps the latest for late subscribers).
+    pub fn publish_diagnostics(&mut self, diagnostics: &Diagnostics) -> Result<(), ShmError> {
+        let mut record = *diagnostics;
+        record.state_samples_discarded = self.stats.state_discarded;
+        self.diagnostics_publisher
+            .send_copy(record)
+            .map_err(|error| {
+                ShmError::iceoryx(format!("publish on {}", self.names.diagnostics), error)
+            })?;
+        self.stats.diagnostics_published += 1;
+        Ok(())
+    }
+
+    /// Publishes an event stamped with the last published state's cycle and time; returns its
+    /// sequence number.
+    pub fn publish_event(&mut self, kind: EventKind, code: u32, detail: u32, text: &str) -> u64 {
+        let sequence = self.next_event_sequence;
+        self.next_event_sequence += 1;
+        let record = EventRecord {
+            schema_version: SCHEMA_VERSION,
+            kind: kind as u32,
+            sequence,
+            cycle: self.last_state.cycle,
+            monotonic_ns: self.last_state.monotonic_ns,
+            t_s: self.last_state.t_s,
+            code,
+            detail,
+            text: FixedText::new(text),
+        };
+        match self.event_publisher.send_copy(record) {
+            Ok(_) => self.stats.events_published += 1,
+            Err(error) => tracing::warn!(?error, sequence, "event not published"),
+        }
+        sequence
+    }
+
+    /// Answers every pending command request. `handler` gets each decoded command and returns
+    /// the response (build it with [`CommandResponse::accepted`]/[`CommandResponse::rejected`];
+    /// its `request_id` is filled in here). Undecodable requests are rejected without calling
+    /// the handler. Each outcome is also published as an event. Returns how many were answered.
+    ///
+    /// Call it from the service thread every few milliseconds; it also connects new
+    /// subscribers (so late ones get the event history at once).
+    pub fn poll_commands<F>(&mut self, mut handler: F) -> Result<usize, ShmError>
+    where
+        F: FnMut(Command) -> CommandResponse,
+    {
+        self.update_connections();
+        let mut answered = 0;
+        loop {
+            let active_request = match self.command_server.receive() {
+                Ok(Some(request)) => request,
+                Ok(None) => break,
+                Err(error) => {
+                    return Err(ShmError::iceoryx(
+                        format!("receive on {}", self.names.command),
+                        error,
+                    ))
+                }
+            };
+            let request = *active_request.payload();
+            let current_state = self
+                .last_state
+                .machine_state()
+                .unwrap_or(MachineState::Boot);
+            let (kind_code, mut response) = match request.decode() {
+                Ok(command) => (command.kind() as u32, handler(command)),
+                Err(error) => (
+                    request.kind,
+                    CommandResponse::rejected(0, current_state, &error.rejection()),
+                ),
+            };
+            response.request_id = request.request_id;
+            response.schema_version = SCHEMA_VERSION;
+            if let Err(error) = active_request.send_copy(response) {
+                tracing::debug!(?error, "client left before its answer");
+            }
+            let (event_kind, detail) = if response.is_accepted() {
+                (EventKind::CommandAccepted, 0)
+            } else {
+                (EventKind::CommandRejected, response.reason)
+            };
+            self.publish_event(event_kind, kind_code, detail, response.text.as_str());
+            self.stats.commands_answered += 1;
+            answered += 1;
+        }
+        Ok(answered)
+    }
+
+    /// Connects subscribers that attached since the last send (delivers history to them).
+    pub fn update_connections(&self) {
+        for result in [
+            self.state_publisher.update_connections(),
+            self.diagnostics_publisher.update_connections(),
+            self.event_publisher.update_connections(),
+        ] {
+            if let Err(error) = result {
+                tracing::debug!(?error, "updating connections failed");
+            }
+        }
+    }
+
+    /// Removes resources of dead nodes (e.g. a SIGKILLed logger) so their full buffers stop
+    /// counting as discards. Cheap enough for once a second in the service thread.
+    pub fn cleanup_dead_nodes(&self) -> u64 {
+        self.node.try_cleanup_dead_nodes().cleanups
+    }
+}
