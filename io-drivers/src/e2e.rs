@@ -1,0 +1,229 @@
+//! The receiving side's E2E check (DESIGN.md, "CAN protocol"): identifier, frame type, length,
+//! CRC and counter range of each frame ([`DaqMessage::decode`]), plus the counter rule across
+//! frames: a TPDO1/TPDO2/RPDO1 counter must echo the latest SYNC counter, and a counter already
+//! accepted for that message is a repeat.
+//!
+//! The checker learns the SYNC counter either from the SYNC frames it checks (a DAQ, or a
+//! sniffer such as `pneuma-can dump`) or from [`E2eChecker::expect_counter`] (the daemon, which
+//! sends the SYNC itself). Plain state, no clock, no allocation.
+
+use crate::frame::CanFrame;
+use crate::protocol::{CheckError, DaqMessage, MessageKind, NodeId};
+
+/// How many frames ended in each check result.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct E2eCounters {
+    pub ok: u64,
+    pub unknown_id: u64,
+    pub wrong_frame_type: u64,
+    pub wrong_length: u64,
+    pub wrong_crc: u64,
+    pub counter_out_of_range: u64,
+    pub repeated_counter: u64,
+    pub stale_counter: u64,
+}
+
+impl E2eCounters {
+    /// All failed checks.
+    pub fn errors(&self) -> u64 {
+        self.unknown_id
+            + self.wrong_frame_type
+            + self.wrong_length
+            + self.wrong_crc
+            + self.counter_out_of_range
+            + self.repeated_counter
+            + self.stale_counter
+    }
+
+    fn record(&mut self, result: &Result<DaqMessage, CheckError>) {
+        match result {
+            Ok(_) => self.ok += 1,
+            Err(CheckError::UnknownId { .. }) => self.unknown_id += 1,
+            Err(CheckError::WrongFrameType { .. }) => self.wrong_frame_type += 1,
+            Err(CheckError::WrongLength { .. }) => self.wrong_length += 1,
+            Err(CheckError::WrongCrc { .. }) => self.wrong_crc += 1,
+            Err(CheckError::CounterOutOfRange { .. }) => self.counter_out_of_range += 1,
+            Err(CheckError::RepeatedCounter { .. }) => self.repeated_counter += 1,
+            Err(CheckError::StaleCounter { .. }) => self.stale_counter += 1,
+        }
+    }
+}
+
+/// The E2E checker of one receiver of the DAQ at `node`.
+#[derive(Debug, Clone)]
+pub struct E2eChecker {
+    node: NodeId,
+    expected_counter: Option<u8>,
+    /// Last accepted counter of TPDO1, TPDO2, RPDO1.
+    last_accepted: [Option<u8>; 3],
+    counters: E2eCounters,
+}
+
+fn slot(kind: MessageKind) -> Option<usize> {
+    match kind {
+        MessageKind::Tpdo1 => Some(0),
+        MessageKind::Tpdo2 => Some(1),
+        MessageKind::Rpdo1 => Some(2),
+        _ => None,
+    }
+}
+
+impl E2eChecker {
+    /// A checker that has seen no SYNC yet (counters are then only checked for repeats).
+    pub fn new(node: NodeId) -> Self {
+        E2eChecker {
+            node,
+            expected_counter: None,
+            last_accepted: [None; 3],
+            counters: E2eCounters::default(),
+        }
+    }
+
+    /// The node whose frames this checks.
+    pub fn node(&self) -> NodeId {
+        self.node
+    }
+
+    /// Sets the SYNC counter the next PDOs must echo (the daemon calls this when it sends SYNC).
+    pub fn expect_counter(&mut self, counter: u8) {
+        self.expected_counter = Some(counter);
+    }
+
+    /// The SYNC counter PDOs must echo now, if known.
+    pub fn expected_counter(&self) -> Option<u8> {
+        self.expected_counter
+    }
+
+    /// Counts of results so far.
+    pub fn counters(&self) -> E2eCounters {
+        self.counters
+    }
+
+    /// Checks one received frame and returns the message it carries, or what is wrong with it.
+    /// A valid SYNC frame sets the expected counter.
+    pub fn check(&mut self, frame: &CanFrame) -> Result<DaqMessage, CheckError> {
+        let result =
+            DaqMessage::decode(frame, self.node).and_then(|message| self.check_counter(message));
+        self.counters.record(&result);
+        result
+    }
+
+    fn check_counter(&mut self, message: DaqMessage) -> Result<DaqMessage, CheckError> {
+        if let DaqMessage::Sync(sync) = message {
+            self.expected_counter = Some(sync.counter);
+            return Ok(message);
+        }
+        let kind = message.kind();
+        let (Some(index), Some(counter)) = (slot(kind), message.counter()) else {
+            return Ok(message);
+        };
+        if self.last_accepted[index] == Some(counter) {
+            return Err(CheckError::RepeatedCounter {
+                message: kind,
+                counter,
+            });
+        }
+        if let Some(expected) = self.expected_counter {
+            if counter != expected {
+                return Err(CheckError::StaleCounter {
+                    message: kind,
+                    expected,
+                    actual: counter,
+                });
+            }
+        }
+        self.last_accepted[index] = Some(counter);
+        Ok(message)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::protocol::{next_counter, Sync, Tpdo1, Tpdo2};
+
+    fn tpdo1(counter: u8) -> CanFrame {
+        Tpdo1 {
+            position_raw: 100,
+            p1_raw: 200,
+            p2_raw: 300,
+            counter,
+        }
+        .encode(NodeId::default())
+    }
+
+    #[test]
+    fn pdos_echoing_each_sync_pass_across_the_wrap() {
+        let mut checker = E2eChecker::new(NodeId::default());
+        let mut counter = 230;
+        for _ in 0..30 {
+            assert!(checker.check(&Sync { counter }.encode()).is_ok());
+            assert!(checker.check(&tpdo1(counter)).is_ok(), "counter {counter}");
+            let tpdo2 = Tpdo2 {
+                supply_raw: 1,
+                temperature_raw: 2,
+                status: 0,
+                counter,
+            }
+            .encode(NodeId::default());
+            assert!(checker.check(&tpdo2).is_ok());
+            counter = next_counter(counter);
+        }
+        assert_eq!(checker.counters().ok, 90);
+        assert_eq!(checker.counters().errors(), 0);
+    }
+
+    #[test]
+    fn repeated_and_stale_counters_are_detected() {
+        let mut checker = E2eChecker::new(NodeId::default());
+        checker.expect_counter(10);
+        assert!(checker.check(&tpdo1(10)).is_ok());
+        // The same frame again in the same cycle: a repeat.
+        assert_eq!(
+            checker.check(&tpdo1(10)),
+            Err(CheckError::RepeatedCounter {
+                message: MessageKind::Tpdo1,
+                counter: 10
+            })
+        );
+        checker.expect_counter(11);
+        // A DAQ that froze and keeps sending its last frame: a repeat.
+        assert!(matches!(
+            checker.check(&tpdo1(10)),
+            Err(CheckError::RepeatedCounter { .. })
+        ));
+        // An answer to an older SYNC: stale.
+        assert_eq!(
+            checker.check(&tpdo1(9)),
+            Err(CheckError::StaleCounter {
+                message: MessageKind::Tpdo1,
+                expected: 11,
+                actual: 9
+            })
+        );
+        assert!(checker.check(&tpdo1(11)).is_ok());
+        let counts = checker.counters();
+        assert_eq!(
+            (counts.ok, counts.repeated_counter, counts.stale_counter),
+            (2, 2, 1)
+        );
+    }
+
+    #[test]
+    fn static_failures_are_counted_by_kind() {
+        let mut checker = E2eChecker::new(NodeId::default());
+        let good = tpdo1(3);
+        let mut bytes = [0u8; 8];
+        bytes.copy_from_slice(good.data());
+        bytes[7] ^= 0xFF;
+        let _ = checker.check(&CanFrame::new_standard(0x190, &bytes).unwrap());
+        let _ = checker.check(&CanFrame::new_standard(0x190, &bytes[..6]).unwrap());
+        let _ = checker.check(&CanFrame::new_standard(0x555, &bytes).unwrap());
+        let counts = checker.counters();
+        assert_eq!(
+            (counts.wrong_crc, counts.wrong_length, counts.unknown_id),
+            (1, 1, 1)
+        );
+        assert_eq!(counts.ok, 0);
+    }
+}

@@ -1,0 +1,177 @@
+//! SocketCAN (`socketcan:IFACE`: can0 on a rig, vcan0 in tests) through the `socketcan` crate.
+//!
+//! The socket is a CAN FD raw socket (it sends and receives classic and FD frames), with every
+//! error class enabled in the error mask: error frames are returned by `recv_deadline` and move
+//! [`Bus::bus_state`] (bus-off, error-passive, warning, active again after a restart). Filters are
+//! installed in the kernel. The deadline receive is a `poll` on the socket; nothing allocates per
+//! frame.
+
+use std::os::fd::AsRawFd;
+use std::time::Instant;
+
+use socketcan::frame::{can_frame_default, canfd_frame_default};
+use socketcan::{CanFdSocket, CanRawFrame, Socket, SocketOptions};
+
+use crate::bus::{Bus, BusCounters, BusError, BusState, CanFilter};
+use crate::cannelloni_udp::wait_readable;
+use crate::error_frame::decode_error_frame;
+use crate::frame::CanFrame;
+
+/// All error classes (`CAN_ERR_MASK`).
+const ERROR_MASK_ALL: u32 = 0x1FFF_FFFF;
+
+/// A SocketCAN raw socket bound to one interface.
+pub struct SocketCanBus {
+    socket: CanFdSocket,
+    interface: String,
+    state: BusState,
+    counters: BusCounters,
+}
+
+impl SocketCanBus {
+    /// Opens `interface` (e.g. `vcan0`), with error frames enabled and no filter.
+    pub fn open(interface: &str) -> Result<Self, BusError> {
+        let socket = CanFdSocket::open(interface)
+            .map_err(|e| BusError::io("open the SocketCAN interface", e))?;
+        socket
+            .set_error_filter(ERROR_MASK_ALL)
+            .map_err(|e| BusError::io("enable CAN error frames", e))?;
+        socket
+            .set_nonblocking(true)
+            .map_err(|e| BusError::io("make the CAN socket non-blocking", e))?;
+        Ok(SocketCanBus {
+            socket,
+            interface: interface.to_string(),
+            state: BusState::Active,
+            counters: BusCounters::default(),
+        })
+    }
+
+    /// Whether this socket also receives the frames it sends itself (default: no).
+    pub fn set_receive_own_frames(&mut self, enabled: bool) -> Result<(), BusError> {
+        self.socket
+            .set_recv_own_msgs(enabled)
+            .map_err(|e| BusError::io("set CAN_RAW_RECV_OWN_MSGS", e))
+    }
+
+    fn convert(raw: CanRawFrame) -> Option<CanFrame> {
+        match raw {
+            CanRawFrame::Classic(frame) => CanFrame::from_linux(
+                frame.can_id,
+                usize::from(frame.can_dlc),
+                &frame.data,
+                false,
+                0,
+            )
+            .ok(),
+            CanRawFrame::Fd(frame) => CanFrame::from_linux(
+                frame.can_id,
+                usize::from(frame.len),
+                &frame.data,
+                true,
+                frame.flags & 0x03,
+            )
+            .ok(),
+        }
+    }
+
+    fn note_error_frame(&mut self, frame: &CanFrame) {
+        self.counters.rx_error_frames += 1;
+        if let Some(report) = decode_error_frame(frame) {
+            if report.is_bus_off() {
+                self.counters.bus_off_events += 1;
+            }
+            if report.is_error_passive() {
+                self.counters.error_passive_events += 1;
+            }
+            if let Some(state) = report.new_state {
+                if state != self.state {
+                    tracing::warn!(interface = %self.interface, from = %self.state, to = %state, "CAN bus state changed");
+                }
+                self.state = state;
+            }
+        }
+    }
+}
+
+impl Bus for SocketCanBus {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
+        let result = if frame.is_fd() {
+            let mut raw = canfd_frame_default();
+            raw.can_id = frame.linux_can_id();
+            raw.len = frame.len() as u8;
+            raw.flags = frame.fd_flags();
+            raw.data[..frame.data().len()].copy_from_slice(frame.data());
+            self.socket.write_frame(&socketcan::CanFdFrame::from(raw))
+        } else {
+            let mut raw = can_frame_default();
+            raw.can_id = frame.linux_can_id();
+            raw.can_dlc = frame.len() as u8;
+            raw.data[..frame.data().len()].copy_from_slice(frame.data());
+            self.socket.write_frame(&socketcan::CanFrame::from(raw))
+        };
+        match result {
+            Ok(()) => {
+                self.counters.tx_frames += 1;
+                Ok(())
+            }
+            Err(error) => {
+                self.counters.tx_errors += 1;
+                if self.state == BusState::BusOff {
+                    return Err(BusError::BusOff);
+                }
+                Err(BusError::io("send a CAN frame", error))
+            }
+        }
+    }
+
+    fn recv_deadline(&mut self, deadline: Instant) -> Result<Option<CanFrame>, BusError> {
+        loop {
+            match self.socket.read_raw_frame() {
+                Ok(raw) => {
+                    let Some(frame) = Self::convert(raw) else {
+                        self.counters.malformed.invalid_frame += 1;
+                        continue;
+                    };
+                    if frame.is_error() {
+                        self.note_error_frame(&frame);
+                    }
+                    self.counters.rx_frames += 1;
+                    return Ok(Some(frame));
+                }
+                Err(e)
+                    if e.kind() == std::io::ErrorKind::WouldBlock
+                        || e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(error) => return Err(BusError::io("receive a CAN frame", error)),
+            }
+            if Instant::now() >= deadline || !wait_readable(self.socket.as_raw_fd(), deadline)? {
+                return Ok(None);
+            }
+        }
+    }
+
+    fn set_filters(&mut self, filters: &[CanFilter]) -> Result<(), BusError> {
+        let result = if filters.is_empty() {
+            self.socket.set_filter_accept_all()
+        } else {
+            let kernel_filters: Vec<socketcan::CanFilter> = filters
+                .iter()
+                .map(|filter| socketcan::CanFilter::new(filter.id, filter.mask))
+                .collect();
+            self.socket.set_filters(&kernel_filters)
+        };
+        result.map_err(|e| BusError::io("set CAN_RAW_FILTER", e))
+    }
+
+    fn bus_state(&self) -> BusState {
+        self.state
+    }
+
+    fn counters(&self) -> BusCounters {
+        self.counters
+    }
+
+    fn name(&self) -> &str {
+        &self.interface
+    }
+}
