@@ -22,8 +22,11 @@
 //! finite. `P(0)^-1 = r0 I` where `r0` (`initial_information_s`, in s since `f` is
 //! dimensionless) is "the information of r0 seconds of full excitation (f = 1)". By (24) the
 //! relative error of an estimate falls to `r0 / (r0 + integral f^2)` of its initial value:
-//! the default r0 = 1e-7 s lets the prior fade within a couple of samples of even modest
-//! excitation (f = 0.1 over 5 ms gives integral f^2 = 5e-5 s, 500 r0), as the paper's 2 ms.
+//! the default r0 = 1e-9 s lets the prior fade within a sample or two of even modest
+//! excitation (f = 0.05 over 1 ms gives integral f^2 = 2.5e-6 s, 2500 r0), as the paper's
+//! 2 ms. (With r0 = 1e-7 a process first excited weakly took 6 ms to reach 1 %.) Noise is not
+//! amplified by a small r0: after the first samples the estimate is the least-squares fit of
+//! all data weighted by f^2, whatever r0 was.
 //!
 //! **What a rig needs besides.** (a) projection: each estimate is kept inside
 //! `[min_q_hat_kgps, max_q_hat_kgps]`; (b) optional forgetting at `forgetting_rate_per_s`
@@ -48,7 +51,7 @@ pub struct AdaptationConfig {
     pub enabled: bool,
     /// Initial estimates `[Q1^1 Q1^2 Q2^1 Q2^2]`, kg/s. Default: the reference valve (MODEL.md).
     pub initial_q_hat_kgps: FlowMaxima,
-    /// P(0)^-1 = r0 I, s (information of r0 seconds of full excitation). Default 1e-7.
+    /// P(0)^-1 = r0 I, s (information of r0 seconds of full excitation). Default 1e-9.
     pub initial_information_s: f64,
     /// Lower projection bound of each estimate, kg/s. Default 1e-4 each.
     pub min_q_hat_kgps: FlowMaxima,
@@ -63,7 +66,7 @@ impl Default for AdaptationConfig {
         Self {
             enabled: true,
             initial_q_hat_kgps: REFERENCE_FLOW_MAXIMA,
-            initial_information_s: 1e-7,
+            initial_information_s: 1e-9,
             min_q_hat_kgps: [1e-4; 4],
             max_q_hat_kgps: [0.1; 4],
             forgetting_rate_per_s: 0.0,
@@ -276,7 +279,7 @@ mod tests {
         for _ in 0..3 {
             assert!(ad.update(&f, flows, dt));
         }
-        let r0 = 1e-7;
+        let r0 = 1e-9;
         let expect = |fi: f64, qi: f64| qi - 0.5 * qi * r0 / (r0 + 3.0 * fi * fi * dt);
         assert!((ad.q_hat()[Q1_FILL] - expect(0.3, q[Q1_FILL])).abs() < 1e-15);
         assert!((ad.q_hat()[Q2_EXH] - expect(0.2, q[Q2_EXH])).abs() < 1e-15);
@@ -306,8 +309,8 @@ mod tests {
             ad.update(&[1.0, 0.0, 0.0, 1.0], (0.011, -0.012), 1e-3);
         }
         // steady state of R = r0 + (R - r0) e^{-beta dt} + dt: about r0 + 1/beta
-        assert!(ad.information(0).a < 1e-7 + 0.11);
+        assert!(ad.information(0).a < 1e-9 + 0.11);
         ad.reset_covariance();
-        assert_eq!(ad.information(1), Sym2::scalar(1e-7));
+        assert_eq!(ad.information(1), Sym2::scalar(1e-9));
     }
 }

@@ -40,7 +40,8 @@ pub enum MotionEstimatorKind {
 pub struct EstimatorConfig {
     /// Motion estimator: "observer" or "svf". Default "observer".
     pub motion: MotionEstimatorKind,
-    /// Observer error poles (triple) at -w, rad/s. Default 150.
+    /// Observer error poles (triple) at -w, rad/s. Default 100 (in the estimated paper
+    /// scenarios 150 tracks 0.3 mm closer but the noisier acceleration makes u 15 % busier).
     pub observer_bandwidth_rad_s: f64,
     /// State-variable filter corner w of w^3/(s+w)^3, rad/s. Default 250.
     pub svf_bandwidth_rad_s: f64,
@@ -53,7 +54,7 @@ impl Default for EstimatorConfig {
     fn default() -> Self {
         Self {
             motion: MotionEstimatorKind::Observer,
-            observer_bandwidth_rad_s: 150.0,
+            observer_bandwidth_rad_s: 100.0,
             svf_bandwidth_rad_s: 250.0,
             flow_filter_bandwidth_rad_s: 300.0,
         }

@@ -1,0 +1,330 @@
+//! The daemon's configuration: one TOML schema, every section `#[serde(default,
+//! deny_unknown_fields)]`, defaults documented next to each key (and listed with their values in
+//! `daemon/pneumad.example.toml`). Validation names the dotted key of the first bad value.
+//!
+//! Sections: `[loop]`, `[cylinder]` (the model the controller assumes), `[controller]`,
+//! `[adaptation]`, `[estimator]`, `[trajectory]`, `[limits]`. `pneumad simulate` reads the same
+//! schema plus `[plant]` ([`plant_emulator::PlantConfig`], the simulated plant's own, true
+//! parameters) and `[simulation]` ([`SimulationConfig`]): [`SimulationFile::from_toml_str`]
+//! splits those two off and parses the rest as a [`DaemonConfig`], so the two schemas cannot
+//! drift apart.
+
+use pneumatics::model::{CylinderParams, InvalidParam};
+use pneumatics::{
+    AdaptationConfig, ControllerConfig, ControllerSettings, EstimatorConfig, Trajectory,
+    TrajectoryConfig,
+};
+use serde::{Deserialize, Serialize};
+
+/// A configuration that cannot be used: the dotted key and why, or a TOML syntax/type error.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// The text is not valid TOML for the schema (unknown key, wrong type, ...).
+    #[error("{0}")]
+    Parse(String),
+    /// A value is out of range; `field` is the dotted key.
+    #[error("invalid value for `{}`: {}", .0.field, .0.reason)]
+    Invalid(InvalidParam),
+}
+
+impl ConfigError {
+    /// The dotted key at fault, when known.
+    pub fn field(&self) -> Option<&str> {
+        match self {
+            Self::Invalid(p) => Some(&p.field),
+            Self::Parse(_) => None,
+        }
+    }
+}
+
+fn prefixed(section: &str, e: InvalidParam) -> ConfigError {
+    ConfigError::Invalid(InvalidParam::new(
+        format!("{section}.{}", e.field),
+        e.reason,
+    ))
+}
+
+/// The control loop (`[loop]`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LoopConfig {
+    /// Control period T, microseconds (100..=100000). Default 1000 (1 kHz).
+    pub period_us: u32,
+    /// Consecutive missing or invalid samples tolerated (command held) before Fault. Default 3.
+    pub max_missed_samples: u32,
+}
+
+impl Default for LoopConfig {
+    fn default() -> Self {
+        Self {
+            period_us: 1000,
+            max_missed_samples: 3,
+        }
+    }
+}
+
+impl LoopConfig {
+    /// The period in seconds.
+    pub fn period_s(&self) -> f64 {
+        f64::from(self.period_us) * 1e-6
+    }
+}
+
+/// Safety limits checked every cycle (`[limits]`); crossing one latches a fault and puts the
+/// valve to its safe command.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LimitsConfig {
+    /// Lowest allowed measured position, m. Default -0.01 (a margin below the end stop).
+    pub position_min_m: f64,
+    /// Highest allowed measured position, m. Default 1.01.
+    pub position_max_m: f64,
+    /// Largest allowed |y - y_d|, m, checked after `following_error_grace_s`. Default 0.1.
+    pub max_following_error_m: f64,
+    /// Time after start during which the following error is not checked, s. Default 0.5.
+    pub following_error_grace_s: f64,
+    /// Highest allowed chamber pressure, Pa absolute. Default 9.5e5.
+    pub max_pressure_pa: f64,
+}
+
+impl Default for LimitsConfig {
+    fn default() -> Self {
+        Self {
+            position_min_m: -0.01,
+            position_max_m: 1.01,
+            max_following_error_m: 0.1,
+            following_error_grace_s: 0.5,
+            max_pressure_pa: 9.5e5,
+        }
+    }
+}
+
+impl LimitsConfig {
+    fn validate(&self) -> Result<(), InvalidParam> {
+        for (name, v) in [
+            ("position_min_m", self.position_min_m),
+            ("position_max_m", self.position_max_m),
+        ] {
+            if !v.is_finite() {
+                return Err(InvalidParam::new(name, format!("must be finite, got {v}")));
+            }
+        }
+        if self.position_max_m <= self.position_min_m {
+            return Err(InvalidParam::new(
+                "position_max_m",
+                format!(
+                    "must exceed position_min_m ({}), got {}",
+                    self.position_min_m, self.position_max_m
+                ),
+            ));
+        }
+        pneumatics::model::require_positive("max_following_error_m", self.max_following_error_m)?;
+        pneumatics::model::require_positive("max_pressure_pa", self.max_pressure_pa)?;
+        if !(self.following_error_grace_s.is_finite() && self.following_error_grace_s >= 0.0) {
+            return Err(InvalidParam::new(
+                "following_error_grace_s",
+                format!(
+                    "must be finite and >= 0, got {}",
+                    self.following_error_grace_s
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The daemon's whole configuration (the file `pneumad` reads).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DaemonConfig {
+    /// `[loop]`: period and sample-miss tolerance.
+    #[serde(rename = "loop")]
+    pub loop_: LoopConfig,
+    /// `[cylinder]`: the cylinder model the controller assumes (defaults: the paper, MODEL.md).
+    pub cylinder: CylinderParams,
+    /// `[controller]`: law and gains.
+    pub controller: ControllerConfig,
+    /// `[adaptation]`: flow-maxima adaptation.
+    pub adaptation: AdaptationConfig,
+    /// `[estimator]`: velocity/acceleration/flow estimators.
+    pub estimator: EstimatorConfig,
+    /// `[trajectory]`: the desired trajectory.
+    pub trajectory: TrajectoryConfig,
+    /// `[limits]`: safety limits.
+    pub limits: LimitsConfig,
+}
+
+impl DaemonConfig {
+    /// Parses and validates a TOML text.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The controller's part.
+    pub fn controller_settings(&self) -> ControllerSettings {
+        ControllerSettings {
+            cylinder: self.cylinder,
+            controller: self.controller,
+            adaptation: self.adaptation,
+            estimator: self.estimator,
+        }
+    }
+
+    /// Checks every section; the error names the dotted key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(100..=100_000).contains(&self.loop_.period_us) {
+            return Err(ConfigError::Invalid(InvalidParam::new(
+                "loop.period_us",
+                format!("must be in 100..=100000, got {}", self.loop_.period_us),
+            )));
+        }
+        self.controller_settings()
+            .validate(self.loop_.period_s())
+            .map_err(ConfigError::Invalid)?;
+        Trajectory::from_config(&self.trajectory).map_err(|e| prefixed("trajectory", e))?;
+        self.limits.validate().map_err(|e| prefixed("limits", e))?;
+        Ok(())
+    }
+}
+
+/// What the simulated DAQ delivers to the controller (`[simulation] measurement`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum MeasurementMode {
+    /// The plant's true states and flows (as in the paper's simulations).
+    #[default]
+    Exact,
+    /// Only quantized, noisy sensor counts (as a DAQ delivers them), scaled to SI.
+    Estimated,
+}
+
+impl MeasurementMode {
+    /// "exact" / "estimated".
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Exact => "exact",
+            Self::Estimated => "estimated",
+        }
+    }
+}
+
+/// `[simulation]`: how `pneumad simulate` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimulationConfig {
+    /// Simulated duration, s. Default 10.
+    pub duration_s: f64,
+    /// "exact" or "estimated". Default "exact".
+    pub measurement: MeasurementMode,
+    /// Seed of the sensor noise (estimated mode). Default 1.
+    pub seed: u64,
+}
+
+impl Default for SimulationConfig {
+    fn default() -> Self {
+        Self {
+            duration_s: 10.0,
+            measurement: MeasurementMode::Exact,
+            seed: 1,
+        }
+    }
+}
+
+/// A simulation file: the daemon's schema plus `[plant]` and `[simulation]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct SimulationFile {
+    /// Everything the daemon reads.
+    #[serde(flatten)]
+    pub daemon: DaemonConfig,
+    /// The simulated plant (its true parameters; defaults MODEL.md).
+    pub plant: plant_emulator::PlantConfig,
+    /// Duration, measurement mode, seed.
+    pub simulation: SimulationConfig,
+}
+
+impl SimulationFile {
+    /// Parses and validates a simulation file.
+    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let plant = match table.remove("plant") {
+            Some(v) => v
+                .try_into::<plant_emulator::PlantConfig>()
+                .map_err(|e| ConfigError::Parse(format!("in [plant]: {e}")))?,
+            None => Default::default(),
+        };
+        let simulation = match table.remove("simulation") {
+            Some(v) => v
+                .try_into::<SimulationConfig>()
+                .map_err(|e| ConfigError::Parse(format!("in [simulation]: {e}")))?,
+            None => Default::default(),
+        };
+        let daemon: DaemonConfig = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let file = Self {
+            daemon,
+            plant,
+            simulation,
+        };
+        file.validate()?;
+        Ok(file)
+    }
+
+    /// Checks all sections; the error names the dotted key.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        self.daemon.validate()?;
+        if let Some(p) = self.plant.problems().into_iter().next() {
+            return Err(prefixed("plant", p));
+        }
+        let d = self.simulation.duration_s;
+        if !(d.is_finite() && d > 0.0 && d <= 3600.0) {
+            return Err(ConfigError::Invalid(InvalidParam::new(
+                "simulation.duration_s",
+                format!("must be in (0, 3600], got {d}"),
+            )));
+        }
+        Ok(())
+    }
+
+    /// The whole file as TOML (every key, e.g. to record what a scenario ran).
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).unwrap_or_else(|e| format!("# could not serialize: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_gives_defaults() {
+        let f = SimulationFile::from_toml_str("").unwrap();
+        assert_eq!(f, SimulationFile::default());
+    }
+
+    #[test]
+    fn errors_name_the_dotted_key() {
+        let e = SimulationFile::from_toml_str("[controller]\nk_p_per_s = -3.0\n").unwrap_err();
+        assert_eq!(e.field(), Some("controller.k_p_per_s"));
+        let e = SimulationFile::from_toml_str("[loop]\nperiod_us = 5\n").unwrap_err();
+        assert_eq!(e.field(), Some("loop.period_us"));
+        let e = SimulationFile::from_toml_str("[plant.cylinder]\nmass_kg = 0.0\n").unwrap_err();
+        assert_eq!(e.field(), Some("plant.cylinder.mass_kg"));
+        let e = SimulationFile::from_toml_str("[simulation]\nduration_s = -1.0\n").unwrap_err();
+        assert_eq!(e.field(), Some("simulation.duration_s"));
+        let e = SimulationFile::from_toml_str("[controller]\nkp = 3.0\n").unwrap_err();
+        assert!(e.to_string().contains("kp"), "{e}");
+    }
+
+    #[test]
+    fn round_trips_through_toml() {
+        let mut f = SimulationFile::default();
+        f.simulation.measurement = MeasurementMode::Estimated;
+        f.daemon.controller.k_p_per_s = 33.0;
+        let back = SimulationFile::from_toml_str(&f.to_toml_string()).unwrap();
+        assert_eq!(back, f);
+    }
+}
