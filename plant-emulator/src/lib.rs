@@ -4,14 +4,14 @@
 //! steps a plain `PlantState` with fixed-step RK4 and allocates nothing; threads, sockets and
 //! clocks live in the `pneuma-plant` binary.
 //!
-//! - [`config`]: [`PlantConfig`], every parameter (TOML, defaults = MODEL.md), validation;
-//! - [`plant`]: [`Plant`], [`PlantState`], [`PlantSignals`]: eqs. (1)-(3) in time;
-//! - [`valve`]: the reference polynomial valve (eq. 17) and the ISO 6358 valve, spool dynamics;
-//! - [`friction`]: LuGre;
-//! - [`sensors`]: 16-bit counts, noise, faults ([`SensorModel`]);
-//! - [`command`]: open-loop command profiles ([`CommandProfile`]);
-//! - [`offline`]: an open-loop run to a CSV trace (`pneuma-plant offline`);
-//! - [`rng`]: the seeded generator behind the noise.
+//! - module [`config`]: [`PlantConfig`], every parameter (TOML, defaults = MODEL.md), validation;
+//! - module [`plant`]: [`Plant`], [`PlantState`], [`PlantSignals`]: eqs. (1)-(3) in time;
+//! - module [`valve`]: the reference polynomial valve (eq. 17) and the ISO 6358 valve, spool dynamics;
+//! - module [`friction`]: LuGre friction;
+//! - module [`sensors`]: 16-bit counts, noise, faults ([`SensorModel`]);
+//! - module [`command`]: open-loop command profiles ([`CommandProfile`]);
+//! - module [`offline`]: an open-loop run to a CSV trace (`pneuma-plant offline`);
+//! - module [`rng`]: the seeded generator behind the noise.
 
 pub mod command;
 pub mod config;
