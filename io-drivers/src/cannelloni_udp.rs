@@ -53,6 +53,33 @@ pub(crate) fn wait_readable(fd: i32, deadline: Instant) -> Result<bool, BusError
     }
 }
 
+/// The socket receive buffer asked for: a burst of packets waits here while the receiver is
+/// descheduled. The kernel caps it at `net.core.rmem_max` (often 208 KiB; raise that sysctl on
+/// a rig); as root, `SO_RCVBUFFORCE` goes past the cap.
+pub const RECEIVE_BUFFER_BYTES: usize = 4 * 1024 * 1024;
+
+/// Asks for a receive buffer of `bytes` (best effort: forced as root, else capped by the kernel).
+fn request_receive_buffer(socket: &UdpSocket, bytes: usize) {
+    let value = bytes.min(i32::MAX as usize) as libc::c_int;
+    let size = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+    for option in [libc::SO_RCVBUFFORCE, libc::SO_RCVBUF] {
+        // SAFETY: a valid socket, a pointer to an int and its size.
+        let result = unsafe {
+            libc::setsockopt(
+                socket.as_raw_fd(),
+                libc::SOL_SOCKET,
+                option,
+                (&value as *const libc::c_int).cast(),
+                size,
+            )
+        };
+        if result == 0 {
+            return;
+        }
+    }
+    tracing::debug!(bytes, "could not enlarge the UDP receive buffer");
+}
+
 /// A cannelloni UDP peer.
 pub struct CannelloniUdpBus {
     socket: UdpSocket,
@@ -77,6 +104,7 @@ impl CannelloniUdpBus {
         socket
             .set_nonblocking(true)
             .map_err(|e| BusError::io("make the UDP socket non-blocking", e))?;
+        request_receive_buffer(&socket, RECEIVE_BUFFER_BYTES);
         Ok(CannelloniUdpBus {
             socket,
             remote,
