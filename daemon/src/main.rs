@@ -41,7 +41,7 @@ struct SimulateArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Simulated duration, s (overrides [simulation] duration_s).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
 }
 
