@@ -387,22 +387,18 @@ fn summarize(rows: &[TraceRow], file: &SimulationFile, name: &str, law: LawKind)
     }
     let last = rows.last();
     let rel_final = last.map_or([0.0; 4], |r| {
-        let mut out = [0.0; 4];
-        for i in 0..4 {
-            out[i] = ((r.sample.output.q_hat_kgps[i] - r.true_q_kgps[i]) / r.true_q_kgps[i]).abs();
-        }
-        out
+        std::array::from_fn(|i| {
+            ((r.sample.output.q_hat_kgps[i] - r.true_q_kgps[i]) / r.true_q_kgps[i]).abs()
+        })
     });
-    let mut converge_each: [Option<f64>; 4] = [None; 4];
-    for i in 0..4 {
-        converge_each[i] = match (settled_1pct[i], first_excitation[i]) {
+    let converge_each: [Option<f64>; 4] =
+        std::array::from_fn(|i| match (settled_1pct[i], first_excitation[i]) {
             (Some(settled), Some(first)) => {
                 Some(((settled - first).max(0.0) * 1e3 * 1e6).round() / 1e6)
             }
             (Some(_), None) => Some(0.0),
             (None, _) => None,
-        };
-    }
+        });
     let all = |v: &[Option<f64>; 4]| -> Option<f64> {
         v.iter().try_fold(0.0f64, |acc, x| x.map(|x| acc.max(x)))
     };
