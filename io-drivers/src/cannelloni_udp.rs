@@ -99,12 +99,22 @@ pub struct CannelloniUdpBus {
 
 impl CannelloniUdpBus {
     /// Binds `local` and sends to `remote`. Port 0 binds an ephemeral port ([`Self::local_addr`]).
+    /// Asks for a receive buffer of [`RECEIVE_BUFFER_BYTES`].
     pub fn open(local: SocketAddr, remote: SocketAddr) -> Result<Self, BusError> {
+        Self::open_with_receive_buffer(local, remote, RECEIVE_BUFFER_BYTES)
+    }
+
+    /// Like [`Self::open`], with a receive buffer of `receive_buffer_bytes` (best effort).
+    pub fn open_with_receive_buffer(
+        local: SocketAddr,
+        remote: SocketAddr,
+        receive_buffer_bytes: usize,
+    ) -> Result<Self, BusError> {
         let socket = UdpSocket::bind(local).map_err(|e| BusError::io("bind the UDP socket", e))?;
         socket
             .set_nonblocking(true)
             .map_err(|e| BusError::io("make the UDP socket non-blocking", e))?;
-        request_receive_buffer(&socket, RECEIVE_BUFFER_BYTES);
+        request_receive_buffer(&socket, receive_buffer_bytes);
         Ok(CannelloniUdpBus {
             socket,
             remote,
@@ -119,6 +129,27 @@ impl CannelloniUdpBus {
             filters: Vec::new(),
             counters: BusCounters::default(),
         })
+    }
+
+    /// The receive buffer the kernel granted, bytes (it reports twice the payload room).
+    pub fn receive_buffer_bytes(&self) -> usize {
+        let mut value: libc::c_int = 0;
+        let mut size = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+        // SAFETY: a valid socket, a pointer to an int and its size.
+        let result = unsafe {
+            libc::getsockopt(
+                self.socket.as_raw_fd(),
+                libc::SOL_SOCKET,
+                libc::SO_RCVBUF,
+                (&mut value as *mut libc::c_int).cast(),
+                &mut size,
+            )
+        };
+        if result == 0 {
+            value.max(0) as usize
+        } else {
+            0
+        }
     }
 
     /// The bound local address (useful after binding port 0).

@@ -282,7 +282,15 @@ fn open_bus_builds_each_network_transport() {
 fn peer_receiver_entry() {
     let address: BusAddress = common::peer_env("PEER_BUS").parse().unwrap();
     let expected: u64 = common::peer_env("PEER_COUNT").parse().unwrap();
-    let mut bus = open_bus(&address).unwrap();
+    // PEER_RCVBUF: open the UDP transport with this receive buffer instead of the default.
+    let mut bus: Box<dyn Bus> = match (&address, std::env::var("PEER_RCVBUF")) {
+        (BusAddress::CannelloniUdp { local, remote }, Ok(bytes)) => {
+            let udp = CannelloniUdpBus::open_with_receive_buffer(*local, *remote, bytes.parse().unwrap()).unwrap();
+            eprintln!("peer: UDP receive buffer granted: {} bytes", udp.receive_buffer_bytes());
+            Box::new(udp)
+        }
+        _ => open_bus(&address).unwrap(),
+    };
     println!("READY");
     let report = receive_sequence(bus.as_mut(), expected, Duration::from_secs(20), Duration::from_secs(2));
     println!("{}", report.to_line());
@@ -322,11 +330,12 @@ fn send_sequence(bus: &mut dyn Bus, count: u32, per_cycle: u32, period: Duration
 static TWO_PROCESS_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Starts the receiver process on `receiver_bus`, opens `sender_bus` here, waits for the link.
-fn start_two_processes(receiver_bus: &str, sender_bus: &str, count: u32) -> (Peer, Box<dyn Bus>) {
-    let mut peer = Peer::spawn(
-        "peer_receiver_entry",
-        &[("PEER_BUS", receiver_bus.to_string()), ("PEER_COUNT", count.to_string())],
-    );
+fn start_two_processes(receiver_bus: &str, sender_bus: &str, count: u32, rcvbuf: Option<usize>) -> (Peer, Box<dyn Bus>) {
+    let mut env = vec![("PEER_BUS", receiver_bus.to_string()), ("PEER_COUNT", count.to_string())];
+    if let Some(bytes) = rcvbuf {
+        env.push(("PEER_RCVBUF", bytes.to_string()));
+    }
+    let mut peer = Peer::spawn("peer_receiver_entry", &env);
     assert!(peer.line_with("READY", Duration::from_secs(30)).is_some(), "peer did not start");
     let address: BusAddress = sender_bus.parse().unwrap();
     let mut bus = open_bus(&address).unwrap();
@@ -348,7 +357,7 @@ fn finish_two_processes(mut peer: Peer) -> (SequenceReport, String) {
 fn paced_run(receiver_bus: &str, sender_bus: &str, label: &str) {
     const COUNT: u32 = 30_000;
     let _one_at_a_time = TWO_PROCESS_LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let (peer, mut bus) = start_two_processes(receiver_bus, sender_bus, COUNT);
+    let (peer, mut bus) = start_two_processes(receiver_bus, sender_bus, COUNT, None);
     let (sent, errors, elapsed) = send_sequence(bus.as_mut(), COUNT, 3, Duration::from_millis(1));
     let (report, counters) = finish_two_processes(peer);
     eprintln!("{label} paced: sent {sent} in {:.2} s, {report:?} {counters}", elapsed.as_secs_f64());
@@ -357,10 +366,10 @@ fn paced_run(receiver_bus: &str, sender_bus: &str, label: &str) {
     assert_eq!((report.out_of_order, report.duplicates, report.corrupt), (0, 0, 0));
 }
 
-fn burst_run(receiver_bus: &str, sender_bus: &str, label: &str) {
+fn burst_run(receiver_bus: &str, sender_bus: &str, label: &str, rcvbuf: Option<usize>) {
     const COUNT: u32 = 100_000;
     let _one_at_a_time = TWO_PROCESS_LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
-    let (peer, mut bus) = start_two_processes(receiver_bus, sender_bus, COUNT);
+    let (peer, mut bus) = start_two_processes(receiver_bus, sender_bus, COUNT, rcvbuf);
     let (sent, errors, elapsed) = send_sequence(bus.as_mut(), COUNT, 1, Duration::ZERO);
     let (report, counters) = finish_two_processes(peer);
     let lost = u64::from(COUNT) - report.received;
@@ -391,12 +400,16 @@ fn udp_two_processes_30000_frames_at_1khz_pace_none_lost_or_reordered() {
 
 #[test]
 fn udp_two_processes_100000_frames_burst_measured() {
-    let (port_a, port_b) = free_udp_ports();
-    burst_run(
-        &format!("cannelloni:127.0.0.1:{port_b}:127.0.0.1:{port_a}"),
-        &format!("cannelloni:127.0.0.1:{port_a}:127.0.0.1:{port_b}"),
-        "UDP",
-    );
+    // With the transport's receive buffer (4 MiB asked), then with a kernel-default sized one.
+    for (rcvbuf, label) in [(None, "UDP (4 MiB receive buffer)"), (Some(212_992), "UDP (208 KiB receive buffer)")] {
+        let (port_a, port_b) = free_udp_ports();
+        burst_run(
+            &format!("cannelloni:127.0.0.1:{port_b}:127.0.0.1:{port_a}"),
+            &format!("cannelloni:127.0.0.1:{port_a}:127.0.0.1:{port_b}"),
+            label,
+            rcvbuf,
+        );
+    }
 }
 
 #[test]
@@ -416,5 +429,6 @@ fn tcp_two_processes_100000_frames_burst_measured() {
         &format!("cannelloni-tcp-server:127.0.0.1:{port}"),
         &format!("cannelloni-tcp:127.0.0.1:{port}"),
         "TCP",
+        None,
     );
 }
