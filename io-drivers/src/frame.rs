@@ -332,7 +332,7 @@ impl FromStr for CanFrame {
         let id_word = u32::from_str_radix(id_text, 16).map_err(|_| bad("identifier is not hex"))?;
         // cansend: exactly 3 digits = standard, 8 digits = extended (or error frame with its flag).
         let extended = match id_text.len() {
-            1..=3 => false,
+            3 => false,
             8 => true,
             _ => {
                 return Err(bad(

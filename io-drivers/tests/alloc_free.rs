@@ -59,13 +59,43 @@ fn cycle(daemon: &mut dyn Bus, daq: &mut dyn Bus, checker: &mut E2eChecker, coun
     checker.expect_counter(counter);
     let got = daq.recv_timeout(Duration::from_secs(2)).unwrap().unwrap();
     assert_eq!(got, sync);
-    daq.send(&Tpdo1 { position_raw: 100, p1_raw: 200, p2_raw: 300, counter }.encode(node)).unwrap();
-    daq.send(&Tpdo2 { supply_raw: 1, temperature_raw: 2, status: 1, counter }.encode(node)).unwrap();
+    daq.send(
+        &Tpdo1 {
+            position_raw: 100,
+            p1_raw: 200,
+            p2_raw: 300,
+            counter,
+        }
+        .encode(node),
+    )
+    .unwrap();
+    daq.send(
+        &Tpdo2 {
+            supply_raw: 1,
+            temperature_raw: 2,
+            status: 1,
+            counter,
+        }
+        .encode(node),
+    )
+    .unwrap();
     for _ in 0..2 {
-        let frame: CanFrame = daemon.recv_timeout(Duration::from_secs(2)).unwrap().unwrap();
+        let frame: CanFrame = daemon
+            .recv_timeout(Duration::from_secs(2))
+            .unwrap()
+            .unwrap();
         assert!(checker.check(&frame).is_ok());
     }
-    daemon.send(&Rpdo1 { valve_raw: 1000, enable: true, counter }.encode(node)).unwrap();
+    daemon
+        .send(
+            &Rpdo1 {
+                valve_raw: 1000,
+                enable: true,
+                counter,
+            }
+            .encode(node),
+        )
+        .unwrap();
     assert!(daq.recv_timeout(Duration::from_secs(2)).unwrap().is_some());
     // The deadline path with nothing to receive.
     assert!(daemon.recv_deadline(Instant::now()).unwrap().is_none());
@@ -90,11 +120,16 @@ fn run_cycles(daemon: &mut dyn Bus, daq: &mut dyn Bus) -> u64 {
 fn steady_state_udp_and_tcp_cycles_do_not_allocate() {
     let probe_a = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
     let probe_b = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let (a, b): (SocketAddr, SocketAddr) = (probe_a.local_addr().unwrap(), probe_b.local_addr().unwrap());
+    let (a, b): (SocketAddr, SocketAddr) =
+        (probe_a.local_addr().unwrap(), probe_b.local_addr().unwrap());
     drop((probe_a, probe_b));
     let mut daemon = CannelloniUdpBus::open(a, b).unwrap();
     let mut daq = CannelloniUdpBus::open(b, a).unwrap();
-    assert_eq!(run_cycles(&mut daemon, &mut daq), 0, "UDP: allocations in 1000 cycles");
+    assert_eq!(
+        run_cycles(&mut daemon, &mut daq),
+        0,
+        "UDP: allocations in 1000 cycles"
+    );
 
     let mut server = CannelloniTcpBus::listen("127.0.0.1:0".parse().unwrap()).unwrap();
     let mut client = CannelloniTcpBus::connect(server.local_addr().unwrap()).unwrap();
@@ -104,7 +139,11 @@ fn steady_state_udp_and_tcp_cycles_do_not_allocate() {
         let _ = server.recv_timeout(Duration::from_millis(5)).unwrap();
         let _ = client.recv_timeout(Duration::from_millis(5)).unwrap();
     }
-    assert_eq!(run_cycles(&mut client, &mut server), 0, "TCP: allocations in 1000 cycles");
+    assert_eq!(
+        run_cycles(&mut client, &mut server),
+        0,
+        "TCP: allocations in 1000 cycles"
+    );
 
     // The counter itself works: a Vec allocates.
     assert!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);

@@ -8,7 +8,9 @@ use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream, UdpSocket};
 use std::time::{Duration, Instant};
 
-use common::{free_tcp_port, free_udp_ports, receive_sequence, sequence_frame, Peer, SequenceReport};
+use common::{
+    free_tcp_port, free_udp_ports, receive_sequence, sequence_frame, Peer, SequenceReport,
+};
 use io_drivers::bus::BusState;
 use io_drivers::cannelloni::{encode_udp_packet, TCP_HANDSHAKE};
 use io_drivers::cannelloni_tcp::CannelloniTcpBus;
@@ -34,7 +36,13 @@ fn sample_frames() -> Vec<CanFrame> {
         CanFrame::new_extended(0x1ABC_DEF0, &[]).unwrap(),
         CanFrame::new_remote(0x123, false, 4).unwrap(),
         CanFrame::new_fd(0x210, false, &[0x55; 64], CANFD_BRS).unwrap(),
-        CanFrame::new_fd(0x1234_5678, true, &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12], 0).unwrap(),
+        CanFrame::new_fd(
+            0x1234_5678,
+            true,
+            &[1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12],
+            0,
+        )
+        .unwrap(),
         CanFrame::new_error(0x40, [0, 0, 0, 0, 0, 0, 0, 0]).unwrap(),
     ]
 }
@@ -44,7 +52,10 @@ fn udp_round_trip_of_every_frame_kind() {
     let (mut a, mut b) = udp_pair();
     for frame in sample_frames() {
         a.send(&frame).unwrap();
-        let got = b.recv_timeout(Duration::from_secs(2)).unwrap().expect("a frame");
+        let got = b
+            .recv_timeout(Duration::from_secs(2))
+            .unwrap()
+            .expect("a frame");
         assert_eq!(got, frame);
         b.send(&got).unwrap();
         assert_eq!(a.recv_timeout(Duration::from_secs(2)).unwrap(), Some(frame));
@@ -61,7 +72,11 @@ fn udp_deadline_receive_returns_none_when_nothing_comes() {
     assert_eq!(b.recv_timeout(Duration::from_millis(30)).unwrap(), None);
     assert!(start.elapsed() >= Duration::from_millis(30));
     // A deadline in the past polls once.
-    assert_eq!(b.recv_deadline(Instant::now() - Duration::from_millis(5)).unwrap(), None);
+    assert_eq!(
+        b.recv_deadline(Instant::now() - Duration::from_millis(5))
+            .unwrap(),
+        None
+    );
 }
 
 #[test]
@@ -76,18 +91,27 @@ fn udp_multi_frame_packets_as_cannelloni_sends_them() {
     let n = encode_udp_packet(12, &frames[..1], &mut packet).unwrap();
     raw.send_to(&packet[..n], loopback(port_bus)).unwrap();
     for frame in frames.iter().chain(&frames[..1]) {
-        assert_eq!(bus.recv_timeout(Duration::from_secs(2)).unwrap().as_ref(), Some(frame));
+        assert_eq!(
+            bus.recv_timeout(Duration::from_secs(2)).unwrap().as_ref(),
+            Some(frame)
+        );
     }
     let counters = bus.counters();
     assert_eq!(counters.rx_packets, 2);
-    assert_eq!(counters.rx_sequence_gaps, 2, "packets 10 and 11 are missing");
+    assert_eq!(
+        counters.rx_sequence_gaps, 2,
+        "packets 10 and 11 are missing"
+    );
 
     // What the bus sends is a cannelloni packet.
     bus.send(&frames[1]).unwrap();
     let mut buffer = [0u8; 256];
     raw.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
     let (len, _) = raw.recv_from(&mut buffer).unwrap();
-    assert_eq!(&buffer[..len], &[2, 0, 0, 0, 1, 0, 0, 0x01, 0x90, 8, 1, 2, 3, 4, 5, 6, 7, 8]);
+    assert_eq!(
+        &buffer[..len],
+        &[2, 0, 0, 0, 1, 0, 0, 0x01, 0x90, 8, 1, 2, 3, 4, 5, 6, 7, 8]
+    );
 }
 
 #[test]
@@ -97,19 +121,22 @@ fn udp_malformed_packets_are_counted_and_dropped() {
     let mut bus = CannelloniUdpBus::open(loopback(port_bus), loopback(port_raw)).unwrap();
     let good: &[u8] = &[2, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB];
     let cases: [&[u8]; 7] = [
-        &[2, 0],                                        // truncated header
-        &[2, 0, 1, 0, 2, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB], // count says 2, holds 1
-        &[3, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB], // wrong version
-        &[2, 2, 1, 0, 1, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB], // NACK op code
+        &[2, 0],                                                 // truncated header
+        &[2, 0, 1, 0, 2, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB],       // count says 2, holds 1
+        &[3, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB],       // wrong version
+        &[2, 2, 1, 0, 1, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB],       // NACK op code
         &[2, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 2, 0xAA, 0xBB, 0xCC], // trailing byte
-        &[2, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 15, 0xAA, 0xBB], // classic len 15
-        &[2, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 0x80 | 64, 0], // FD frame cut short
+        &[2, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 15, 0xAA, 0xBB],      // classic len 15
+        &[2, 0, 1, 0, 1, 0, 0, 0x01, 0x23, 0x80 | 64, 0],        // FD frame cut short
     ];
     for packet in cases {
         raw.send_to(packet, loopback(port_bus)).unwrap();
     }
     raw.send_to(good, loopback(port_bus)).unwrap();
-    let frame = bus.recv_timeout(Duration::from_secs(2)).unwrap().expect("the good packet's frame");
+    let frame = bus
+        .recv_timeout(Duration::from_secs(2))
+        .unwrap()
+        .expect("the good packet's frame");
     assert_eq!(frame, CanFrame::new_standard(0x123, &[0xAA, 0xBB]).unwrap());
     let malformed = bus.counters().malformed;
     assert_eq!(malformed.truncated, 3);
@@ -130,8 +157,10 @@ fn udp_malformed_packets_are_counted_and_dropped() {
 fn udp_filters_drop_other_identifiers() {
     let (mut a, mut b) = udp_pair();
     b.set_filters(&[CanFilter::standard(0x190)]).unwrap();
-    a.send(&CanFrame::new_standard(0x080, &[1]).unwrap()).unwrap();
-    a.send(&CanFrame::new_standard(0x190, &[2]).unwrap()).unwrap();
+    a.send(&CanFrame::new_standard(0x080, &[1]).unwrap())
+        .unwrap();
+    a.send(&CanFrame::new_standard(0x190, &[2]).unwrap())
+        .unwrap();
     let got = b.recv_timeout(Duration::from_secs(2)).unwrap().unwrap();
     assert_eq!(got.id(), 0x190);
     assert_eq!(b.counters().rx_filtered, 1);
@@ -157,9 +186,15 @@ fn tcp_round_trip_both_directions() {
     assert_eq!(server.bus_state(), BusState::Active);
     for frame in sample_frames() {
         client.send(&frame).unwrap();
-        assert_eq!(server.recv_timeout(Duration::from_secs(2)).unwrap(), Some(frame));
+        assert_eq!(
+            server.recv_timeout(Duration::from_secs(2)).unwrap(),
+            Some(frame)
+        );
         server.send(&frame).unwrap();
-        assert_eq!(client.recv_timeout(Duration::from_secs(2)).unwrap(), Some(frame));
+        assert_eq!(
+            client.recv_timeout(Duration::from_secs(2)).unwrap(),
+            Some(frame)
+        );
     }
     assert_eq!(server.counters().connections, 1);
 }
@@ -171,14 +206,23 @@ fn tcp_wire_bytes_are_the_cannelloni_stream() {
     raw.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
     raw.write_all(TCP_HANDSHAKE).unwrap();
     // Two frames in one write, the second one split across writes.
-    raw.write_all(&[0, 0, 0x01, 0x23, 2, 0xAA, 0xBB, 0x80, 0, 0]).unwrap();
+    raw.write_all(&[0, 0, 0x01, 0x23, 2, 0xAA, 0xBB, 0x80, 0, 0])
+        .unwrap();
     raw.write_all(&[0x01, 0]).unwrap();
-    assert_eq!(server.recv_timeout(Duration::from_secs(2)).unwrap(), Some(CanFrame::new_standard(0x123, &[0xAA, 0xBB]).unwrap()));
-    assert_eq!(server.recv_timeout(Duration::from_secs(2)).unwrap(), Some(CanFrame::new_extended(0x1, &[]).unwrap()));
+    assert_eq!(
+        server.recv_timeout(Duration::from_secs(2)).unwrap(),
+        Some(CanFrame::new_standard(0x123, &[0xAA, 0xBB]).unwrap())
+    );
+    assert_eq!(
+        server.recv_timeout(Duration::from_secs(2)).unwrap(),
+        Some(CanFrame::new_extended(0x1, &[]).unwrap())
+    );
     let mut banner = [0u8; 12];
     raw.read_exact(&mut banner).unwrap();
     assert_eq!(&banner, TCP_HANDSHAKE);
-    server.send(&CanFrame::new_fd(0x10, false, &[9; 12], CANFD_BRS).unwrap()).unwrap();
+    server
+        .send(&CanFrame::new_fd(0x10, false, &[9; 12], CANFD_BRS).unwrap())
+        .unwrap();
     let mut wire = [0u8; 18];
     raw.read_exact(&mut wire).unwrap();
     assert_eq!(&wire[..6], &[0, 0, 0, 0x10, 0x80 | 12, CANFD_BRS]);
@@ -206,7 +250,11 @@ fn tcp_malformed_input_is_counted_and_the_connection_dropped() {
     assert_eq!(server.counters().malformed.bad_handshake, 1);
     assert_eq!(server.bus_state(), BusState::Disconnected);
 
-    let oversized = [&TCP_HANDSHAKE[..], &[0, 0, 0x01, 0x23, 9, 1, 2, 3, 4, 5, 6, 7, 8, 9]].concat();
+    let oversized = [
+        &TCP_HANDSHAKE[..],
+        &[0, 0, 0x01, 0x23, 9, 1, 2, 3, 4, 5, 6, 7, 8, 9],
+    ]
+    .concat();
     let (server, _raw) = server_after_raw_peer(&oversized, false);
     assert_eq!(server.counters().malformed.oversized, 1);
 
@@ -219,13 +267,20 @@ fn tcp_malformed_input_is_counted_and_the_connection_dropped() {
     assert_eq!(server.counters().malformed.disconnected_mid_frame, 1);
 
     let (server, _raw) = server_after_raw_peer(&TCP_HANDSHAKE[..5], true);
-    assert_eq!(server.counters().malformed.disconnected_mid_frame, 1, "closed inside the handshake");
+    assert_eq!(
+        server.counters().malformed.disconnected_mid_frame,
+        1,
+        "closed inside the handshake"
+    );
 
     let clean_close = [&TCP_HANDSHAKE[..], &[0, 0, 0x01, 0x23, 1, 7]].concat();
     let (mut server, _raw) = server_after_raw_peer(&clean_close, true);
     assert_eq!(server.counters().malformed.total(), 0);
     assert_eq!(server.counters().rx_frames, 1);
-    assert_eq!(server.send(&sample_frames()[0]).unwrap_err().to_string(), BusError::NotConnected.to_string());
+    assert_eq!(
+        server.send(&sample_frames()[0]).unwrap_err().to_string(),
+        BusError::NotConnected.to_string()
+    );
 }
 
 #[test]
@@ -259,10 +314,14 @@ fn tcp_server_accepts_the_next_peer_and_client_reconnects() {
 #[test]
 fn open_bus_builds_each_network_transport() {
     let (port_a, port_b) = free_udp_ports();
-    let udp: BusAddress = format!("cannelloni:127.0.0.1:{port_a}:127.0.0.1:{port_b}").parse().unwrap();
+    let udp: BusAddress = format!("cannelloni:127.0.0.1:{port_a}:127.0.0.1:{port_b}")
+        .parse()
+        .unwrap();
     assert_eq!(open_bus(&udp).unwrap().bus_state(), BusState::Active);
     let port = free_tcp_port();
-    let server: BusAddress = format!("cannelloni-tcp-server:127.0.0.1:{port}").parse().unwrap();
+    let server: BusAddress = format!("cannelloni-tcp-server:127.0.0.1:{port}")
+        .parse()
+        .unwrap();
     let mut server_bus = open_bus(&server).unwrap();
     let client: BusAddress = format!("cannelloni-tcp:127.0.0.1:{port}").parse().unwrap();
     let mut client_bus = open_bus(&client).unwrap();
@@ -285,14 +344,24 @@ fn peer_receiver_entry() {
     // PEER_RCVBUF: open the UDP transport with this receive buffer instead of the default.
     let mut bus: Box<dyn Bus> = match (&address, std::env::var("PEER_RCVBUF")) {
         (BusAddress::CannelloniUdp { local, remote }, Ok(bytes)) => {
-            let udp = CannelloniUdpBus::open_with_receive_buffer(*local, *remote, bytes.parse().unwrap()).unwrap();
-            eprintln!("peer: UDP receive buffer granted: {} bytes", udp.receive_buffer_bytes());
+            let udp =
+                CannelloniUdpBus::open_with_receive_buffer(*local, *remote, bytes.parse().unwrap())
+                    .unwrap();
+            eprintln!(
+                "peer: UDP receive buffer granted: {} bytes",
+                udp.receive_buffer_bytes()
+            );
             Box::new(udp)
         }
         _ => open_bus(&address).unwrap(),
     };
     println!("READY");
-    let report = receive_sequence(bus.as_mut(), expected, Duration::from_secs(20), Duration::from_secs(2));
+    let report = receive_sequence(
+        bus.as_mut(),
+        expected,
+        Duration::from_secs(20),
+        Duration::from_secs(2),
+    );
     println!("{}", report.to_line());
     let counters = bus.counters();
     println!(
@@ -305,7 +374,12 @@ fn peer_receiver_entry() {
 
 /// Sends `count` sequence frames, `per_cycle` every `period` (absolute deadlines), or as fast as
 /// possible for a zero period; returns (sent, send errors, elapsed).
-fn send_sequence(bus: &mut dyn Bus, count: u32, per_cycle: u32, period: Duration) -> (u64, u64, Duration) {
+fn send_sequence(
+    bus: &mut dyn Bus,
+    count: u32,
+    per_cycle: u32,
+    period: Duration,
+) -> (u64, u64, Duration) {
     let start = Instant::now();
     let mut deadline = start;
     let (mut sent, mut errors) = (0u64, 0u64);
@@ -330,13 +404,24 @@ fn send_sequence(bus: &mut dyn Bus, count: u32, per_cycle: u32, period: Duration
 static TWO_PROCESS_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Starts the receiver process on `receiver_bus`, opens `sender_bus` here, waits for the link.
-fn start_two_processes(receiver_bus: &str, sender_bus: &str, count: u32, rcvbuf: Option<usize>) -> (Peer, Box<dyn Bus>) {
-    let mut env = vec![("PEER_BUS", receiver_bus.to_string()), ("PEER_COUNT", count.to_string())];
+fn start_two_processes(
+    receiver_bus: &str,
+    sender_bus: &str,
+    count: u32,
+    rcvbuf: Option<usize>,
+) -> (Peer, Box<dyn Bus>) {
+    let mut env = vec![
+        ("PEER_BUS", receiver_bus.to_string()),
+        ("PEER_COUNT", count.to_string()),
+    ];
     if let Some(bytes) = rcvbuf {
         env.push(("PEER_RCVBUF", bytes.to_string()));
     }
     let mut peer = Peer::spawn("peer_receiver_entry", &env);
-    assert!(peer.line_with("READY", Duration::from_secs(30)).is_some(), "peer did not start");
+    assert!(
+        peer.line_with("READY", Duration::from_secs(30)).is_some(),
+        "peer did not start"
+    );
     let address: BusAddress = sender_bus.parse().unwrap();
     let mut bus = open_bus(&address).unwrap();
     let end = Instant::now() + Duration::from_secs(10);
@@ -348,27 +433,44 @@ fn start_two_processes(receiver_bus: &str, sender_bus: &str, count: u32, rcvbuf:
 }
 
 fn finish_two_processes(mut peer: Peer) -> (SequenceReport, String) {
-    let result = peer.line_with("RESULT", Duration::from_secs(60)).expect("the peer's result");
-    let counters = peer.line_with("COUNTERS", Duration::from_secs(5)).unwrap_or_default();
+    let result = peer
+        .line_with("RESULT", Duration::from_secs(60))
+        .expect("the peer's result");
+    let counters = peer
+        .line_with("COUNTERS", Duration::from_secs(5))
+        .unwrap_or_default();
     assert!(peer.finish(), "peer process failed");
-    (SequenceReport::from_line(&result).expect("a parsable result"), counters)
+    (
+        SequenceReport::from_line(&result).expect("a parsable result"),
+        counters,
+    )
 }
 
 fn paced_run(receiver_bus: &str, sender_bus: &str, label: &str) {
     const COUNT: u32 = 30_000;
-    let _one_at_a_time = TWO_PROCESS_LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let _one_at_a_time = TWO_PROCESS_LOCK
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     let (peer, mut bus) = start_two_processes(receiver_bus, sender_bus, COUNT, None);
     let (sent, errors, elapsed) = send_sequence(bus.as_mut(), COUNT, 3, Duration::from_millis(1));
     let (report, counters) = finish_two_processes(peer);
-    eprintln!("{label} paced: sent {sent} in {:.2} s, {report:?} {counters}", elapsed.as_secs_f64());
+    eprintln!(
+        "{label} paced: sent {sent} in {:.2} s, {report:?} {counters}",
+        elapsed.as_secs_f64()
+    );
     assert_eq!((sent, errors), (u64::from(COUNT), 0));
     assert_eq!(report.received, u64::from(COUNT), "frames lost: {report:?}");
-    assert_eq!((report.out_of_order, report.duplicates, report.corrupt), (0, 0, 0));
+    assert_eq!(
+        (report.out_of_order, report.duplicates, report.corrupt),
+        (0, 0, 0)
+    );
 }
 
 fn burst_run(receiver_bus: &str, sender_bus: &str, label: &str, rcvbuf: Option<usize>) {
     const COUNT: u32 = 100_000;
-    let _one_at_a_time = TWO_PROCESS_LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    let _one_at_a_time = TWO_PROCESS_LOCK
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
     let (peer, mut bus) = start_two_processes(receiver_bus, sender_bus, COUNT, rcvbuf);
     let (sent, errors, elapsed) = send_sequence(bus.as_mut(), COUNT, 1, Duration::ZERO);
     let (report, counters) = finish_two_processes(peer);
@@ -385,7 +487,10 @@ fn burst_run(receiver_bus: &str, sender_bus: &str, label: &str, rcvbuf: Option<u
     );
     assert_eq!(sent + errors, u64::from(COUNT));
     assert!(report.received > 0 && report.received <= sent);
-    assert_eq!((report.out_of_order, report.duplicates, report.corrupt), (0, 0, 0));
+    assert_eq!(
+        (report.out_of_order, report.duplicates, report.corrupt),
+        (0, 0, 0)
+    );
 }
 
 #[test]
@@ -401,7 +506,10 @@ fn udp_two_processes_30000_frames_at_1khz_pace_none_lost_or_reordered() {
 #[test]
 fn udp_two_processes_100000_frames_burst_measured() {
     // With the transport's receive buffer (4 MiB asked), then with a kernel-default sized one.
-    for (rcvbuf, label) in [(None, "UDP (4 MiB receive buffer)"), (Some(212_992), "UDP (208 KiB receive buffer)")] {
+    for (rcvbuf, label) in [
+        (None, "UDP (4 MiB receive buffer)"),
+        (Some(212_992), "UDP (208 KiB receive buffer)"),
+    ] {
         let (port_a, port_b) = free_udp_ports();
         burst_run(
             &format!("cannelloni:127.0.0.1:{port_b}:127.0.0.1:{port_a}"),

@@ -30,21 +30,50 @@ fn every_dbc_message_and_signal_is_in_the_codec_and_back() {
     let node = NodeId::default();
     assert_eq!(dbc.messages.len(), MESSAGES.len());
     for message in &dbc.messages {
-        let kind = MessageKind::from_name(&message.name).unwrap_or_else(|| panic!("codec lacks {}", message.name));
-        assert_eq!(message.id, MessageId::Standard(kind.cob_id(node) as u16), "{} id", message.name);
-        assert_eq!(message.size as usize, kind.length(), "{} length", message.name);
+        let kind = MessageKind::from_name(&message.name)
+            .unwrap_or_else(|| panic!("codec lacks {}", message.name));
+        assert_eq!(
+            message.id,
+            MessageId::Standard(kind.cob_id(node) as u16),
+            "{} id",
+            message.name
+        );
+        assert_eq!(
+            message.size as usize,
+            kind.length(),
+            "{} length",
+            message.name
+        );
         let spec = message_spec(kind);
-        assert_eq!(message.signals.len(), spec.signals.len(), "{} signal count", message.name);
+        assert_eq!(
+            message.signals.len(),
+            spec.signals.len(),
+            "{} signal count",
+            message.name
+        );
         for signal in &message.signals {
             let ours = spec
                 .signal(&signal.name)
                 .unwrap_or_else(|| panic!("codec lacks {}.{}", message.name, signal.name));
             let what = format!("{}.{}", message.name, signal.name);
             assert_eq!(signal.byte_order, ByteOrder::LittleEndian, "{what}");
-            assert_eq!(signal.start_bit, u64::from(ours.start_bit), "{what} start bit");
+            assert_eq!(
+                signal.start_bit,
+                u64::from(ours.start_bit),
+                "{what} start bit"
+            );
             assert_eq!(signal.size, u64::from(ours.bits), "{what} size");
-            assert_eq!(signal.value_type == ValueType::Signed, ours.signed, "{what} signedness");
-            assert!(close(signal.factor, ours.factor), "{what} factor {} vs {}", signal.factor, ours.factor);
+            assert_eq!(
+                signal.value_type == ValueType::Signed,
+                ours.signed,
+                "{what} signedness"
+            );
+            assert!(
+                close(signal.factor, ours.factor),
+                "{what} factor {} vs {}",
+                signal.factor,
+                ours.factor
+            );
             assert!(close(signal.offset, ours.offset), "{what} offset");
             assert!(close(number(&signal.min), ours.min), "{what} min");
             assert!(close(number(&signal.max), ours.max), "{what} max");
@@ -55,13 +84,24 @@ fn every_dbc_message_and_signal_is_in_the_codec_and_back() {
 
 #[test]
 fn e2e_messages_end_with_counter_then_crc() {
-    for kind in MessageKind::ALL.into_iter().filter(|k| k.is_e2e_protected()) {
+    for kind in MessageKind::ALL
+        .into_iter()
+        .filter(|k| k.is_e2e_protected())
+    {
         let spec = message_spec(kind);
         let crc = spec.signal("crc").unwrap();
         let counter = spec.signal("counter").unwrap();
         let last_bit = 8 * kind.length() as u16 - 8;
-        assert_eq!((crc.start_bit, crc.bits), (last_bit, 8), "{kind} crc is the last byte");
-        assert_eq!((counter.start_bit, counter.bits), (last_bit - 8, 8), "{kind} counter precedes the crc");
+        assert_eq!(
+            (crc.start_bit, crc.bits),
+            (last_bit, 8),
+            "{kind} crc is the last byte"
+        );
+        assert_eq!(
+            (counter.start_bit, counter.bits),
+            (last_bit - 8, 8),
+            "{kind} counter precedes the crc"
+        );
     }
 }
 
@@ -81,7 +121,13 @@ fn default_sensor_scaling_is_the_dbc_scaling() {
         ("TPDO2", "temperature", scaling.temperature),
     ] {
         let dbc_signal = find(message, signal);
-        assert!(close(scale.factor(), dbc_signal.factor), "{message}.{signal} factor");
-        assert!(close(scale.value_at_raw_zero(), dbc_signal.offset), "{message}.{signal} offset");
+        assert!(
+            close(scale.factor(), dbc_signal.factor),
+            "{message}.{signal} factor"
+        );
+        assert!(
+            close(scale.value_at_raw_zero(), dbc_signal.offset),
+            "{message}.{signal} offset"
+        );
     }
 }

@@ -16,7 +16,10 @@ pub const SEQUENCE_ID: u32 = 0x190;
 pub fn free_udp_ports() -> (u16, u16) {
     let a = UdpSocket::bind("127.0.0.1:0").expect("bind a probe socket");
     let b = UdpSocket::bind("127.0.0.1:0").expect("bind a probe socket");
-    let ports = (a.local_addr().unwrap().port(), b.local_addr().unwrap().port());
+    let ports = (
+        a.local_addr().unwrap().port(),
+        b.local_addr().unwrap().port(),
+    );
     drop((a, b));
     ports
 }
@@ -30,13 +33,18 @@ pub fn free_tcp_port() -> u16 {
 /// Frame `seq` of a test sequence: the number in the first 4 bytes (little endian).
 pub fn sequence_frame(seq: u32) -> CanFrame {
     let b = seq.to_le_bytes();
-    CanFrame::new_standard(SEQUENCE_ID, &[b[0], b[1], b[2], b[3], 0xA5, 0x5A, 0xC3, 0x3C]).unwrap()
+    CanFrame::new_standard(
+        SEQUENCE_ID,
+        &[b[0], b[1], b[2], b[3], 0xA5, 0x5A, 0xC3, 0x3C],
+    )
+    .unwrap()
 }
 
 /// The sequence number of a test frame.
 pub fn sequence_of(frame: &CanFrame) -> Option<u32> {
     let data = frame.data();
-    (frame.id() == SEQUENCE_ID && data.len() == 8).then(|| u32::from_le_bytes([data[0], data[1], data[2], data[3]]))
+    (frame.id() == SEQUENCE_ID && data.len() == 8)
+        .then(|| u32::from_le_bytes([data[0], data[1], data[2], data[3]]))
 }
 
 /// What a receiver saw of a sequence 0..expected.
@@ -78,7 +86,12 @@ impl SequenceReport {
 
 /// Receives sequence frames until `expected` arrived or nothing came for `idle` (after the first
 /// frame) or `first_wait` (before it).
-pub fn receive_sequence(bus: &mut dyn Bus, expected: u64, first_wait: Duration, idle: Duration) -> SequenceReport {
+pub fn receive_sequence(
+    bus: &mut dyn Bus,
+    expected: u64,
+    first_wait: Duration,
+    idle: Duration,
+) -> SequenceReport {
     let mut report = SequenceReport::default();
     let mut seen = vec![false; expected as usize];
     let mut next_expected: u64 = 0;
@@ -111,7 +124,9 @@ pub fn receive_sequence(bus: &mut dyn Bus, expected: u64, first_wait: Duration, 
             next_expected = seq + 1;
         }
     }
-    report.longest_loss_run = report.longest_loss_run.max(expected - next_expected.min(expected));
+    report.longest_loss_run = report
+        .longest_loss_run
+        .max(expected - next_expected.min(expected));
     report
 }
 
@@ -126,7 +141,13 @@ impl Peer {
         let exe = std::env::current_exe().expect("the test binary's path");
         let mut command = Command::new(exe);
         command
-            .args(["--ignored", "--exact", "--nocapture", "--test-threads=1", entry])
+            .args([
+                "--ignored",
+                "--exact",
+                "--nocapture",
+                "--test-threads=1",
+                entry,
+            ])
             .env("PNEUMA_TEST_PEER", "1")
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit());
@@ -157,7 +178,10 @@ impl Peer {
     }
 
     pub fn finish(mut self) -> bool {
-        self.child.wait().map(|status| status.success()).unwrap_or(false)
+        self.child
+            .wait()
+            .map(|status| status.success())
+            .unwrap_or(false)
     }
 }
 
