@@ -59,7 +59,7 @@ pub struct SequenceReport {
 }
 
 impl SequenceReport {
-    pub fn to_line(&self) -> String {
+    pub fn to_line(self) -> String {
         format!(
             "RESULT received={} out_of_order={} duplicates={} longest_loss_run={} corrupt={}",
             self.received, self.out_of_order, self.duplicates, self.longest_loss_run, self.corrupt
