@@ -1,1 +1,32 @@
 //! pneuma-logger: records pneuma's shm streams to MCAP, exports CSV, plots.
+//!
+//! - [`record`]: attaches to an axis's `state`, `diagnostics` and `events` services and writes
+//!   every message to MCAP ([`mcap_sink`]: JSON messages with a JSON schema per channel, zstd
+//!   chunks, rotation by size or time), counting gaps in the cycle numbers ([`gaps`]).
+//! - [`export`]: the state channel of an MCAP file as CSV.
+//! - [`plot`]: the state channel as a PNG of stacked time plots.
+//!
+//! The logger never holds the daemon back: the daemon's publisher discards (and counts) when
+//! the logger's buffer is full instead of waiting, and the logger sees that as a gap.
+
+pub mod export;
+pub mod gaps;
+pub mod mcap_sink;
+pub mod plot;
+pub mod record;
+pub mod schemas;
+
+/// MCAP topic of the state channel of `axis`.
+pub fn state_topic(axis: &str) -> String {
+    format!("/pneuma/{axis}/state")
+}
+
+/// MCAP topic of the diagnostics channel of `axis`.
+pub fn diagnostics_topic(axis: &str) -> String {
+    format!("/pneuma/{axis}/diagnostics")
+}
+
+/// MCAP topic of the events channel of `axis`.
+pub fn events_topic(axis: &str) -> String {
+    format!("/pneuma/{axis}/events")
+}

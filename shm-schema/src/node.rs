@@ -288,6 +288,11 @@ impl ShmNode {
         &self.names
     }
 
+    /// State subscribers currently connected (loggers, supervisors).
+    pub fn state_subscriber_count(&self) -> usize {
+        self.state_service.dynamic_config().number_of_subscribers()
+    }
+
     /// Publishing counters so far.
     pub fn stats(&self) -> PublishStats {
         self.stats

@@ -326,6 +326,11 @@ pub struct RunOptions {
     pub fault_at_cycle: Option<u64>,
     /// Diagnostics interval [cycles].
     pub diagnostics_every: u64,
+    /// Start in Running (as if armed) instead of Ready.
+    pub start_armed: bool,
+    /// Before the first cycle, wait until this many state subscribers are connected (so that a
+    /// test's logger sees cycle 0).
+    pub wait_for_subscribers: usize,
 }
 
 /// What [`run`] did, printed as JSON by the test-publisher binaries.
@@ -379,6 +384,16 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
     let mut shm = ShmNode::create(&options.axis, &ShmNodeOptions::default())?;
     let period_ns = (1.0e9 / options.rate_hz).round().max(1.0) as u64;
     let mut daemon = SyntheticDaemon::new(period_ns as f64 * 1e-9, options.fault_at_cycle);
+    if options.start_armed {
+        daemon.handle(Command::Arm);
+        daemon.take_events();
+    }
+    while shm.state_subscriber_count() < options.wait_for_subscribers {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(RunSummary::default());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
     let mut diagnostics = Diagnostics {
         period_ns,
         ..Diagnostics::default()

@@ -1,0 +1,210 @@
+//! `pneuma-logger plot FILE.mcap --out PLOT.png`: the state channel as stacked time plots:
+//! y and y_d, the tracking error, u, p1/p2 and Q_hat (the figures of `pneumad simulate` and of
+//! the paper's Figures 3-8).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use plotters::prelude::*;
+use plotters::style::FontStyle;
+use shm_schema::StateSample;
+
+use crate::export::read_state_samples;
+use crate::mcap_sink::map_file;
+
+/// Fonts tried when no `--font` is given (Debian's fonts-dejavu-core first).
+pub const FONT_CANDIDATES: [&str; 3] = [
+    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
+    "/usr/share/fonts/TTF/DejaVuSans.ttf",
+    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
+];
+
+/// Registers the TTF font at `font` (or the first of [`FONT_CANDIDATES`]) as "sans-serif".
+pub fn register_font(font: Option<&Path>) -> anyhow::Result<PathBuf> {
+    let path = match font {
+        Some(path) => path.to_path_buf(),
+        None => FONT_CANDIDATES
+            .iter()
+            .map(PathBuf::from)
+            .find(|path| path.exists())
+            .context("no TTF font found (install fonts-dejavu-core or pass --font FILE.ttf)")?,
+    };
+    let bytes = std::fs::read(&path).with_context(|| format!("reading font {}", path.display()))?;
+    // plotters keeps fonts for the whole process: leak the bytes once.
+    let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
+    plotters::style::register_font("sans-serif", FontStyle::Normal, bytes)
+        .map_err(|_| anyhow::anyhow!("{} is not a usable TTF font", path.display()))?;
+    Ok(path)
+}
+
+/// One line of a panel: label, colour, (t, value) points.
+struct Series {
+    label: String,
+    color: RGBColor,
+    points: Vec<(f64, f64)>,
+}
+
+/// At most about `max_points` evenly spaced samples (plots of hours stay light).
+fn decimate(samples: &[StateSample], max_points: usize) -> Vec<&StateSample> {
+    let step = samples.len().div_ceil(max_points.max(1)).max(1);
+    samples.iter().step_by(step).collect()
+}
+
+fn series(
+    label: &str,
+    color: RGBColor,
+    samples: &[&StateSample],
+    value: impl Fn(&StateSample) -> f64,
+) -> Series {
+    Series {
+        label: label.to_owned(),
+        color,
+        points: samples.iter().map(|s| (s.t_s, value(s))).collect(),
+    }
+}
+
+const Q_COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+];
+
+/// Draws the panels of `samples` into the PNG `out` (`width` x `height` pixels).
+pub fn plot_samples(
+    samples: &[StateSample],
+    title: &str,
+    out: &Path,
+    width: u32,
+    height: u32,
+) -> anyhow::Result<()> {
+    anyhow::ensure!(!samples.is_empty(), "no state samples to plot");
+    let points = decimate(samples, 4000);
+    let panels: Vec<(&str, Vec<Series>)> = vec![
+        (
+            "position [m]",
+            vec![
+                series("y_d", RGBColor(150, 150, 150), &points, |s| s.y_d),
+                series("y", BLUE, &points, |s| s.y),
+            ],
+        ),
+        (
+            "tracking error y - y_d [mm]",
+            vec![series("error", RED, &points, |s| 1e3 * s.tracking_error)],
+        ),
+        (
+            "valve command u [-]",
+            vec![series("u", RGBColor(0, 120, 0), &points, |s| s.u)],
+        ),
+        (
+            "pressures [bar abs]",
+            vec![
+                series("p1", BLUE, &points, |s| s.p1 * 1e-5),
+                series("p2", RED, &points, |s| s.p2 * 1e-5),
+            ],
+        ),
+        (
+            "Q_hat [g/s]",
+            ["Q1 fill", "Q1 exh", "Q2 fill", "Q2 exh"]
+                .iter()
+                .enumerate()
+                .map(|(index, label)| {
+                    series(label, Q_COLORS[index], &points, move |s| {
+                        1e3 * s.q_hat[index]
+                    })
+                })
+                .collect(),
+        ),
+    ];
+    let t_start = points.first().map_or(0.0, |s| s.t_s);
+    let t_end = points.last().map_or(1.0, |s| s.t_s).max(t_start + 1e-3);
+
+    let root = BitMapBackend::new(out, (width, height)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 22))?;
+    let areas = root.split_evenly((panels.len(), 1));
+    for (area, (y_label, lines)) in areas.iter().zip(&panels) {
+        let (mut low, mut high) = lines
+            .iter()
+            .flat_map(|line| line.points.iter().map(|(_, v)| *v))
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        if !low.is_finite() {
+            (low, high) = (-1.0, 1.0);
+        }
+        let pad = ((high - low) * 0.08)
+            .max(high.abs().max(low.abs()) * 0.02)
+            .max(1e-3);
+        let mut chart = ChartBuilder::on(area)
+            .margin(8)
+            .x_label_area_size(28)
+            .y_label_area_size(70)
+            .build_cartesian_2d(t_start..t_end, (low - pad)..(high + pad))?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .y_desc(*y_label)
+            .label_style(("sans-serif", 13))
+            .axis_desc_style(("sans-serif", 14))
+            .draw()?;
+        for line in lines {
+            let color = line.color;
+            chart
+                .draw_series(LineSeries::new(
+                    line.points.iter().copied(),
+                    color.stroke_width(2),
+                ))?
+                .label(line.label.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw()?;
+    }
+    root.present()
+        .with_context(|| format!("writing {}", out.display()))?;
+    Ok(())
+}
+
+/// Plots the state channel of `input` into `out`.
+pub fn plot_file(
+    input: &Path,
+    out: &Path,
+    font: Option<&Path>,
+    width: u32,
+    height: u32,
+) -> anyhow::Result<usize> {
+    register_font(font)?;
+    let bytes = map_file(input).with_context(|| format!("opening {}", input.display()))?;
+    let (topic, samples) =
+        read_state_samples(&bytes).with_context(|| format!("reading {}", input.display()))?;
+    let title = format!("{topic}  ({} samples)", samples.len());
+    plot_samples(&samples, &title, out, width, height)?;
+    Ok(samples.len())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn decimation_keeps_at_most_the_requested_points() {
+        let samples: Vec<StateSample> = (0..10_001)
+            .map(|cycle| StateSample {
+                cycle,
+                ..Default::default()
+            })
+            .collect();
+        let kept = decimate(&samples, 4000);
+        assert!(kept.len() <= 4000 && kept.len() >= 3000, "{}", kept.len());
+        assert_eq!(kept[0].cycle, 0);
+    }
+}

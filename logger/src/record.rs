@@ -1,0 +1,310 @@
+//! `pneuma-logger record`: attach to an axis and write every state sample, diagnostics record
+//! and event to MCAP until the duration is over or SIGINT/SIGTERM arrives.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::Context;
+use serde::Serialize;
+use shm_schema::testpub::monotonic_now_ns;
+use shm_schema::{
+    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, ShmError, StateSubscriber,
+};
+
+use crate::gaps::{GapCounter, GapStats, Observation};
+use crate::mcap_sink::{ChannelKind, McapSink, SegmentSummary, SinkOptions};
+
+/// What to record and how.
+#[derive(Debug, Clone)]
+pub struct RecordOptions {
+    /// Axis to attach to.
+    pub axis: AxisName,
+    /// First output file (rotated files get `.1`, `.2`, ... before the extension).
+    pub out: PathBuf,
+    /// Stop after this long (from the moment the daemon was found).
+    pub duration: Option<Duration>,
+    /// MCAP writing and rotation.
+    pub sink: SinkOptions,
+    /// State buffer of the subscription [samples]; at 1 kHz, 4096 bridges a 4 s stall.
+    pub state_buffer: usize,
+    /// Sleep between polls when nothing arrived.
+    pub poll_interval: Duration,
+    /// Give up when no daemon appears within this long (None: wait until stopped).
+    pub wait_for_daemon: Option<Duration>,
+}
+
+/// Publish-to-receive latency histogram, 1 us buckets up to 20 ms.
+#[derive(Debug, Clone)]
+pub struct LatencyHistogram {
+    buckets: Vec<u64>,
+    overflow: u64,
+    count: u64,
+    max_ns: u64,
+}
+
+impl Default for LatencyHistogram {
+    fn default() -> Self {
+        Self {
+            buckets: vec![0; 20_000],
+            overflow: 0,
+            count: 0,
+            max_ns: 0,
+        }
+    }
+}
+
+impl LatencyHistogram {
+    /// Adds one latency [ns].
+    pub fn record(&mut self, latency_ns: u64) {
+        match self.buckets.get_mut((latency_ns / 1000) as usize) {
+            Some(bucket) => *bucket += 1,
+            None => self.overflow += 1,
+        }
+        self.count += 1;
+        self.max_ns = self.max_ns.max(latency_ns);
+    }
+
+    /// Upper edge of the bucket holding the `quantile` [us] (None without samples).
+    pub fn quantile_us(&self, quantile: f64) -> Option<u64> {
+        if self.count == 0 {
+            return None;
+        }
+        let target = ((quantile.clamp(0.0, 1.0) * self.count as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (index, bucket) in self.buckets.iter().enumerate() {
+            seen += bucket;
+            if seen >= target {
+                return Some(index as u64 + 1);
+            }
+        }
+        Some(self.max_ns.div_ceil(1000))
+    }
+}
+
+/// What a recording did, printed at exit.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordSummary {
+    /// Axis recorded.
+    pub axis: String,
+    /// State samples written.
+    pub samples: u64,
+    /// Gap statistics of the cycle numbers.
+    pub gaps: GapStats,
+    /// Diagnostics records written.
+    pub diagnostics: u64,
+    /// Events written.
+    pub events: u64,
+    /// Bytes written over all files.
+    pub bytes: u64,
+    /// Recording time [s].
+    pub duration_s: f64,
+    /// Files written.
+    pub files: Vec<SegmentSummary>,
+    /// Publish-to-receive latency, median [us] (upper bucket edge).
+    pub latency_p50_us: Option<u64>,
+    /// Publish-to-receive latency, 99th percentile [us].
+    pub latency_p99_us: Option<u64>,
+    /// Largest publish-to-receive latency [us].
+    pub latency_max_us: u64,
+    /// Most state samples drained in one poll (how far the logger fell behind).
+    pub max_backlog: u64,
+}
+
+impl RecordSummary {
+    /// The human-readable summary.
+    pub fn to_text(&self) -> String {
+        let files: Vec<String> = self
+            .files
+            .iter()
+            .map(|f| f.path.display().to_string())
+            .collect();
+        format!(
+            "recorded axis {}: {} samples, {} gaps ({} missing cycles, {} restarts), {} diagnostics, {} events, {} bytes in {:.2} s; files: {}\n\
+             latency publish->receive p50 {} us, p99 {} us, max {} us; max backlog {} samples",
+            self.axis,
+            self.samples,
+            self.gaps.gaps,
+            self.gaps.missing_cycles,
+            self.gaps.restarts,
+            self.diagnostics,
+            self.events,
+            self.bytes,
+            self.duration_s,
+            files.join(", "),
+            self.latency_p50_us.map_or("-".into(), |v| v.to_string()),
+            self.latency_p99_us.map_or("-".into(), |v| v.to_string()),
+            self.latency_max_us,
+            self.max_backlog,
+        )
+    }
+}
+
+fn wall_clock_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Waits for the daemon's state service; `Ok(None)` when stopped or the wait timed out.
+fn attach(
+    client: &ClientNode,
+    options: &RecordOptions,
+    stop: &AtomicBool,
+) -> anyhow::Result<Option<StateSubscriber>> {
+    let started = Instant::now();
+    let mut told = false;
+    loop {
+        match client.open_state(options.state_buffer) {
+            Ok(subscriber) => return Ok(Some(subscriber)),
+            Err(error @ ShmError::DaemonNotRunning { .. }) => {
+                if !told {
+                    tracing::info!("{error}; waiting for it");
+                    told = true;
+                }
+            }
+            Err(error) => return Err(error).context("attaching to the daemon's services"),
+        }
+        if stop.load(Ordering::Relaxed)
+            || options
+                .wait_for_daemon
+                .is_some_and(|limit| started.elapsed() >= limit)
+        {
+            return Ok(None);
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Records until the duration is over or `stop` is set. Errors only on setup or write failure.
+pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<RecordSummary> {
+    let client =
+        ClientNode::new(&options.axis, "logger").context("creating the logger's iceoryx2 node")?;
+    let Some(state) = attach(&client, options, stop)? else {
+        anyhow::bail!(
+            "daemon not running on axis {} (gave up waiting)",
+            options.axis
+        );
+    };
+    let diagnostics = client
+        .open_diagnostics()
+        .context("subscribing to diagnostics")?;
+    let events = client.open_events().context("subscribing to events")?;
+    let mut sink = McapSink::create(&options.out, options.axis.as_str(), options.sink)
+        .with_context(|| format!("creating {}", options.out.display()))?;
+    tracing::info!(axis = %options.axis, out = %options.out.display(), "recording");
+
+    let started = Instant::now();
+    let mut gaps = GapCounter::default();
+    let mut latency = LatencyHistogram::default();
+    let (mut diagnostics_written, mut events_written, mut max_backlog) = (0u64, 0u64, 0u64);
+    let mut daemon_gone_reported = false;
+    let mut last_sample_at = Instant::now();
+    loop {
+        if stop.load(Ordering::Relaxed)
+            || options
+                .duration
+                .is_some_and(|limit| started.elapsed() >= limit)
+        {
+            break;
+        }
+        let mut drained = 0u64;
+        while let Some(sample) = state.receive().context("receiving state")? {
+            let received_ns = monotonic_now_ns();
+            latency.record(received_ns.saturating_sub(sample.monotonic_ns));
+            match gaps.observe(sample.cycle) {
+                Observation::InOrder => {}
+                Observation::Gap { missing } => {
+                    tracing::warn!(cycle = sample.cycle, missing, "gap in the cycle numbers")
+                }
+                Observation::Restart => tracing::warn!(
+                    cycle = sample.cycle,
+                    "cycle number went back: daemon restarted"
+                ),
+            }
+            sink.write(
+                ChannelKind::State,
+                sample.cycle as u32,
+                wall_clock_ns(),
+                sample.monotonic_ns,
+                &sample,
+            )?;
+            drained += 1;
+        }
+        while let Some(record) = diagnostics.receive().context("receiving diagnostics")? {
+            sink.write(
+                ChannelKind::Diagnostics,
+                record.cycle as u32,
+                wall_clock_ns(),
+                record.monotonic_ns,
+                &record,
+            )?;
+            diagnostics_written += 1;
+        }
+        while let Some(event) = events.receive().context("receiving events")? {
+            sink.write(
+                ChannelKind::Events,
+                event.sequence as u32,
+                wall_clock_ns(),
+                event.monotonic_ns,
+                &event,
+            )?;
+            events_written += 1;
+        }
+        max_backlog = max_backlog.max(drained);
+        if drained > 0 {
+            last_sample_at = Instant::now();
+            daemon_gone_reported = false;
+        } else {
+            if !daemon_gone_reported
+                && last_sample_at.elapsed() > Duration::from_secs(1)
+                && !state.publisher_connected()
+            {
+                tracing::warn!("daemon gone; waiting for it to come back (recording continues)");
+                daemon_gone_reported = true;
+            }
+            sink.rotate_if_due(Instant::now())?;
+            std::thread::sleep(options.poll_interval);
+        }
+    }
+    let duration_s = started.elapsed().as_secs_f64();
+    let bytes_before_close = sink.bytes_written();
+    let files = sink.finish().context("closing the MCAP file")?;
+    let bytes = files
+        .iter()
+        .map(|f| f.bytes)
+        .sum::<u64>()
+        .max(bytes_before_close);
+    let gap_stats = gaps.stats();
+    Ok(RecordSummary {
+        axis: options.axis.to_string(),
+        samples: gap_stats.samples,
+        gaps: gap_stats,
+        diagnostics: diagnostics_written,
+        events: events_written,
+        bytes,
+        duration_s,
+        files,
+        latency_p50_us: latency.quantile_us(0.5),
+        latency_p99_us: latency.quantile_us(0.99),
+        latency_max_us: latency.max_ns.div_ceil(1000),
+        max_backlog,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn latency_quantiles() {
+        let mut histogram = LatencyHistogram::default();
+        for latency_ns in (1..=100).map(|i| i * 1000 - 500) {
+            histogram.record(latency_ns);
+        }
+        assert_eq!(histogram.quantile_us(0.5), Some(50));
+        assert_eq!(histogram.quantile_us(0.99), Some(99));
+        histogram.record(50_000_000);
+        assert_eq!(histogram.quantile_us(1.0), Some(50_000));
+    }
+}
