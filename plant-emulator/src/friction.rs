@@ -95,6 +95,10 @@ pub struct LuGre {
     config: FrictionConfig,
     /// 1 / v_s, s/m.
     inverse_stribeck_velocity: f64,
+    /// 1 / F_c, 1/N.
+    inverse_coulomb: f64,
+    /// sigma1 + sigma2, N s/m.
+    sigma1_plus_sigma2: f64,
 }
 
 /// Beyond this `(v/v_s)^2` the Stribeck term `exp(-(v/v_s)^2)` is below 1e-21: taken as 0
@@ -107,6 +111,8 @@ impl LuGre {
         Self {
             config,
             inverse_stribeck_velocity: 1.0 / config.stribeck_velocity_mps,
+            inverse_coulomb: 1.0 / config.coulomb_n,
+            sigma1_plus_sigma2: config.sigma1_ns_per_m + config.sigma2_ns_per_m,
         }
     }
 
@@ -150,6 +156,31 @@ impl LuGre {
         c.sigma0_n_per_m * bristle_z_m
             + c.sigma1_ns_per_m * bristle_rate_mps
             + c.sigma2_ns_per_m * velocity_mps
+    }
+
+    /// Bristle rate and friction force together, `(z_dot m/s, F N)`, as the integrator needs
+    /// them (same values as [`Self::bristle_rate_mps`] and [`Self::force_n`]; at speed, where
+    /// `g(v) = F_c`, it multiplies by a precomputed `1/F_c` instead of dividing).
+    #[inline(always)]
+    pub fn rates(&self, velocity_mps: f64, bristle_z_m: f64) -> (f64, f64) {
+        let c = &self.config;
+        if !c.enabled {
+            return (0.0, 0.0);
+        }
+        let w = velocity_mps * self.inverse_stribeck_velocity;
+        let w2 = w * w;
+        let inverse_level = if w2 > STRIBECK_EXPONENT_CUTOFF {
+            self.inverse_coulomb
+        } else {
+            1.0 / (c.coulomb_n + (c.static_n - c.coulomb_n) * (-w2).exp())
+        };
+        // regrouped for a short dependency chain from v (the terms in z and v alone are
+        // formed in parallel): F = sigma0 z + (sigma1 + sigma2) v - sigma1 sigma0 |v| z / g
+        let relaxation = c.sigma0_n_per_m * inverse_level * (velocity_mps.abs() * bristle_z_m);
+        let bristle_rate = velocity_mps - relaxation;
+        let force = (c.sigma0_n_per_m * bristle_z_m + self.sigma1_plus_sigma2 * velocity_mps)
+            - c.sigma1_ns_per_m * relaxation;
+        (bristle_rate, force)
     }
 
     /// Steady-state friction at a constant velocity: `sign(v) g(v) + sigma2 v`, N.
@@ -248,6 +279,20 @@ mod tests {
     }
 
     #[test]
+    fn combined_rates_agree_with_the_separate_functions() {
+        let model = LuGre::new(FrictionConfig::default());
+        for v in [0.0, 1e-3, -0.02, 0.5, -2.0] {
+            for z in [0.0, 1e-4, -1.5e-4] {
+                let (rate, force) = model.rates(v, z);
+                let expected_rate = model.bristle_rate_mps(v, z);
+                assert!((rate - expected_rate).abs() <= 1e-15 * expected_rate.abs().max(1e-3));
+                let expected_force = model.force_n(v, z, expected_rate);
+                assert!((force - expected_force).abs() <= 1e-12 * expected_force.abs().max(1.0));
+            }
+        }
+    }
+
+    #[test]
     fn disabled_friction_is_zero() {
         let model = LuGre::new(FrictionConfig {
             enabled: false,
@@ -256,5 +301,6 @@ mod tests {
         assert_eq!(model.bristle_rate_mps(0.5, 1e-4), 0.0);
         assert_eq!(model.force_n(0.5, 1e-4, 0.3), 0.0);
         assert_eq!(model.steady_state_force_n(0.5), 0.0);
+        assert_eq!(model.rates(0.5, 1e-4), (0.0, 0.0));
     }
 }

@@ -31,4 +31,4 @@ pub use sensors::{
     parse_fault_spec, SensorChannel, SensorConfig, SensorCounts, SensorFault, SensorModel,
     SensorReadings,
 };
-pub use valve::{IsoOpening, SpoolConfig, Valve, ValveConfig, ValveKind};
+pub use valve::{IsoOpening, OpeningGains, SpoolConfig, Valve, ValveConfig, ValveKind};

@@ -2,7 +2,9 @@
 //!
 //! State `x = [y, y_dot, p1, p2, z, spool position, spool velocity]` (m, m/s, Pa, Pa, m, 1, 1/s):
 //! - mechanics, eq. (1): `M y_dd = A (p1 - p2) - F_friction(y_dot, z) - F_external`;
-//! - chambers, eqs. (2)-(3) with the valve's mass flows (`pneumatics::model::pressure_rates`);
+//! - chambers, eqs. (2)-(3) with the valve's mass flows (as `pneumatics::model::pressure_rates`,
+//!   regrouped so that the divisions by the volumes run beside the flow computation instead of
+//!   after it: the step is latency-bound, see `evaluate`);
 //! - LuGre bristle state `z` (see [`crate::friction`]);
 //! - optional spool dynamics (see [`crate::valve::SpoolConfig`]).
 //!
@@ -24,7 +26,7 @@
 use crate::config::{ConfigError, PlantConfig};
 use crate::friction::LuGre;
 use crate::sensors::SensorModel;
-use crate::valve::Valve;
+use crate::valve::{OpeningGains, Valve};
 use pneumatics::model::{CylinderParams, FlowMaxima};
 use serde::{Deserialize, Serialize};
 
@@ -126,9 +128,19 @@ pub struct Plant {
     external_force_n: f64,
     piston_locked: bool,
     inverse_mass: f64,
+    /// r R T, J/kg.
+    rrt: f64,
+    /// r A, m^2.
+    heat_ratio_area: f64,
     spool_omega: f64,
     /// Bound of |dq/dp| times r R T, (Pa m^3/kg)(kg/(s Pa)) = m^3/s.
     pneumatic_gain_bound: f64,
+    /// Fast stiffness check: the local rate is at most `rate_bound_at_rest_per_s +
+    /// rate_bound_per_speed * |v|` (1/s, 1/m) while both pressures stay below
+    /// `rate_bound_pressure_ceiling_pa` (worst-case volumes, see [`Plant::new`]).
+    rate_bound_at_rest_per_s: f64,
+    rate_bound_per_speed: f64,
+    rate_bound_pressure_ceiling_pa: f64,
 }
 
 impl Plant {
@@ -137,7 +149,7 @@ impl Plant {
         config.validate()?;
         let cylinder = config.cylinder;
         let valve = Valve::new(&config.valve, &cylinder);
-        Ok(Self {
+        let mut plant = Self {
             config,
             cylinder,
             valve,
@@ -145,9 +157,31 @@ impl Plant {
             external_force_n: config.external_force_n,
             piston_locked: false,
             inverse_mass: 1.0 / cylinder.mass_kg,
+            rrt: cylinder.rrt(),
+            heat_ratio_area: cylinder.heat_ratio * cylinder.area_m2,
             spool_omega: std::f64::consts::TAU * config.spool.natural_frequency_hz,
             pneumatic_gain_bound: cylinder.rrt() * valve.flow_pressure_slope_bound(),
-        })
+            rate_bound_at_rest_per_s: 0.0,
+            rate_bound_per_speed: 0.0,
+            rate_bound_pressure_ceiling_pa: 0.0,
+        };
+        // Worst case of `local_rate_per_s` over the stroke: both chambers at their dead
+        // volume (smaller than any real pair, so an upper bound) and both pressures at the
+        // ceiling (twice the supply; above it the exact rate is computed instead).
+        let ceiling = 2.0 * cylinder.supply_pressure_pa;
+        let smallest = cylinder.dead_volume_1_m3.min(cylinder.dead_volume_2_m3);
+        let worst_case_state = [0.0, 0.0, ceiling, ceiling, 0.0, 0.0, 0.0];
+        plant.rate_bound_at_rest_per_s = plant.local_rate_per_s(
+            &worst_case_state,
+            cylinder.dead_volume_1_m3,
+            cylinder.dead_volume_2_m3,
+        );
+        plant.rate_bound_per_speed = plant
+            .friction
+            .stiffness_bound_per_s(1.0)
+            .max(cylinder.heat_ratio * cylinder.area_m2 / smallest);
+        plant.rate_bound_pressure_ceiling_pa = ceiling;
+        Ok(plant)
     }
 
     /// The config the plant was built from.
@@ -259,13 +293,32 @@ impl Plant {
     /// How many sub-steps the step `h` needs at `x` (see the module docs).
     #[inline]
     fn substeps(&self, x: &Vector, h: f64) -> u32 {
+        // fast path: the precomputed bound says one step is enough
+        let speed = x[V].abs();
+        let bound = self.rate_bound_at_rest_per_s + self.rate_bound_per_speed * speed;
+        let below_ceiling = x[P1].max(x[P2]) <= self.rate_bound_pressure_ceiling_pa;
+        if below_ceiling && bound * h <= STIFFNESS_STEP_LIMIT {
+            return 1;
+        }
+        let (v1, v2) = self
+            .cylinder
+            .volumes(x[Y].clamp(0.0, self.cylinder.stroke_m));
+        let needed = (self.local_rate_per_s(x, v1, v2) * h / STIFFNESS_STEP_LIMIT).ceil();
+        if needed.is_finite() && needed > 1.0 {
+            (needed as u32).min(MAX_SUBSTEPS)
+        } else {
+            1
+        }
+    }
+
+    /// Upper bound of the fastest local rate at `x` with chamber volumes `v1, v2`, 1/s:
+    /// chamber pressure `(r R T |dq/dp| + r A |v|) / V_i`, LuGre bristles `sigma0 |v| / F_c`,
+    /// mechanical `sqrt(k/M) + (sigma1 + sigma2)/M` with the bristle and gas-spring stiffness
+    /// `k = sigma0 + r p A^2 (1/V1 + 1/V2)`, and the spool's natural frequency.
+    fn local_rate_per_s(&self, x: &Vector, v1: f64, v2: f64) -> f64 {
         let c = &self.cylinder;
         let speed = x[V].abs();
-        let y = x[Y].clamp(0.0, c.stroke_m);
-        let (v1, v2) = c.volumes(y);
-        let smallest_volume = v1.min(v2);
-        let pneumatic =
-            (self.pneumatic_gain_bound + c.heat_ratio * c.area_m2 * speed) / smallest_volume;
+        let pneumatic = (self.pneumatic_gain_bound + c.heat_ratio * c.area_m2 * speed) / v1.min(v2);
         let bristle = self.friction.stiffness_bound_per_s(speed);
         let f = self.friction.config();
         let highest_pressure = x[P1].max(x[P2]).max(c.supply_pressure_pa);
@@ -283,22 +336,18 @@ impl Plant {
         } else {
             0.0
         };
-        let rate = pneumatic.max(bristle).max(mechanical).max(spool);
-        let needed = (rate * h / STIFFNESS_STEP_LIMIT).ceil();
-        if needed.is_finite() && needed > 1.0 {
-            (needed as u32).min(MAX_SUBSTEPS)
-        } else {
-            1
-        }
+        pneumatic.max(bristle).max(mechanical).max(spool)
     }
 
     /// One classical RK4 step of `h` on `x`, then the end-stop clamp.
     #[inline]
     fn rk4(&self, x: &mut Vector, command: f64, h: f64) {
-        let k1 = self.evaluate(x, command).rates;
-        let k2 = self.evaluate(&axpy(x, 0.5 * h, &k1), command).rates;
-        let k3 = self.evaluate(&axpy(x, 0.5 * h, &k2), command).rates;
-        let k4 = self.evaluate(&axpy(x, h, &k3), command).rates;
+        // without spool dynamics the opening, hence its flow gains, is constant over the step
+        let gains = self.valve.opening_gains(command);
+        let k1 = self.evaluate(x, command, &gains).rates;
+        let k2 = self.evaluate(&axpy(x, 0.5 * h, &k1), command, &gains).rates;
+        let k3 = self.evaluate(&axpy(x, 0.5 * h, &k2), command, &gains).rates;
+        let k4 = self.evaluate(&axpy(x, h, &k3), command, &gains).rates;
         let sixth = h / 6.0;
         for i in 0..7 {
             x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
@@ -317,9 +366,10 @@ impl Plant {
         }
     }
 
-    /// The state derivative at `x` and the quantities it is made of.
-    #[inline]
-    fn evaluate(&self, x: &Vector, command: f64) -> Evaluation {
+    /// The state derivative at `x` and the quantities it is made of; `command_gains` are the
+    /// valve's [`Valve::opening_gains`] at the command (used when the spool dynamics are off).
+    #[inline(always)]
+    fn evaluate(&self, x: &Vector, command: f64, command_gains: &OpeningGains) -> Evaluation {
         let c = &self.cylinder;
         let stroke = c.stroke_m;
         let end_stop = if x[Y] <= 0.0 && x[V] <= 0.0 {
@@ -345,16 +395,31 @@ impl Plant {
         } else {
             (command, 0.0, 0.0)
         };
-        let (q1_kgps, q2_kgps) = self.valve.mass_flows(x[P1], x[P2], opening);
-        // eqs. (2)-(3)
-        let (p1_rate, p2_rate) =
-            c.pressure_rates(position, velocity, x[P1], x[P2], q1_kgps, q2_kgps);
+        // The step is latency-bound (each RK4 stage waits for the previous one), so every
+        // factor that depends on the position or velocity only is formed beside the chain
+        // pressure -> flow -> pressure rate, not in it.
+        let (volume_1, volume_2) = c.volumes(position);
+        let (inverse_volume_1, inverse_volume_2) = (1.0 / volume_1, 1.0 / volume_2);
+        let rav = self.heat_ratio_area * velocity;
+        let spool_gains;
+        let gains = if self.config.spool.enabled {
+            spool_gains = self.valve.opening_gains(opening);
+            &spool_gains
+        } else {
+            command_gains
+        };
+        let (q1_kgps, q2_kgps) = self.valve.mass_flows_with(gains, x[P1], x[P2]);
+        let (p1_rate, p2_rate) = pressure_rates(
+            (self.rrt * inverse_volume_1, self.rrt * inverse_volume_2),
+            (rav * inverse_volume_1, rav * inverse_volume_2),
+            (x[P1], x[P2]),
+            (q1_kgps, q2_kgps),
+        );
         // LuGre
-        let bristle_rate = self.friction.bristle_rate_mps(velocity, x[Z]);
-        let friction_n = self.friction.force_n(velocity, x[Z], bristle_rate);
+        let (bristle_rate, friction_n) = self.friction.rates(velocity, x[Z]);
         // eq. (1)
-        let mut acceleration =
-            (c.area_m2 * (x[P1] - x[P2]) - friction_n - self.external_force_n) * self.inverse_mass;
+        let drive_n = c.area_m2 * (x[P1] - x[P2]) - self.external_force_n;
+        let mut acceleration = (drive_n - friction_n) * self.inverse_mass;
         acceleration = match end_stop {
             _ if self.piston_locked => 0.0,
             EndStop::Lower => acceleration.max(0.0),
@@ -387,7 +452,7 @@ impl Plant {
             0.0
         };
         let x = to_vector(state, command, self.config.spool.enabled);
-        let e = self.evaluate(&x, command);
+        let e = self.evaluate(&x, command, &self.valve.opening_gains(command));
         let detail = self.valve.flow_detail(x[P1], x[P2], e.opening);
         PlantSignals {
             acceleration_mps2: e.rates[V],
@@ -403,6 +468,24 @@ impl Plant {
             end_stop: e.end_stop,
         }
     }
+}
+
+/// Chamber pressure rates `(p1_dot, p2_dot)`, Pa/s, eqs. (2)-(3), written with the factors
+/// `r R T / V_i` and `r A y_dot / V_i` precomputed:
+/// `p1_dot = (r R T / V1) q1 - (r A y_dot / V1) p1`, `p2_dot = (r R T / V2) q2 + (r A y_dot / V2) p2`.
+#[inline(always)]
+fn pressure_rates(
+    (rrt_over_v1, rrt_over_v2): (f64, f64),
+    (rav_over_v1, rav_over_v2): (f64, f64),
+    (p1_pa, p2_pa): (f64, f64),
+    (q1_kgps, q2_kgps): (f64, f64),
+) -> (f64, f64) {
+    (
+        // eq. (2)
+        rrt_over_v1 * q1_kgps - rav_over_v1 * p1_pa,
+        // eq. (3)
+        rrt_over_v2 * q2_kgps + rav_over_v2 * p2_pa,
+    )
 }
 
 #[inline]
@@ -442,4 +525,38 @@ fn axpy(x: &Vector, a: f64, k: &Vector) -> Vector {
         out[i] += a * k[i];
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pressure_rates_agree_with_the_shared_model() {
+        let c = CylinderParams::default();
+        for (y, v, p1, p2, q1, q2) in [
+            (0.0, 0.0, 4e5, 4e5, 0.0, 0.0),
+            (0.3, 0.7, 5e5, 2e5, 3e-3, -4e-3),
+            (1.0, -1.2, 1.2e5, 6.9e5, -1e-2, 1e-2),
+        ] {
+            let (v1, v2) = c.volumes(y);
+            let rav = c.heat_ratio * c.area_m2 * v;
+            let ours = pressure_rates(
+                (c.rrt() / v1, c.rrt() / v2),
+                (rav / v1, rav / v2),
+                (p1, p2),
+                (q1, q2),
+            );
+            let shared = c.pressure_rates(y, v, p1, p2, q1, q2);
+            let scale = shared.0.abs().max(shared.1.abs()).max(1.0);
+            assert!(
+                (ours.0 - shared.0).abs() < 1e-12 * scale,
+                "{ours:?} {shared:?}"
+            );
+            assert!(
+                (ours.1 - shared.1).abs() < 1e-12 * scale,
+                "{ours:?} {shared:?}"
+            );
+        }
+    }
 }

@@ -28,8 +28,8 @@
 //! [0, 1] except under reverse flow, where it turns slightly negative).
 
 use pneumatics::model::{
-    f_u, flow_regressors, mass_flows, require_positive, CylinderParams, FlowMaxima, InvalidParam,
-    Q1_EXH, Q1_FILL, Q2_EXH, Q2_FILL, REFERENCE_FLOW_MAXIMA,
+    f_p_exh, f_p_fill, f_u, flow_regressors, require_positive, CylinderParams, FlowMaxima,
+    InvalidParam, Q1_EXH, Q1_FILL, Q2_EXH, Q2_FILL, REFERENCE_FLOW_MAXIMA,
 };
 use serde::{Deserialize, Serialize};
 
@@ -203,6 +203,12 @@ pub struct Valve {
     inverse_pressure_span: f64,
 }
 
+/// The opening-dependent gains of the four process flows, in flow-vector order: polynomial
+/// valve `Q_i^j f_u(|u|)` (kg/s), ISO valve `C_i^j rho0 sqrt(T0/T)` times `f_u(|u|)` or `|u|`
+/// (kg/(s Pa)); zero for the two processes not active at the sign of the opening.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OpeningGains([f64; 4]);
+
 /// Everything about the valve's flows at one instant (for [`crate::PlantSignals`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ValveFlows {
@@ -248,89 +254,128 @@ impl Valve {
 
     /// Signed ISO flow from `from_pa` to `to_pa` for the gain `C_eff rho0 sqrt(T0/T)`, kg/s
     /// (negative when `to_pa > from_pa`: reverse flow).
-    #[inline]
+    #[inline(always)]
     fn iso_flow(&self, gain: f64, from_pa: f64, to_pa: f64) -> f64 {
-        if from_pa >= to_pa {
-            if from_pa <= 0.0 {
-                return 0.0;
-            }
-            gain * from_pa
-                * iso_flow_function(
-                    to_pa / from_pa,
-                    self.critical_ratio,
-                    self.laminar_ratio,
-                    self.phi_at_laminar,
-                )
+        let (upstream, downstream, sign) = if from_pa >= to_pa {
+            (from_pa, to_pa, 1.0)
         } else {
-            -self.iso_flow(gain, to_pa, from_pa)
+            (to_pa, from_pa, -1.0)
+        };
+        if upstream <= 0.0 {
+            return 0.0;
+        }
+        sign * gain
+            * upstream
+            * iso_flow_function(
+                downstream / upstream,
+                self.critical_ratio,
+                self.laminar_ratio,
+                self.phi_at_laminar,
+            )
+    }
+
+    /// The opening-dependent gains of the four process flows for an opening in [-1, 1]
+    /// (constant while the opening is, so the integrator computes them once per step).
+    #[inline(always)]
+    pub fn opening_gains(&self, opening: f64) -> OpeningGains {
+        let open = match (self.kind, self.iso_opening) {
+            (ValveKind::Iso6358, IsoOpening::Linear) => opening.abs().min(1.0),
+            _ => f_u(opening.abs().min(1.0)),
+        };
+        let base = match self.kind {
+            ValveKind::Polynomial => &self.flow_maxima,
+            ValveKind::Iso6358 => &self.iso_gain,
+        };
+        let mut gains = [0.0; 4];
+        if opening > 0.0 {
+            gains[Q1_FILL] = base[Q1_FILL] * open;
+            gains[Q2_EXH] = base[Q2_EXH] * open;
+        } else if opening < 0.0 {
+            gains[Q1_EXH] = base[Q1_EXH] * open;
+            gains[Q2_FILL] = base[Q2_FILL] * open;
+        }
+        OpeningGains(gains)
+    }
+
+    /// The per-process flows `[q1^1 q1^2 q2^1 q2^2]`, kg/s, each along its process direction
+    /// (fill: supply -> chamber, exhaust: chamber -> atmosphere; >= 0 except under reverse
+    /// flow through the ISO valve).
+    #[inline(always)]
+    fn process_flows(&self, gains: &OpeningGains, p1_pa: f64, p2_pa: f64) -> [f64; 4] {
+        let g = &gains.0;
+        match self.kind {
+            ValveKind::Polynomial => {
+                // eq. (17) with the reference polynomials; x_i normalized pressures
+                let x1 = ((p1_pa - self.atm_pa) * self.inverse_pressure_span).clamp(0.0, 1.0);
+                let x2 = ((p2_pa - self.atm_pa) * self.inverse_pressure_span).clamp(0.0, 1.0);
+                // the sign of the opening selects the process (a well-predicted branch)
+                let mut q = [0.0; 4];
+                if g[Q1_FILL] != 0.0 || g[Q2_EXH] != 0.0 {
+                    q[Q1_FILL] = g[Q1_FILL] * f_p_fill(x1);
+                    q[Q2_EXH] = g[Q2_EXH] * f_p_exh(x2);
+                } else if g[Q1_EXH] != 0.0 || g[Q2_FILL] != 0.0 {
+                    q[Q1_EXH] = g[Q1_EXH] * f_p_exh(x1);
+                    q[Q2_FILL] = g[Q2_FILL] * f_p_fill(x2);
+                }
+                q
+            }
+            ValveKind::Iso6358 => {
+                let mut q = [0.0; 4];
+                // only the active process's two gains are non-zero: skip the others' divisions
+                if g[Q1_FILL] != 0.0 {
+                    q[Q1_FILL] = self.iso_flow(g[Q1_FILL], self.supply_pa, p1_pa);
+                }
+                if g[Q1_EXH] != 0.0 {
+                    q[Q1_EXH] = self.iso_flow(g[Q1_EXH], p1_pa, self.atm_pa);
+                }
+                if g[Q2_FILL] != 0.0 {
+                    q[Q2_FILL] = self.iso_flow(g[Q2_FILL], self.supply_pa, p2_pa);
+                }
+                if g[Q2_EXH] != 0.0 {
+                    q[Q2_EXH] = self.iso_flow(g[Q2_EXH], p2_pa, self.atm_pa);
+                }
+                q
+            }
         }
     }
 
-    /// The ISO valve's per-process flows `[q1^1 q1^2 q2^1 q2^2]` (each signed along its
-    /// process direction: fill is supply -> chamber, exhaust is chamber -> atmosphere), kg/s.
-    #[inline]
-    fn iso_process_flows(&self, p1_pa: f64, p2_pa: f64, opening: f64) -> [f64; 4] {
-        let open = match self.iso_opening {
-            IsoOpening::CommandCurve => f_u(opening.abs()),
-            IsoOpening::Linear => opening.abs(),
-        };
-        let mut q = [0.0; 4];
-        if opening > 0.0 {
-            q[Q1_FILL] = self.iso_flow(self.iso_gain[Q1_FILL] * open, self.supply_pa, p1_pa);
-            q[Q2_EXH] = self.iso_flow(self.iso_gain[Q2_EXH] * open, p2_pa, self.atm_pa);
-        } else if opening < 0.0 {
-            q[Q1_EXH] = self.iso_flow(self.iso_gain[Q1_EXH] * open, p1_pa, self.atm_pa);
-            q[Q2_FILL] = self.iso_flow(self.iso_gain[Q2_FILL] * open, self.supply_pa, p2_pa);
-        }
-        q
+    /// Mass flows `(q1, q2)` INTO the chambers, kg/s, at chamber pressures `p1, p2` (Pa abs)
+    /// for precomputed [`Self::opening_gains`].
+    #[inline(always)]
+    pub fn mass_flows_with(&self, gains: &OpeningGains, p1_pa: f64, p2_pa: f64) -> (f64, f64) {
+        let q = self.process_flows(gains, p1_pa, p2_pa);
+        (q[Q1_FILL] - q[Q1_EXH], q[Q2_FILL] - q[Q2_EXH])
     }
 
     /// Mass flows `(q1, q2)` INTO the chambers, kg/s, at chamber pressures `p1, p2` (Pa abs)
     /// and valve opening in [-1, 1] (the command, or the spool position with spool dynamics).
     #[inline]
     pub fn mass_flows(&self, p1_pa: f64, p2_pa: f64, opening: f64) -> (f64, f64) {
-        match self.kind {
-            ValveKind::Polynomial => {
-                let x1 = ((p1_pa - self.atm_pa) * self.inverse_pressure_span).clamp(0.0, 1.0);
-                let x2 = ((p2_pa - self.atm_pa) * self.inverse_pressure_span).clamp(0.0, 1.0);
-                // eq. (17) with the reference polynomials
-                mass_flows(&flow_regressors(x1, x2, opening), &self.flow_maxima)
-            }
-            ValveKind::Iso6358 => {
-                let q = self.iso_process_flows(p1_pa, p2_pa, opening);
-                (q[Q1_FILL] - q[Q1_EXH], q[Q2_FILL] - q[Q2_EXH])
-            }
-        }
+        self.mass_flows_with(&self.opening_gains(opening), p1_pa, p2_pa)
     }
 
     /// Flows plus the regressors and maxima that reproduce them (see the module docs).
     pub fn flow_detail(&self, p1_pa: f64, p2_pa: f64, opening: f64) -> ValveFlows {
-        match self.kind {
+        let q = self.process_flows(&self.opening_gains(opening), p1_pa, p2_pa);
+        let (regressors, flow_maxima) = match self.kind {
             ValveKind::Polynomial => {
                 let x1 = ((p1_pa - self.atm_pa) * self.inverse_pressure_span).clamp(0.0, 1.0);
                 let x2 = ((p2_pa - self.atm_pa) * self.inverse_pressure_span).clamp(0.0, 1.0);
-                let regressors = flow_regressors(x1, x2, opening);
-                let (q1_kgps, q2_kgps) = mass_flows(&regressors, &self.flow_maxima);
-                ValveFlows {
-                    q1_kgps,
-                    q2_kgps,
-                    regressors,
-                    flow_maxima: self.flow_maxima,
-                }
+                (flow_regressors(x1, x2, opening), self.flow_maxima)
             }
             ValveKind::Iso6358 => {
-                let q = self.iso_process_flows(p1_pa, p2_pa, opening);
                 let mut regressors = [0.0; 4];
                 for (i, f) in regressors.iter_mut().enumerate() {
                     *f = q[i] / self.iso_flow_maxima[i];
                 }
-                ValveFlows {
-                    q1_kgps: q[Q1_FILL] - q[Q1_EXH],
-                    q2_kgps: q[Q2_FILL] - q[Q2_EXH],
-                    regressors,
-                    flow_maxima: self.iso_flow_maxima,
-                }
+                (regressors, self.iso_flow_maxima)
             }
+        };
+        ValveFlows {
+            q1_kgps: q[Q1_FILL] - q[Q1_EXH],
+            q2_kgps: q[Q2_FILL] - q[Q2_EXH],
+            regressors,
+            flow_maxima,
         }
     }
 
@@ -394,6 +439,7 @@ impl SpoolConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use pneumatics::model::mass_flows;
 
     fn iso_valve() -> Valve {
         Valve::new(
