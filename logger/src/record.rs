@@ -146,17 +146,33 @@ fn wall_clock_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// Waits for the daemon's state service; `Ok(None)` when stopped or the wait timed out.
+/// The three subscriptions of a recording.
+struct Subscriptions {
+    state: StateSubscriber,
+    diagnostics: DiagnosticsSubscriber,
+    events: EventSubscriber,
+}
+
+fn open_all(client: &ClientNode, options: &RecordOptions) -> Result<Subscriptions, ShmError> {
+    Ok(Subscriptions {
+        state: client.open_state(options.state_buffer)?,
+        diagnostics: client.open_diagnostics()?,
+        events: client.open_events()?,
+    })
+}
+
+/// Waits for the daemon's services (all three: a daemon creates them one after the other, so
+/// the state service alone is not enough); `Ok(None)` when stopped or the wait timed out.
 fn attach(
     client: &ClientNode,
     options: &RecordOptions,
     stop: &AtomicBool,
-) -> anyhow::Result<Option<StateSubscriber>> {
+) -> anyhow::Result<Option<Subscriptions>> {
     let started = Instant::now();
     let mut told = false;
     loop {
-        match client.open_state(options.state_buffer) {
-            Ok(subscriber) => return Ok(Some(subscriber)),
+        match open_all(client, options) {
+            Ok(subscriptions) => return Ok(Some(subscriptions)),
             Err(error @ ShmError::DaemonNotRunning { .. }) => {
                 if !told {
                     tracing::info!("{error}; waiting for it");
@@ -180,16 +196,17 @@ fn attach(
 pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<RecordSummary> {
     let client =
         ClientNode::new(&options.axis, "logger").context("creating the logger's iceoryx2 node")?;
-    let Some(state) = attach(&client, options, stop)? else {
+    let Some(Subscriptions {
+        state,
+        diagnostics,
+        events,
+    }) = attach(&client, options, stop)?
+    else {
         anyhow::bail!(
             "daemon not running on axis {} (gave up waiting)",
             options.axis
         );
     };
-    let diagnostics = client
-        .open_diagnostics()
-        .context("subscribing to diagnostics")?;
-    let events = client.open_events().context("subscribing to events")?;
     let mut sink = McapSink::create(&options.out, options.axis.as_str(), options.sink)
         .with_context(|| format!("creating {}", options.out.display()))?;
     tracing::info!(axis = %options.axis, out = %options.out.display(), "recording");
