@@ -33,6 +33,9 @@ fn steps_around_switch(blend_s: f64) -> (f64, f64) {
 fn law_switch_is_bumpless() {
     let (before, blended) = steps_around_switch(0.05);
     let (_, instant) = steps_around_switch(0.0);
+    eprintln!(
+        "max |du|: normal {before:.4}, blended switch {blended:.4}, instant switch {instant:.4}"
+    );
     assert!(
         instant > 2.0 * blended,
         "instant {instant} vs blended {blended}"
