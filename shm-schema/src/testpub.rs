@@ -405,6 +405,7 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
         .duration
         .map(|duration| start_ns + duration.as_nanos() as u64);
     let mut deadline_ns = start_ns;
+    let mut exec_time_sum_ns = 0u64;
     while !stop.load(Ordering::Relaxed) && end_ns.is_none_or(|end| deadline_ns < end) {
         sleep_until_ns(deadline_ns);
         let woke_ns = monotonic_now_ns();
@@ -419,6 +420,9 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
         sample.exec_time_ns = sample.monotonic_ns.saturating_sub(woke_ns);
         shm.publish_state(&sample);
         summary.cycles += 1;
+        exec_time_sum_ns += sample.exec_time_ns;
+        diagnostics.exec_time_max_ns = diagnostics.exec_time_max_ns.max(sample.exec_time_ns);
+        diagnostics.exec_time_avg_ns = exec_time_sum_ns / summary.cycles;
 
         if sample.cycle.is_multiple_of(5) {
             shm.poll_commands(|command| daemon.handle(command))?;
@@ -439,6 +443,10 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
             diagnostics.can_tx_frames = 2 * (sample.cycle + 1);
             diagnostics.can_rx_frames = 2 * (sample.cycle + 1);
             shm.publish_diagnostics(&diagnostics)?;
+        }
+        // A SIGKILLed subscriber's buffer fills up; cleaning up dead nodes every 250 cycles
+        // removes it before it fills (the smallest buffer in use, the supervisor's, is 512).
+        if sample.cycle.is_multiple_of(250) {
             shm.cleanup_dead_nodes();
         }
 
