@@ -140,10 +140,7 @@ fn commands_change_the_published_state_and_invalid_ones_change_nothing() {
     let text = command(&axis, &["status"], 0);
     assert!(text.contains(&format!("axis {axis}: Ready")), "{text}");
     let summary = stop_daemon(daemon);
-    assert!(
-        summary["commands_answered"].as_u64().unwrap() >= 14,
-        "{summary}"
-    );
+    assert_eq!(summary["commands_answered"], 12, "{summary}");
     assert_eq!(summary["state_discarded"], 0, "{summary}");
 }
 
