@@ -8,13 +8,13 @@ use crate::frame::CanFrame;
 
 /// `CAN_ERR_TX_TIMEOUT`: transmission timed out.
 pub const CAN_ERR_TX_TIMEOUT: u32 = 0x0001;
-/// `CAN_ERR_LOSTARB`: lost arbitration (bit number in data[0]).
+/// `CAN_ERR_LOSTARB`: lost arbitration (bit number in `data[0]`).
 pub const CAN_ERR_LOSTARB: u32 = 0x0002;
-/// `CAN_ERR_CRTL`: controller problems (details in data[1]).
+/// `CAN_ERR_CRTL`: controller problems (details in `data[1]`).
 pub const CAN_ERR_CRTL: u32 = 0x0004;
-/// `CAN_ERR_PROT`: protocol violation (type in data[2], location in data[3]).
+/// `CAN_ERR_PROT`: protocol violation (type in `data[2]`, location in `data[3]`).
 pub const CAN_ERR_PROT: u32 = 0x0008;
-/// `CAN_ERR_TRX`: transceiver status (data[4]).
+/// `CAN_ERR_TRX`: transceiver status (`data[4]`).
 pub const CAN_ERR_TRX: u32 = 0x0010;
 /// `CAN_ERR_ACK`: no acknowledge on transmission (nobody else on the bus?).
 pub const CAN_ERR_ACK: u32 = 0x0020;
@@ -24,10 +24,10 @@ pub const CAN_ERR_BUSOFF: u32 = 0x0040;
 pub const CAN_ERR_BUSERROR: u32 = 0x0080;
 /// `CAN_ERR_RESTARTED`: the controller restarted after bus-off.
 pub const CAN_ERR_RESTARTED: u32 = 0x0100;
-/// `CAN_ERR_CNT`: TX/RX error counters are valid in data[6]/data[7].
+/// `CAN_ERR_CNT`: TX/RX error counters are valid in `data[6]`/`data[7]`.
 pub const CAN_ERR_CNT: u32 = 0x0200;
 
-/// Bits of data[1] for `CAN_ERR_CRTL`.
+/// Bits of `data[1]` for `CAN_ERR_CRTL`.
 pub mod controller {
     /// RX buffer overflow.
     pub const RX_OVERFLOW: u8 = 0x01;
@@ -77,9 +77,9 @@ impl std::fmt::Display for BusState {
 pub struct ErrorReport {
     /// The `CAN_ERR_*` class bits.
     pub classes: u32,
-    /// The controller problem bits (data[1], [`controller`]), 0 if not reported.
+    /// The controller problem bits (`data[1]`, [`controller`]), 0 if not reported.
     pub controller_problems: u8,
-    /// Protocol violation type and location (data[2], data[3]), 0 if not reported.
+    /// Protocol violation type and location (`data[2]`, `data[3]`), 0 if not reported.
     pub protocol_violation: (u8, u8),
     /// TX and RX error counters, if the frame carries them (`CAN_ERR_CNT`).
     pub error_counters: Option<(u8, u8)>,

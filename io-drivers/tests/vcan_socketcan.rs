@@ -296,24 +296,51 @@ fn vcan_round_trip_time_of_10000_frames() {
 
 #[test]
 fn vcan_error_frames_move_the_bus_state() {
-    let Some(iface) = vcan_iface("vcan_error_frames_move_the_bus_state") else { return };
-    use io_drivers::error_frame::{controller, CAN_ERR_BUSOFF, CAN_ERR_CNT, CAN_ERR_CRTL, CAN_ERR_RESTARTED};
+    let Some(iface) = vcan_iface("vcan_error_frames_move_the_bus_state") else {
+        return;
+    };
+    use io_drivers::error_frame::{
+        controller, CAN_ERR_BUSOFF, CAN_ERR_CNT, CAN_ERR_CRTL, CAN_ERR_RESTARTED,
+    };
     // vcan has no controller; a raw socket may inject error frames, which the kernel delivers
     // to sockets whose error mask asks for them (SocketCanBus enables all classes).
     let mut injector = SocketCanBus::open(&iface).unwrap();
     let mut bus = SocketCanBus::open(&iface).unwrap();
     bus.set_filters(&[CanFilter::standard(0x7ED)]).unwrap();
     let steps = [
-        (CanFrame::new_error(CAN_ERR_CRTL | CAN_ERR_CNT, [0, controller::TX_PASSIVE, 0, 0, 0, 0, 128, 0]).unwrap(), BusState::Passive),
-        (CanFrame::new_error(CAN_ERR_BUSOFF, [0; 8]).unwrap(), BusState::BusOff),
-        (CanFrame::new_error(CAN_ERR_RESTARTED, [0; 8]).unwrap(), BusState::Active),
+        (
+            CanFrame::new_error(
+                CAN_ERR_CRTL | CAN_ERR_CNT,
+                [0, controller::TX_PASSIVE, 0, 0, 0, 0, 128, 0],
+            )
+            .unwrap(),
+            BusState::Passive,
+        ),
+        (
+            CanFrame::new_error(CAN_ERR_BUSOFF, [0; 8]).unwrap(),
+            BusState::BusOff,
+        ),
+        (
+            CanFrame::new_error(CAN_ERR_RESTARTED, [0; 8]).unwrap(),
+            BusState::Active,
+        ),
     ];
     for (frame, state) in steps {
         injector.send(&frame).unwrap();
-        let got = bus.recv_timeout(Duration::from_secs(2)).unwrap().expect("the error frame");
+        let got = bus
+            .recv_timeout(Duration::from_secs(2))
+            .unwrap()
+            .expect("the error frame");
         assert!(got.is_error(), "{got}");
         assert_eq!(bus.bus_state(), state);
     }
     let counters = bus.counters();
-    assert_eq!((counters.rx_error_frames, counters.bus_off_events, counters.error_passive_events), (3, 1, 1));
+    assert_eq!(
+        (
+            counters.rx_error_frames,
+            counters.bus_off_events,
+            counters.error_passive_events
+        ),
+        (3, 1, 1)
+    );
 }
