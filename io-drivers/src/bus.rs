@@ -183,6 +183,28 @@ pub trait Bus: Send {
     fn name(&self) -> &str;
 }
 
+/// A boxed bus (what [`open_bus`] returns) is a bus, so code generic over `B: Bus` takes it.
+impl<B: Bus + ?Sized> Bus for Box<B> {
+    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
+        (**self).send(frame)
+    }
+    fn recv_deadline(&mut self, deadline: Instant) -> Result<Option<CanFrame>, BusError> {
+        (**self).recv_deadline(deadline)
+    }
+    fn set_filters(&mut self, filters: &[CanFilter]) -> Result<(), BusError> {
+        (**self).set_filters(filters)
+    }
+    fn bus_state(&self) -> BusState {
+        (**self).bus_state()
+    }
+    fn counters(&self) -> BusCounters {
+        (**self).counters()
+    }
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+}
+
 /// Where a bus is: the one address syntax of CLI, config and docs.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum BusAddress {
