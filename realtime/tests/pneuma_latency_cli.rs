@@ -94,13 +94,23 @@ fn a_short_run_prints_the_histogram_and_the_summary() {
 
 #[test]
 fn refused_realtime_warns_loudly_or_fails_when_required() {
-    if !is_root() || Command::new("setpriv").arg("--version").output().is_err() {
-        eprintln!("SKIPPED (needs root and setpriv to drop privileges): refused_realtime_warns_loudly_or_fails_when_required");
+    let have = |tool: &str| Command::new(tool).arg("--version").output().is_ok();
+    if !is_root() || !have("setpriv") || !have("prlimit") {
+        eprintln!("SKIPPED (needs root, setpriv and prlimit to drop privileges): refused_realtime_warns_loudly_or_fails_when_required");
         return;
     }
-    // As nobody without capabilities: RLIMIT_RTPRIO is 0, so SCHED_FIFO is refused.
+    // A copy nobody can execute (the work tree may sit under a 0700 home directory).
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("pneuma-latency-refusal-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();
+    let binary = dir.join("pneuma-latency");
+    std::fs::copy(BINARY, &binary).unwrap();
+    std::fs::set_permissions(&binary, std::fs::Permissions::from_mode(0o755)).unwrap();
+    // As nobody without capabilities and with RLIMIT_RTPRIO 0: SCHED_FIFO is refused.
     let as_nobody = |extra: &[&str]| {
-        Command::new("setpriv")
+        Command::new("prlimit")
+            .args(["--rtprio=0:0", "setpriv"])
             .args([
                 "--reuid=65534",
                 "--regid=65534",
@@ -108,7 +118,7 @@ fn refused_realtime_warns_loudly_or_fails_when_required() {
                 "--inh-caps=-all",
                 "--bounding-set=-all",
             ])
-            .arg(BINARY)
+            .arg(&binary)
             .args(["-p", "50", "-i", "200", "-l", "20"])
             .args(extra)
             .output()
@@ -130,6 +140,7 @@ fn refused_realtime_warns_loudly_or_fails_when_required() {
     );
 
     let required = as_nobody(&["--require-realtime"]);
+    let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(required.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&required.stderr).contains("require_realtime"));
 }
