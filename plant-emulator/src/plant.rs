@@ -19,9 +19,11 @@
 //! pressure `(r R T |dq/dp| + r A |v|) / V_i`, mechanical `sqrt(k/M) + (sigma1+sigma2)/M` with
 //! the bristle and gas-spring stiffness `k`), and the step is split into `n = ceil(lambda h /
 //! 0.5)` equal sub-steps (RK4 is stable to `lambda h = 2.78` and accurate to about 1e-4 per step
-//! at 0.5). With the reference values at 10 us, `lambda h` stays below 0.1 up to 4 m/s (no
-//! sub-steps); a coarse step (e.g. 100 us) is sub-stepped only where needed. This keeps the
-//! explicit method deterministic and allocation-free without an implicit solve for `z`.
+//! at 0.5). A bound precomputed for the worst-case volumes makes the check a multiply-add per
+//! step: with the reference values at 10 us it needs no sub-steps below 4.6 m/s (polynomial
+//! valve) or 2.3 m/s (ISO valve); a coarse step (e.g. 1 ms) is sub-stepped only where needed.
+//! This keeps the explicit method deterministic and allocation-free without an implicit solve
+//! for `z`.
 
 use crate::config::{ConfigError, PlantConfig};
 use crate::friction::LuGre;
