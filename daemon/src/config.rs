@@ -3,12 +3,16 @@
 //! `daemon/pneumad.example.toml`). Validation names the dotted key of the first bad value.
 //!
 //! Sections: `[loop]`, `[cylinder]` (the model the controller assumes), `[controller]`,
-//! `[adaptation]`, `[estimator]`, `[trajectory]`, `[limits]`. `pneumad simulate` reads the same
+//! `[adaptation]`, `[estimator]`, `[trajectory]`, `[limits]`, and for `pneumad run` `[bus]`
+//! ([`BusConfig`]), `[realtime]` ([`pneuma_rt::RtConfig`]), `[scaling]`
+//! ([`io_drivers::SensorScaling`]) and `[shm]` ([`ShmConfig`]). `pneumad simulate` reads the same
 //! schema plus `[plant]` ([`plant_emulator::PlantConfig`], the simulated plant's own, true
 //! parameters) and `[simulation]` ([`SimulationConfig`]): [`SimulationFile::from_toml_str`]
 //! splits those two off and parses the rest as a [`DaemonConfig`], so the two schemas cannot
 //! drift apart.
 
+use io_drivers::{BusAddress, NodeId, SensorScaling};
+use pneuma_rt::{OverrunPolicy, RtConfig};
 use pneumatics::model::{CylinderParams, InvalidParam};
 use pneumatics::{
     AdaptationConfig, ControllerConfig, ControllerSettings, EstimatorConfig, Trajectory,
@@ -52,6 +56,12 @@ pub struct LoopConfig {
     pub period_us: u32,
     /// Consecutive missing or invalid samples tolerated (command held) before Fault. Default 3.
     pub max_missed_samples: u32,
+    /// What a cycle that ends after the next deadline does: "skip-missed" (keep the grid, skip
+    /// the deadlines already past and count them; default) or "catch-up" (run every deadline,
+    /// late).
+    pub overrun_policy: OverrunPolicy,
+    /// Consecutive overrunning cycles tolerated before Fault (`overruns`). Default 10.
+    pub max_consecutive_overruns: u32,
 }
 
 impl Default for LoopConfig {
@@ -59,6 +69,87 @@ impl Default for LoopConfig {
         Self {
             period_us: 1000,
             max_missed_samples: 3,
+            overrun_policy: OverrunPolicy::SkipMissed,
+            max_consecutive_overruns: 10,
+        }
+    }
+}
+
+/// The CAN bus to the DAQ (`[bus]`), for `pneumad run`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BusConfig {
+    /// Where the DAQ is (io-drivers' address syntax): `socketcan:IFACE`,
+    /// `cannelloni:LOCAL_IP:LOCAL_PORT:REMOTE_IP:REMOTE_PORT`, `cannelloni-tcp-server:IP:PORT`
+    /// or `cannelloni-tcp:IP:PORT`. Default `cannelloni:127.0.0.1:20001:127.0.0.1:20000`
+    /// (the emulator on loopback listening on 20000).
+    pub address: BusAddress,
+    /// CANopen node id of the DAQ, 1..=127. Default 16 (0x10).
+    pub node_id: NodeId,
+    /// In-cycle deadline for the TPDOs, as a fraction of the period after SYNC, (0, 0.9].
+    /// Default 0.4.
+    pub tpdo_deadline_fraction: f64,
+    /// The DAQ counts as lost when no heartbeat arrived for this long, ms (> the DAQ's 100 ms
+    /// heartbeat period). Default 350.
+    pub heartbeat_timeout_ms: u32,
+    /// Send NMT "start" to the DAQ while its heartbeat says pre-operational. Default true.
+    pub nmt_start: bool,
+}
+
+impl Default for BusConfig {
+    fn default() -> Self {
+        Self {
+            address: BusAddress::CannelloniUdp {
+                local: std::net::SocketAddr::from(([127, 0, 0, 1], 20001)),
+                remote: std::net::SocketAddr::from(([127, 0, 0, 1], 20000)),
+            },
+            node_id: NodeId::default(),
+            tpdo_deadline_fraction: 0.4,
+            heartbeat_timeout_ms: 350,
+            nmt_start: true,
+        }
+    }
+}
+
+impl BusConfig {
+    fn problems(&self) -> Vec<InvalidParam> {
+        let mut problems = Vec::new();
+        let f = self.tpdo_deadline_fraction;
+        if !(f.is_finite() && f > 0.0 && f <= 0.9) {
+            problems.push(InvalidParam::new(
+                "tpdo_deadline_fraction",
+                format!("must be in (0, 0.9], got {f}"),
+            ));
+        }
+        if !(150..=60_000).contains(&self.heartbeat_timeout_ms) {
+            problems.push(InvalidParam::new(
+                "heartbeat_timeout_ms",
+                format!(
+                    "must be in 150..=60000 (above the DAQ's 100 ms heartbeat), got {}",
+                    self.heartbeat_timeout_ms
+                ),
+            ));
+        }
+        problems
+    }
+}
+
+/// Shared memory (`[shm]`), for `pneumad run`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShmConfig {
+    /// Publish state, diagnostics and events and serve commands over iceoryx2. Default true.
+    pub enabled: bool,
+    /// Axis name: the services are `pneuma/<axis>/v<schema>/...`; 1..=32 of `[A-Za-z0-9_-]`.
+    /// Default "axis0".
+    pub axis: String,
+}
+
+impl Default for ShmConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            axis: "axis0".to_string(),
         }
     }
 }
@@ -85,6 +176,9 @@ pub struct LimitsConfig {
     pub following_error_grace_s: f64,
     /// Highest allowed chamber pressure, Pa absolute. Default 9.5e5.
     pub max_pressure_pa: f64,
+    /// Lowest allowed chamber pressure, Pa absolute (below atmosphere: a broken sensor or wire).
+    /// Default 5e4.
+    pub min_pressure_pa: f64,
 }
 
 impl Default for LimitsConfig {
@@ -95,6 +189,7 @@ impl Default for LimitsConfig {
             max_following_error_m: 0.1,
             following_error_grace_s: 0.5,
             max_pressure_pa: 9.5e5,
+            min_pressure_pa: 5e4,
         }
     }
 }
@@ -120,6 +215,18 @@ impl LimitsConfig {
         }
         pneumatics::model::require_positive("max_following_error_m", self.max_following_error_m)?;
         pneumatics::model::require_positive("max_pressure_pa", self.max_pressure_pa)?;
+        if !(self.min_pressure_pa.is_finite()
+            && self.min_pressure_pa >= 0.0
+            && self.min_pressure_pa < self.max_pressure_pa)
+        {
+            return Err(InvalidParam::new(
+                "min_pressure_pa",
+                format!(
+                    "must be finite, >= 0 and below max_pressure_pa ({}), got {}",
+                    self.max_pressure_pa, self.min_pressure_pa
+                ),
+            ));
+        }
         if !(self.following_error_grace_s.is_finite() && self.following_error_grace_s >= 0.0) {
             return Err(InvalidParam::new(
                 "following_error_grace_s",
@@ -134,7 +241,7 @@ impl LimitsConfig {
 }
 
 /// The daemon's whole configuration (the file `pneumad` reads).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct DaemonConfig {
     /// `[loop]`: period and sample-miss tolerance.
@@ -152,6 +259,14 @@ pub struct DaemonConfig {
     pub trajectory: TrajectoryConfig,
     /// `[limits]`: safety limits.
     pub limits: LimitsConfig,
+    /// `[bus]`: the CAN bus to the DAQ (`pneumad run`).
+    pub bus: BusConfig,
+    /// `[realtime]`: RT setup of the loop thread (`pneumad run`).
+    pub realtime: RtConfig,
+    /// `[scaling]`: raw DAQ counts to SI (`pneumad run`; defaults: pneuma-daq.dbc).
+    pub scaling: SensorScaling,
+    /// `[shm]`: shared-memory publishing and commands (`pneumad run`).
+    pub shm: ShmConfig,
 }
 
 impl DaemonConfig {
@@ -172,20 +287,79 @@ impl DaemonConfig {
         }
     }
 
-    /// Checks every section; the error names the dotted key.
+    /// Checks every section; the error names the dotted key of the first problem.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if !(100..=100_000).contains(&self.loop_.period_us) {
-            return Err(ConfigError::Invalid(InvalidParam::new(
+        match self.problems().into_iter().next() {
+            Some(problem) => Err(problem),
+            None => Ok(()),
+        }
+    }
+
+    /// Every problem, at least one per offending section (the controller sections report their
+    /// first bad key each); empty when valid. Each names its dotted key.
+    pub fn problems(&self) -> Vec<ConfigError> {
+        let mut problems = Vec::new();
+        let period_ok = (100..=100_000).contains(&self.loop_.period_us);
+        if !period_ok {
+            problems.push(ConfigError::Invalid(InvalidParam::new(
                 "loop.period_us",
                 format!("must be in 100..=100000, got {}", self.loop_.period_us),
             )));
         }
-        self.controller_settings()
-            .validate(self.loop_.period_s())
-            .map_err(ConfigError::Invalid)?;
-        Trajectory::from_config(&self.trajectory).map_err(|e| prefixed("trajectory", e))?;
-        self.limits.validate().map_err(|e| prefixed("limits", e))?;
-        Ok(())
+        if self.loop_.max_consecutive_overruns == 0 {
+            problems.push(ConfigError::Invalid(InvalidParam::new(
+                "loop.max_consecutive_overruns",
+                "must be at least 1".to_string(),
+            )));
+        }
+        if period_ok {
+            if let Err(e) = self.controller_settings().validate(self.loop_.period_s()) {
+                problems.push(ConfigError::Invalid(e));
+            }
+        }
+        if let Err(e) = Trajectory::from_config(&self.trajectory) {
+            problems.push(prefixed("trajectory", e));
+        }
+        if let Err(e) = self.limits.validate() {
+            problems.push(prefixed("limits", e));
+        }
+        for e in self.bus.problems() {
+            problems.push(prefixed("bus", e));
+        }
+        for e in self.realtime.problems() {
+            problems.push(ConfigError::Invalid(InvalidParam::new(
+                format!("realtime.{}", e.key),
+                e.reason,
+            )));
+        }
+        if let Err(e) = self.scaling.validate() {
+            problems.push(ConfigError::Invalid(InvalidParam::new(
+                format!("scaling.{}", e.field),
+                e.reason,
+            )));
+        }
+        if let Err(e) = shm_schema::AxisName::new(&self.shm.axis) {
+            problems.push(ConfigError::Invalid(InvalidParam::new(
+                "shm.axis",
+                e.to_string(),
+            )));
+        }
+        problems
+    }
+
+    /// Parses a `pneumad run` config file: the daemon's schema; `[plant]` and `[simulation]`
+    /// (of a simulation file) are accepted and ignored, so one file serves both subcommands.
+    /// Returns the config and every problem found (empty when valid).
+    pub fn parse_run_file(text: &str) -> Result<(Self, Vec<ConfigError>), ConfigError> {
+        let mut table: toml::Table =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        table.remove("plant");
+        table.remove("simulation");
+        let config: Self = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let problems = config.problems();
+        Ok((config, problems))
     }
 }
 
@@ -233,7 +407,7 @@ impl Default for SimulationConfig {
 }
 
 /// A simulation file: the daemon's schema plus `[plant]` and `[simulation]`.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, PartialEq, Default, Serialize)]
 pub struct SimulationFile {
     /// Everything the daemon reads.
     #[serde(flatten)]

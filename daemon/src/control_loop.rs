@@ -4,24 +4,39 @@
 //! [`ControlLoop::run_cycle`] is the whole cycle body, one function the real-time thread calls
 //! once per period; it allocates nothing and returns a [`CycleSample`] (plain `Copy` data) for
 //! the shm/log side. The same loop runs in simulated time against the plant library
-//! ([`crate::sim`]) and, later, in real time over CAN (another `DaqPort`, an RT clock).
+//! ([`crate::sim`]) and in real time over CAN ([`crate::can_daq::CanDaq`] and
+//! [`crate::can_daq::RtClock`]).
 //!
 //! One cycle k (deadline t_k = k T from the loop's start):
 //! 1. wait for the absolute deadline t_k, record the wake-up latency (now - t_k);
-//! 2. `read(k)`: the DAQ's sample for this cycle (a fault is counted; the last command is held;
-//!    after `max_missed_samples` consecutive faults the loop latches [`FaultReason::SampleLoss`]);
-//! 3. limits (position, pressure, following error): a violation latches a fault;
-//! 4. the controller step (pure, [`pneumatics::Controller::step`]);
-//! 5. `write(k, command)`; in Fault the valve gets `safe()` instead, every cycle;
-//! 6. the execution time (now - wake-up) goes into the sample.
+//! 2. `read(k)`: the DAQ's sample for this cycle (over CAN: SYNC, then the TPDOs until the
+//!    in-cycle deadline, E2E-checked); a missing or invalid sample is counted and the last
+//!    command held;
+//! 3. fault checks ([`ControlLoop`] docs) and the safety state machine
+//!    ([`crate::state_machine::SafetyMachine`]);
+//! 4. in Running: the controller step (pure, [`pneumatics::Controller::step`]) and
+//!    `write(k, command)`; in every other state the valve gets `safe()` (u = 0, enable off),
+//!    every cycle;
+//! 5. the execution time (now - wake-up) goes into the sample.
 //!
-//! Overrun policy: if a cycle ends after the next deadline, the missed deadlines are skipped
-//! (counted in `overruns`), and the next cycle waits for the first deadline still ahead.
+//! Overrun policy (`loop.overrun_policy`): "skip-missed" skips the deadlines already past
+//! (counted in `overruns`) and waits for the first one still ahead; "catch-up" runs every
+//! deadline, late (each late cycle counted). More than `loop.max_consecutive_overruns`
+//! consecutive late cycles latch the `overruns` fault.
+//!
+//! The trajectory's time starts at the arm: y_d(t) is sampled at t = (k - k_arm) T while
+//! Running (and at t = 0 before), so a run armed at any cycle starts on its trajectory's
+//! beginning, exactly like `pneumad simulate`, which starts armed at cycle 0.
 
-use pneumatics::{ControlOutput, Controller, Measurement, Reference, Trajectory};
+use pneuma_rt::OverrunPolicy;
+use pneumatics::{ControlOutput, Controller, LawKind, Measurement, Reference, Trajectory};
 use serde::{Deserialize, Serialize};
+use shm_schema::{
+    AdaptationMode, Command, ControlLaw, FaultFlags, GainKey, MachineState, RejectReason,
+};
 
 use crate::config::{ConfigError, DaemonConfig, LimitsConfig};
+use crate::state_machine::{RequestRefused, SafetyInputs, SafetyMachine, StateRequest};
 
 /// Why a sample could not be used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -30,7 +45,8 @@ pub enum SampleFault {
     Timeout,
     /// A sample arrived but failed its checks (CRC, counter, length, COB-ID).
     Corrupt,
-    /// A sensor reading is outside its physical range (e.g. a broken wire reads 0).
+    /// A sensor reading is outside its physical range (e.g. a broken wire reads 0), or the DAQ
+    /// flags a sensor fault.
     OutOfRange,
 }
 
@@ -43,6 +59,59 @@ pub struct ValveCommand {
     pub enable: bool,
 }
 
+/// What the DAQ side knows beyond the sample: liveness, bus state, emergencies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DaqHealth {
+    /// The DAQ is there and operational (over CAN: a heartbeat within the timeout saying
+    /// operational).
+    pub alive: bool,
+    /// The DAQ was alive and its heartbeat has not been seen within the timeout since.
+    pub heartbeat_lost: bool,
+    /// The CAN controller is bus-off.
+    pub bus_off: bool,
+    /// Error code of an EMCY (non-zero) received since the previous cycle.
+    pub emergency_code: Option<u16>,
+}
+
+impl DaqHealth {
+    /// A DAQ that is always there (the simulated one).
+    pub const ALWAYS_ALIVE: Self = Self {
+        alive: true,
+        heartbeat_lost: false,
+        bus_off: false,
+        emergency_code: None,
+    };
+}
+
+/// Counters of the DAQ port since it was opened (zeros for the simulated DAQ). Plain data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct DaqCounters {
+    /// Frames sent.
+    pub tx_frames: u64,
+    /// Frames received.
+    pub rx_frames: u64,
+    /// Sends that failed.
+    pub tx_errors: u64,
+    /// Received frames that failed the E2E check (all kinds).
+    pub e2e_errors: u64,
+    /// ... of which: wrong CRC-8.
+    pub e2e_crc_errors: u64,
+    /// ... of which: counter not echoing the SYNC (stale, repeated, out of range).
+    pub e2e_counter_errors: u64,
+    /// ... of which: wrong length or frame type.
+    pub e2e_length_errors: u64,
+    /// Cycles whose TPDOs did not all arrive before the in-cycle deadline.
+    pub tpdo_timeouts: u64,
+    /// Bus-off events.
+    pub bus_off_events: u64,
+    /// EMCY frames received.
+    pub emergencies: u64,
+    /// Heartbeats received.
+    pub heartbeats: u64,
+    /// Time from sending SYNC to sending the valve command in the last cycle, ns (0: none).
+    pub sync_to_command_ns: u64,
+}
+
 /// The loop's I/O: one DAQ with sensors and the valve.
 pub trait DaqPort {
     /// The sample of cycle `cycle` (triggered and awaited within the cycle).
@@ -51,6 +120,19 @@ pub trait DaqPort {
     fn write(&mut self, cycle: u64, command: ValveCommand);
     /// Puts the valve to its safe state (closed centre, output disabled).
     fn safe(&mut self);
+    /// Liveness, bus state and emergencies as of this cycle's read. Default: always alive.
+    fn health(&mut self) -> DaqHealth {
+        DaqHealth::ALWAYS_ALIVE
+    }
+    /// Counters since open. Default: zeros.
+    fn counters(&self) -> DaqCounters {
+        DaqCounters::default()
+    }
+    /// The last word before the loop lets go of the DAQ (shutdown, panic): the safe command,
+    /// made valid outside a cycle (over CAN: a fresh SYNC first). Default: `safe()`.
+    fn shutdown(&mut self) {
+        self.safe();
+    }
 }
 
 /// The loop's clock, in nanoseconds since the loop started.
@@ -63,53 +145,37 @@ pub trait CycleClock {
     fn now_ns(&mut self) -> u64;
 }
 
-/// The loop's state (the full state machine of issue 6 extends this).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum LoopState {
-    /// Control active.
-    Running,
-    /// Latched fault: the valve is kept safe until [`ControlLoop::reset_fault`].
-    Fault(FaultReason),
-}
-
-/// Why the loop faulted.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum FaultReason {
-    /// Too many consecutive missing or invalid samples.
-    SampleLoss,
-    /// Position outside [limits.position_min_m, limits.position_max_m].
-    PositionLimit,
-    /// A chamber pressure above limits.max_pressure_pa.
-    PressureLimit,
-    /// |y - y_d| above limits.max_following_error_m.
-    FollowingError,
-}
-
-impl LoopState {
-    /// Numeric code for traces: 0 running, 1.. fault reasons.
-    pub fn code(self) -> u8 {
-        match self {
-            Self::Running => 0,
-            Self::Fault(FaultReason::SampleLoss) => 1,
-            Self::Fault(FaultReason::PositionLimit) => 2,
-            Self::Fault(FaultReason::PressureLimit) => 3,
-            Self::Fault(FaultReason::FollowingError) => 4,
-        }
+/// The fault flag of a sample-loss fault: E2E errors when the last failed sample was corrupt,
+/// else a sensor timeout.
+fn sample_loss_flag(last: SampleFault) -> FaultFlags {
+    match last {
+        SampleFault::Corrupt => FaultFlags::E2E_ERROR,
+        SampleFault::Timeout | SampleFault::OutOfRange => FaultFlags::SENSOR_TIMEOUT,
     }
 }
 
+/// The first fault name of a flag set (for traces and summaries), `"none"` when empty.
+pub fn first_fault_name(faults: FaultFlags) -> &'static str {
+    FaultFlags::NAMED
+        .iter()
+        .find(|(flag, _)| faults.contains(*flag))
+        .map_or("none", |(_, name)| name)
+}
+
 /// Everything about one cycle, for the shm `state` stream, logs and traces. Plain data.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct CycleSample {
     /// Cycle number k.
     pub cycle: u64,
     /// Loop time of the cycle's deadline, t_k = k T, s.
     pub time_s: f64,
+    /// Trajectory time, s: t_k - t_arm while Running, else 0.
+    pub run_time_s: f64,
     /// Wake-up latency, ns.
     pub wake_latency_ns: u64,
     /// Execution time of the cycle body, ns.
     pub execution_ns: u64,
-    /// Deadlines skipped so far because a cycle overran.
+    /// Deadlines skipped (skip-missed) or cycles run late (catch-up) so far.
     pub overruns: u64,
     /// The sample used (the last good one when this cycle's failed).
     pub measurement: Measurement,
@@ -117,38 +183,93 @@ pub struct CycleSample {
     pub sample_fault: Option<SampleFault>,
     /// Consecutive sample faults so far.
     pub consecutive_sample_faults: u32,
-    /// The reference at t_k.
+    /// Cycles without a valid sample while Ready or Running, so far.
+    pub missed_samples: u64,
+    /// The reference at `run_time_s`.
     pub reference: Reference,
     /// The controller's output (the held one when the sample failed).
     pub output: ControlOutput,
-    /// The command written (0 in Fault).
+    /// The command written (0, disabled, outside Running).
     pub command: ValveCommand,
-    /// The loop state after this cycle.
-    pub state: LoopState,
+    /// The state machine's state after this cycle.
+    pub state: MachineState,
+    /// The latched faults after this cycle.
+    pub faults: FaultFlags,
+    /// Fault bits newly latched in this cycle.
+    pub new_faults: FaultFlags,
+    /// Adaptation on.
+    pub adaptation_on: bool,
+    /// The law running or being blended to.
+    pub law: LawKind,
+    /// Q_hat after this cycle [Q1_fill, Q1_exh, Q2_fill, Q2_exh], kg/s (eq. 18).
+    pub q_hat_kgps: [f64; 4],
+    /// The DAQ port's counters after this cycle.
+    pub daq: DaqCounters,
 }
 
-/// The control loop: controller + trajectory + I/O + clock.
+/// The outcome of a command applied by the loop (plain data, so the RT thread can report it
+/// without allocating).
+pub type CommandOutcome = Result<(), RejectReason>;
+
+/// The control loop: controller + trajectory + state machine + I/O + clock.
+///
+/// Fault checks per cycle (each latches a fault flag, see [`shm_schema::FaultFlags`]):
+/// - more than `loop.max_missed_samples` consecutive failed samples, in Ready and Running:
+///   `sensor_timeout`, or `e2e_error` when the last one was corrupt;
+/// - position outside [`limits.position_min_m`, `limits.position_max_m`] or a chamber pressure
+///   outside [`limits.min_pressure_pa`, `limits.max_pressure_pa`], in Ready and Running;
+/// - |y - y_d| above `limits.max_following_error_m`, in Running after
+///   `limits.following_error_grace_s` since the arm;
+/// - the DAQ's heartbeat lost (PreOperational, Ready, Running), bus-off (any state but
+///   Boot), an EMCY from the DAQ (Ready, Running);
+/// - more than `loop.max_consecutive_overruns` consecutive late cycles (any state but Boot).
 pub struct ControlLoop<D: DaqPort, C: CycleClock> {
     controller: Controller,
     trajectory: Trajectory,
     limits: LimitsConfig,
     max_missed_samples: u32,
+    max_consecutive_overruns: u32,
+    overrun_policy: OverrunPolicy,
     period_ns: u64,
     period_s: f64,
     daq: D,
     clock: C,
+    machine: SafetyMachine,
+    /// Arm as soon as Ready is first reached (`pneumad run --arm`).
+    arm_when_ready: bool,
     next_cycle: u64,
+    /// Cycle at which the trajectory's time is 0.
+    trajectory_origin_cycle: u64,
     overruns: u64,
-    state: LoopState,
+    consecutive_overruns: u32,
     consecutive_faults: u32,
+    missed_samples: u64,
+    last_sample_fault: SampleFault,
+    /// Conditions of the last cycle (for requests applied between cycles).
+    last_inputs: SafetyInputs,
     last_measurement: Measurement,
     last_output: ControlOutput,
     last_good_time_s: Option<f64>,
 }
 
 impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
-    /// A loop from a validated config; errors name the dotted key.
+    /// A loop from a validated config, starting in Boot (as `pneumad run`); errors name the
+    /// dotted key.
     pub fn new(config: &DaemonConfig, daq: D, clock: C) -> Result<Self, ConfigError> {
+        Self::with_machine(config, daq, clock, SafetyMachine::new())
+    }
+
+    /// A loop that starts in Running, armed at cycle 0 (as `pneumad simulate`).
+    pub fn new_running(config: &DaemonConfig, daq: D, clock: C) -> Result<Self, ConfigError> {
+        Self::with_machine(config, daq, clock, SafetyMachine::running())
+    }
+
+    fn with_machine(
+        config: &DaemonConfig,
+        daq: D,
+        clock: C,
+        machine: SafetyMachine,
+    ) -> Result<Self, ConfigError> {
         config.validate()?;
         let period_s = config.loop_.period_s();
         let controller = Controller::new(config.controller_settings(), period_s)
@@ -164,18 +285,31 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             trajectory,
             limits: config.limits,
             max_missed_samples: config.loop_.max_missed_samples,
+            max_consecutive_overruns: config.loop_.max_consecutive_overruns,
+            overrun_policy: config.loop_.overrun_policy,
             period_ns: u64::from(config.loop_.period_us) * 1000,
             period_s,
             daq,
             clock,
+            machine,
+            arm_when_ready: false,
             next_cycle: 0,
+            trajectory_origin_cycle: 0,
             overruns: 0,
-            state: LoopState::Running,
+            consecutive_overruns: 0,
             consecutive_faults: 0,
+            missed_samples: 0,
+            last_sample_fault: SampleFault::Timeout,
+            last_inputs: SafetyInputs::default(),
             last_measurement: Measurement::default(),
             last_output: ControlOutput::default(),
             last_good_time_s: None,
         })
+    }
+
+    /// Arm once, as soon as the state machine first reaches Ready (`pneumad run --arm`).
+    pub fn arm_when_ready(&mut self, arm: bool) {
+        self.arm_when_ready = arm;
     }
 
     /// The I/O port.
@@ -198,9 +332,14 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         &mut self.controller
     }
 
-    /// The loop state.
-    pub fn state(&self) -> LoopState {
-        self.state
+    /// The state machine's state.
+    pub fn state(&self) -> MachineState {
+        self.machine.state()
+    }
+
+    /// The latched faults.
+    pub fn faults(&self) -> FaultFlags {
+        self.machine.faults()
     }
 
     /// The number of the next cycle.
@@ -213,35 +352,147 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         self.period_s
     }
 
-    /// Clears a latched fault (estimators restart from the next sample).
-    pub fn reset_fault(&mut self) {
-        if let LoopState::Fault(_) = self.state {
-            self.state = LoopState::Running;
-            self.consecutive_faults = 0;
-            self.controller.reset_estimators();
-            self.last_good_time_s = None;
+    /// The trajectory being followed.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectory
+    }
+
+    /// Clears latched faults (Fault -> Ready or PreOperational); `false` if not faulted.
+    pub fn reset_fault(&mut self) -> bool {
+        self.request(StateRequest::Reset).is_ok()
+    }
+
+    /// Applies a state request between cycles, with the conditions of the last cycle.
+    pub fn request(&mut self, request: StateRequest) -> Result<(), RequestRefused> {
+        let inputs = SafetyInputs {
+            faults: FaultFlags::NONE,
+            request: Some(request),
+            ..self.last_inputs
+        };
+        let previous = self.machine.state();
+        let step = self.machine.step(&inputs);
+        self.on_transition(previous, step.state, self.next_cycle);
+        step.request.unwrap_or(Ok(()))
+    }
+
+    /// Applies an operator command (already validated by the service thread with shm-schema's
+    /// rules; the state rules are checked again here, since the state may have changed since).
+    /// Allocation-free.
+    pub fn apply_command(&mut self, command: Command) -> CommandOutcome {
+        let state_refusal = |refused: RequestRefused| match refused {
+            RequestRefused::CannotArm(MachineState::Fault) => RejectReason::ArmWhileFaulted,
+            RequestRefused::CannotArm(MachineState::Running) => RejectReason::AlreadyRunning,
+            RequestRefused::CannotArm(_) => RejectReason::NotReady,
+            RequestRefused::NotFaulted(_) => RejectReason::NotFaulted,
+        };
+        match command {
+            Command::Arm => self.request(StateRequest::Arm).map_err(state_refusal),
+            Command::Disarm => self.request(StateRequest::Disarm).map_err(state_refusal),
+            Command::Reset => self.request(StateRequest::Reset).map_err(state_refusal),
+            Command::SetLaw(law) => {
+                self.controller.set_law(match law {
+                    ControlLaw::Proportional => LawKind::Proportional,
+                    ControlLaw::VariableStructure => LawKind::VariableStructure,
+                });
+                Ok(())
+            }
+            Command::TrajectorySine {
+                amplitude_m,
+                omega_rad_s,
+                offset_m,
+            } => {
+                self.trajectory = Trajectory::Sine {
+                    offset_m,
+                    amplitude_m,
+                    omega_rad_s,
+                    phase_rad: 0.0,
+                };
+                self.trajectory_origin_cycle = self.next_cycle;
+                Ok(())
+            }
+            Command::TrajectoryMove { to_m, time_s } => {
+                let from_m = if self.machine.control_active() {
+                    self.trajectory
+                        .sample(self.run_time_s(self.next_cycle))
+                        .position_m
+                } else {
+                    self.last_measurement.position_m
+                };
+                self.trajectory = Trajectory::PointToPoint {
+                    from_m,
+                    to_m,
+                    start_s: 0.0,
+                    move_duration_s: time_s,
+                    dwell_s: 0.0,
+                    repeat: false,
+                };
+                self.trajectory_origin_cycle = self.next_cycle;
+                Ok(())
+            }
+            Command::SetGain { key, value } => {
+                let mut gains = self.controller.settings().controller;
+                match key {
+                    GainKey::Kp => gains.k_p_per_s = value,
+                    GainKey::Kd => gains.k_d_n_s_per_m = value,
+                    GainKey::Lambda => gains.lambda_per_s = value,
+                    GainKey::K => gains.vs_gain_pa_per_s = value,
+                    GainKey::Phi => gains.vs_boundary_layer_pa = value,
+                }
+                self.controller
+                    .set_gains(gains)
+                    .map_err(|_| RejectReason::NonPositiveGain)
+            }
+            Command::Adaptation(mode) => {
+                match mode {
+                    AdaptationMode::On => self.controller.set_adaptation_enabled(true),
+                    AdaptationMode::Off => self.controller.set_adaptation_enabled(false),
+                    AdaptationMode::Reset => self.controller.reset_adaptation(),
+                }
+                Ok(())
+            }
         }
     }
 
-    fn check_limits(
-        &self,
-        m: &Measurement,
-        reference: &Reference,
-        time_s: f64,
-    ) -> Option<FaultReason> {
+    /// Puts the valve to its safe command now, outside a cycle (shutdown, panic paths).
+    pub fn make_safe(&mut self) {
+        self.daq.shutdown();
+    }
+
+    fn run_time_s(&self, cycle: u64) -> f64 {
+        if self.machine.control_active() {
+            cycle.saturating_sub(self.trajectory_origin_cycle) as f64 * self.period_s
+        } else {
+            0.0
+        }
+    }
+
+    fn on_transition(&mut self, previous: MachineState, state: MachineState, cycle: u64) {
+        if state == MachineState::Running && previous != MachineState::Running {
+            // armed: the trajectory starts now, estimators from the next sample
+            self.trajectory_origin_cycle = cycle;
+            self.controller.reset_estimators();
+            self.last_good_time_s = None;
+            self.last_output = ControlOutput::default();
+        }
+    }
+
+    fn limit_faults(&self, m: &Measurement, reference: &Reference, run_time_s: f64) -> FaultFlags {
         let l = &self.limits;
+        let mut faults = FaultFlags::NONE;
         if !(l.position_min_m..=l.position_max_m).contains(&m.position_m) {
-            return Some(FaultReason::PositionLimit);
+            faults = faults.union(FaultFlags::POSITION_LIMIT);
         }
-        if m.pressure_1_pa > l.max_pressure_pa || m.pressure_2_pa > l.max_pressure_pa {
-            return Some(FaultReason::PressureLimit);
+        let pressure_ok = |p: f64| (l.min_pressure_pa..=l.max_pressure_pa).contains(&p);
+        if !(pressure_ok(m.pressure_1_pa) && pressure_ok(m.pressure_2_pa)) {
+            faults = faults.union(FaultFlags::PRESSURE_LIMIT);
         }
-        if time_s >= l.following_error_grace_s
+        if self.machine.control_active()
+            && run_time_s >= l.following_error_grace_s
             && (m.position_m - reference.position_m).abs() > l.max_following_error_m
         {
-            return Some(FaultReason::FollowingError);
+            faults = faults.union(FaultFlags::FOLLOWING_ERROR);
         }
-        None
+        faults
     }
 
     /// One cycle: wait, read, check, update, write. Allocation-free.
@@ -251,29 +502,75 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         let wake_latency_ns = self.clock.wait_until(deadline_ns);
         let woke_ns = deadline_ns + wake_latency_ns;
         let time_s = cycle as f64 * self.period_s;
-        let reference = self.trajectory.sample(time_s);
 
         let read = self.daq.read(cycle);
+        let health = self.daq.health();
+        let state_before = self.machine.state();
+        let checking_samples = matches!(state_before, MachineState::Ready | MachineState::Running);
         let sample_fault = read.err();
         match read {
             Ok(m) => {
                 self.consecutive_faults = 0;
                 self.last_measurement = m;
             }
-            Err(_) => {
+            Err(fault) => {
                 self.consecutive_faults = self.consecutive_faults.saturating_add(1);
-                if self.consecutive_faults > self.max_missed_samples
-                    && self.state == LoopState::Running
-                {
-                    self.state = LoopState::Fault(FaultReason::SampleLoss);
+                self.last_sample_fault = fault;
+                if checking_samples {
+                    self.missed_samples += 1;
                 }
             }
         }
 
-        if let (Ok(m), LoopState::Running) = (read, self.state) {
-            if let Some(reason) = self.check_limits(&m, &reference, time_s) {
-                self.state = LoopState::Fault(reason);
-            } else {
+        // fault checks of this cycle
+        let run_time_s = self.run_time_s(cycle);
+        let reference = self.trajectory.sample(run_time_s);
+        let mut faults = FaultFlags::NONE;
+        if checking_samples && self.consecutive_faults > self.max_missed_samples {
+            faults = faults.union(sample_loss_flag(self.last_sample_fault));
+        }
+        if let (Ok(m), true) = (read, checking_samples) {
+            faults = faults.union(self.limit_faults(&m, &reference, run_time_s));
+        }
+        if state_before != MachineState::Boot {
+            if health.heartbeat_lost {
+                faults = faults.union(FaultFlags::HEARTBEAT_LOST);
+            }
+            if health.bus_off {
+                faults = faults.union(FaultFlags::BUS_OFF);
+            }
+            if self.consecutive_overruns > self.max_consecutive_overruns {
+                faults = faults.union(FaultFlags::OVERRUNS);
+            }
+        }
+        if checking_samples && health.emergency_code.is_some() {
+            faults = faults.union(FaultFlags::DAQ_EMERGENCY);
+        }
+
+        let inputs = SafetyInputs {
+            daq_alive: health.alive,
+            sample_valid: read.is_ok(),
+            faults,
+            request: None,
+        };
+        let step = self.machine.step(&inputs);
+        self.last_inputs = inputs;
+        self.on_transition(step.previous, step.state, cycle);
+        if self.arm_when_ready && step.state == MachineState::Ready {
+            self.arm_when_ready = false;
+            let previous = self.machine.state();
+            let armed = self.machine.step(&SafetyInputs {
+                request: Some(StateRequest::Arm),
+                faults: FaultFlags::NONE,
+                ..inputs
+            });
+            self.on_transition(previous, armed.state, cycle);
+        }
+
+        let run_time_s = self.run_time_s(cycle);
+        let reference = self.trajectory.sample(run_time_s);
+        let command = if self.machine.control_active() {
+            if let Ok(m) = read {
                 let dt_s = match self.last_good_time_s {
                     Some(t) => time_s - t,
                     None => self.period_s,
@@ -281,48 +578,58 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 self.last_output = self.controller.step(&m, &reference, dt_s);
                 self.last_good_time_s = Some(time_s);
             }
-        }
-
-        let command = match self.state {
-            LoopState::Running => {
-                // on a sample fault the previous command is held
-                let c = ValveCommand {
-                    command: self.last_output.command,
-                    enable: true,
-                };
-                self.daq.write(cycle, c);
-                c
-            }
-            LoopState::Fault(_) => {
-                self.daq.safe();
-                ValveCommand::default()
-            }
+            // on a sample fault the previous command is held
+            let c = ValveCommand {
+                command: self.last_output.command,
+                enable: true,
+            };
+            self.daq.write(cycle, c);
+            c
+        } else {
+            self.daq.safe();
+            ValveCommand::default()
         };
 
         let end_ns = self.clock.now_ns();
         let execution_ns = end_ns.saturating_sub(woke_ns);
-        // overrun policy: skip the deadlines already missed
         let mut next = cycle + 1;
         if end_ns > next * self.period_ns {
-            let skipped = (end_ns - next * self.period_ns) / self.period_ns + 1;
-            self.overruns += skipped;
-            next += skipped;
+            self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
+            match self.overrun_policy {
+                OverrunPolicy::SkipMissed => {
+                    // skip the deadlines already missed
+                    let skipped = (end_ns - next * self.period_ns) / self.period_ns + 1;
+                    self.overruns += skipped;
+                    next += skipped;
+                }
+                OverrunPolicy::CatchUp => self.overruns += 1,
+            }
+        } else {
+            self.consecutive_overruns = 0;
         }
         self.next_cycle = next;
 
         CycleSample {
             cycle,
             time_s,
+            run_time_s,
             wake_latency_ns,
             execution_ns,
             overruns: self.overruns,
             measurement: self.last_measurement,
             sample_fault,
             consecutive_sample_faults: self.consecutive_faults,
+            missed_samples: self.missed_samples,
             reference,
             output: self.last_output,
             command,
-            state: self.state,
+            state: self.machine.state(),
+            faults: self.machine.faults(),
+            new_faults: step.new_faults,
+            adaptation_on: self.controller.adaptation().config().enabled,
+            law: self.controller.law(),
+            q_hat_kgps: *self.controller.q_hat(),
+            daq: self.daq.counters(),
         }
     }
 }
@@ -386,18 +693,21 @@ mod tests {
             writes: 0,
             safes: 0,
         };
-        let mut lp = ControlLoop::new(&cfg, daq, SimulatedClock::default()).unwrap();
+        let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
         let mut states = Vec::new();
         for _ in 0..12 {
-            states.push(lp.run_cycle().state);
+            let s = lp.run_cycle();
+            states.push((s.state, s.faults));
         }
         // cycles 5, 6, 7 missed (held), the 4th miss (cycle 8) faults
-        assert_eq!(states[7], LoopState::Running);
-        assert_eq!(states[8], LoopState::Fault(FaultReason::SampleLoss));
+        assert_eq!(states[7].0, MachineState::Running);
+        assert_eq!(states[8], (MachineState::Fault, FaultFlags::SENSOR_TIMEOUT));
         assert_eq!(lp.daq().writes, 8);
         assert_eq!(lp.daq().safes, 4);
-        lp.reset_fault();
-        assert_eq!(lp.state(), LoopState::Running);
+        // reset while samples are still missing: PreOperational (waits for a valid sample)
+        assert!(lp.reset_fault());
+        assert_eq!(lp.state(), MachineState::PreOperational);
+        assert_eq!(lp.apply_command(Command::Arm), Err(RejectReason::NotReady));
     }
 
     /// A clock that advances 2.5 periods per cycle: overruns are skipped and counted.
@@ -423,7 +733,7 @@ mod tests {
             writes: 0,
             safes: 0,
         };
-        let mut lp = ControlLoop::new(&cfg, daq, SlowClock { now: 0 }).unwrap();
+        let mut lp = ControlLoop::new_running(&cfg, daq, SlowClock { now: 0 }).unwrap();
         let s = lp.run_cycle();
         assert_eq!(s.execution_ns, 2_500_000);
         // ended at 2.5 ms: deadlines 1 and 2 missed, next is 3

@@ -1,14 +1,16 @@
-//! `pneumad`: the pneumatic servo controller daemon. Subcommands: `simulate` (the control loop
-//! in simulated time against the plant library; issue 3). `run` and `check-config` (the
-//! real-time loop over CAN) come with issue 6.
+//! `pneumad`: the pneumatic servo controller daemon. Subcommands: `run` (the real-time loop on
+//! the CAN bus, with shm and systemd notify), `check-config` (validate a config file) and
+//! `simulate` (the same loop in simulated time against the plant library).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::Context as _;
 use clap::{Args, Parser, Subcommand};
+use pneuma_daemon::run::{RunError, RunOptions};
+use pneuma_daemon::service::SharedStatus;
 use pneuma_daemon::sim;
-use pneuma_daemon::SimulationFile;
+use pneuma_daemon::{DaemonConfig, SimulationFile};
 
 /// The pneumatic servo controller daemon (cascade nonlinear control with flow adaptation).
 #[derive(Debug, Parser)]
@@ -20,9 +22,45 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the control loop in real time against the DAQ on the CAN bus of [bus], publishing
+    /// over shared memory and serving commands; stops on SIGTERM/SIGINT or after --duration,
+    /// with the valve at the safe command.
+    Run(RunArgs),
+    /// Check a config file: exit 0 and a summary when valid, exit 2 and one line per problem
+    /// (naming the key) when not.
+    CheckConfig(CheckConfigArgs),
     /// Run the control loop in simulated time against the plant library, writing
     /// trace.csv, summary.json, config.toml and PNG plots into --out.
     Simulate(SimulateArgs),
+}
+
+#[derive(Debug, Args)]
+struct RunArgs {
+    /// The config file (see daemon/pneumad.example.toml; [plant] and [simulation] are ignored).
+    #[arg(long)]
+    config: PathBuf,
+    /// Stop after this many seconds of loop time (default: until SIGTERM/SIGINT).
+    #[arg(long, allow_negative_numbers = true)]
+    duration: Option<f64>,
+    /// Arm as soon as the axis is Ready (else wait for an `arm` command).
+    #[arg(long)]
+    arm: bool,
+    /// Write the run's statistics as JSON to this file at exit.
+    #[arg(long)]
+    stats_json: Option<PathBuf>,
+    /// Write the full timing figures (latency summaries, SYNC -> RPDO time) as JSON at exit.
+    #[arg(long)]
+    timing_json: Option<PathBuf>,
+    /// For testing the systemd watchdog only: the RT loop stops cycling after this many
+    /// seconds (as a hung loop would) until SIGTERM.
+    #[arg(long, hide = true, allow_negative_numbers = true)]
+    debug_stall_after: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+struct CheckConfigArgs {
+    /// The config file to check.
+    file: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -129,6 +167,145 @@ fn simulate(args: SimulateArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn seconds(flag: &str, value: Option<f64>) -> Result<Option<std::time::Duration>, Failure> {
+    match value {
+        None => Ok(None),
+        Some(s) if s.is_finite() && s > 0.0 && s <= 1.0e7 => {
+            Ok(Some(std::time::Duration::from_secs_f64(s)))
+        }
+        Some(s) => Err(usage(anyhow::anyhow!(
+            "{flag}: must be a number of seconds in (0, 1e7], got {s}"
+        ))),
+    }
+}
+
+/// Reads and checks a run config; a problem is a usage failure listing one line per problem.
+fn load_run_config(path: &std::path::Path) -> Result<DaemonConfig, Failure> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading {}", path.display()))
+        .map_err(usage)?;
+    let (config, problems) = DaemonConfig::parse_run_file(&text)
+        .map_err(|e| usage(anyhow::anyhow!("{}: {e}", path.display())))?;
+    if !problems.is_empty() {
+        let lines: Vec<String> = problems
+            .iter()
+            .map(|p| format!("{}: {p}", path.display()))
+            .collect();
+        return Err(usage(anyhow::anyhow!("{}", lines.join("\n"))));
+    }
+    Ok(config)
+}
+
+fn check_config(args: CheckConfigArgs) -> Result<(), Failure> {
+    let config = load_run_config(&args.file)?;
+    println!("{}: valid", args.file.display());
+    println!(
+        "  loop: {} us ({} Hz), {} missed samples tolerated, overruns {:?} (fault after {})",
+        config.loop_.period_us,
+        1_000_000 / config.loop_.period_us,
+        config.loop_.max_missed_samples,
+        config.loop_.overrun_policy,
+        config.loop_.max_consecutive_overruns
+    );
+    println!(
+        "  bus: {} node 0x{:02X}, TPDO deadline {} T, heartbeat timeout {} ms",
+        config.bus.address,
+        config.bus.node_id.get(),
+        config.bus.tpdo_deadline_fraction,
+        config.bus.heartbeat_timeout_ms
+    );
+    println!(
+        "  realtime: SCHED_FIFO {} cpus {:?} lock_memory {} require_realtime {}",
+        config.realtime.priority,
+        config.realtime.cpu_affinity,
+        config.realtime.lock_memory,
+        config.realtime.require_realtime
+    );
+    println!(
+        "  controller: law {} adaptation {} trajectory {:?}",
+        config.controller.law.short_name(),
+        if config.adaptation.enabled {
+            "on"
+        } else {
+            "off"
+        },
+        config.trajectory.kind
+    );
+    println!(
+        "  shm: {} axis {}",
+        if config.shm.enabled { "on" } else { "off" },
+        config.shm.axis
+    );
+    Ok(())
+}
+
+fn write_json<T: serde::Serialize>(path: &std::path::Path, value: &T) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Failure {
+        code: 1,
+        error: e.into(),
+    })?;
+    std::fs::write(path, format!("{text}\n"))
+        .with_context(|| format!("writing {}", path.display()))
+        .map_err(|error| Failure { code: 1, error })
+}
+
+fn run(args: RunArgs) -> Result<(), Failure> {
+    let config = load_run_config(&args.config)?;
+    let options = RunOptions {
+        duration: seconds("--duration", args.duration)?,
+        arm: args.arm,
+        stall_after: seconds("--debug-stall-after", args.debug_stall_after)?,
+    };
+    let status = std::sync::Arc::new(SharedStatus::default());
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+        signal_hook::flag::register(signal, std::sync::Arc::clone(&status.stop))
+            .context("installing the SIGTERM/SIGINT handler")
+            .map_err(|error| Failure { code: 1, error })?;
+    }
+    tracing::info!(config = %args.config.display(), duration_s = ?args.duration, arm = args.arm, "pneumad run");
+    let outcome = pneuma_daemon::run::run(&config, &options, status).map_err(|e| match e {
+        RunError::RealtimeRefused(text) => Failure {
+            code: 1,
+            error: anyhow::anyhow!("{text}"),
+        },
+        other => Failure {
+            code: 1,
+            error: other.into(),
+        },
+    })?;
+    let s = &outcome.stats;
+    let faults: Vec<&str> = s.faults.iter().map(|f| f.fault).collect();
+    tracing::info!(
+        cycles = s.cycles,
+        overruns = s.overruns,
+        missed_samples = s.missed_samples,
+        e2e_errors = s.e2e_errors,
+        faults = ?faults,
+        wake_latency_p99_us = s.wake_latency_us.p99,
+        wake_latency_max_us = s.wake_latency_us.max,
+        exec_time_p99_us = s.exec_time_us.p99,
+        sync_to_rpdo_p50_us = outcome.timing.sync_to_command_us.p50_us,
+        sync_to_rpdo_p99_us = outcome.timing.sync_to_command_us.p99_us,
+        tracking_rms_mm = s.tracking_error_mm.rms,
+        tracking_max_after_2s_mm = s.tracking_error_mm.max_after_2s,
+        realtime = s.realtime,
+        samples_dropped = outcome.samples_dropped,
+        final_state = outcome.timing.final_state,
+        "run summary"
+    );
+    println!(
+        "{}",
+        serde_json::to_string(&outcome.stats).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+    );
+    if let Some(path) = &args.stats_json {
+        write_json(path, &outcome.stats)?;
+    }
+    if let Some(path) = &args.timing_json {
+        write_json(path, &outcome.timing)?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
@@ -139,6 +316,8 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Run(args) => run(args),
+        Command::CheckConfig(args) => check_config(args),
         Command::Simulate(args) => simulate(args),
     };
     match result {

@@ -160,7 +160,7 @@ pub fn build_loop(file: &SimulationFile) -> Result<SimulatedLoop, ConfigError> {
         file.simulation.seed,
         file.daemon.loop_.period_s(),
     )?;
-    ControlLoop::new(&file.daemon, daq, SimulatedClock::default())
+    ControlLoop::new_running(&file.daemon, daq, SimulatedClock::default())
 }
 
 // ---- scenarios ------------------------------------------------------------------------------
@@ -432,9 +432,15 @@ fn summarize(rows: &[TraceRow], file: &SimulationFile, name: &str, law: LawKind)
             saturated as f64 / rows.len() as f64
         },
         sample_faults: faults,
-        final_state: last.map_or("running".to_string(), |r| match r.sample.state {
-            crate::control_loop::LoopState::Running => "running".to_string(),
-            crate::control_loop::LoopState::Fault(reason) => format!("fault:{reason:?}"),
+        final_state: last.map_or("running".to_string(), |r| {
+            if r.sample.state == shm_schema::MachineState::Fault {
+                format!(
+                    "fault:{}",
+                    crate::control_loop::first_fault_name(r.sample.faults)
+                )
+            } else {
+                r.sample.state.name().to_ascii_lowercase()
+            }
         }),
     }
 }
@@ -491,7 +497,7 @@ pub fn trace_csv(rows: &[TraceRow]) -> String {
             ",{},{},{},{}",
             o.law.short_name(),
             o.law_weight,
-            s.state.code(),
+            s.state as u32,
             s.sample_fault.map_or("", |f| match f {
                 SampleFault::Timeout => "timeout",
                 SampleFault::Corrupt => "corrupt",

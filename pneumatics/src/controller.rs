@@ -259,6 +259,16 @@ impl Controller {
         };
     }
 
+    /// Replaces the gains and limits of `[controller]` at run time (validated first; the law
+    /// itself is kept: switch it with [`Controller::set_law`]). Estimator and adaptation state
+    /// are kept, so the next step continues from where this one ended.
+    pub fn set_gains(&mut self, gains: ControllerConfig) -> Result<(), InvalidParam> {
+        gains.validate()?;
+        let law = self.settings.controller.law;
+        self.settings.controller = ControllerConfig { law, ..gains };
+        Ok(())
+    }
+
     /// Current Q_hat, kg/s.
     pub fn q_hat(&self) -> &FlowMaxima {
         self.adaptation.q_hat()

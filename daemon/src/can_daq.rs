@@ -1,0 +1,319 @@
+//! The DAQ over a CAN bus ([`CanDaq`], a [`DaqPort`]) and the real-time clock ([`RtClock`], a
+//! [`CycleClock`]): what `pneumad run` plugs into the control loop.
+//!
+//! One cycle on the bus (DESIGN.md "One control cycle", pneuma-daq.dbc):
+//! 1. `read`: send SYNC with the next counter (1..=240), then receive until TPDO1 and TPDO2
+//!    answering this SYNC have both arrived, or until the in-cycle deadline
+//!    (`bus.tpdo_deadline_fraction` x T after the SYNC). Every frame goes through the
+//!    [`E2eChecker`] (ID, length, CRC-8, counter = this SYNC's); a failed check is counted and
+//!    the sample is `Corrupt` unless valid TPDOs still arrive in time. Heartbeats and EMCYs
+//!    met on the way are recorded.
+//! 2. `write`: RPDO1 with the valve command, the enable bit and this SYNC's counter.
+//! 3. `safe`: RPDO1 with u = 0 and enable off (closed centre), this SYNC's counter.
+//! 4. `health`: heartbeat age (alive = a heartbeat within `bus.heartbeat_timeout_ms` saying
+//!    operational), bus-off, the EMCY received since the last call; sends NMT start (at most
+//!    every 100 ms) while the DAQ says pre-operational.
+//!
+//! Nothing here allocates after [`CanDaq::new`] (frames are `Copy`, the transports keep their
+//! buffers).
+
+use std::time::{Duration, Instant};
+
+use io_drivers::protocol::{
+    next_counter, DaqMessage, MessageKind, Nmt, NmtCommand, NmtState, Rpdo1, Sync,
+    STATUS_SENSOR_FAULT,
+};
+use io_drivers::{Bus, BusError, BusState, CanFilter, E2eChecker, NodeId, SensorScaling};
+use pneuma_rt::monotonic_now_ns;
+use pneuma_rt::timer::sleep_until_ns;
+use pneumatics::Measurement;
+
+use crate::config::{BusConfig, DaemonConfig};
+use crate::control_loop::{CycleClock, DaqCounters, DaqHealth, DaqPort, SampleFault, ValveCommand};
+
+/// Shortest interval between two NMT start requests, ns.
+const NMT_START_INTERVAL_NS: u64 = 100_000_000;
+
+/// The DAQ node on a CAN bus. See the module docs.
+pub struct CanDaq {
+    bus: Box<dyn Bus>,
+    node: NodeId,
+    checker: E2eChecker,
+    scaling: SensorScaling,
+    /// In-cycle TPDO deadline after SYNC.
+    tpdo_wait: Duration,
+    heartbeat_timeout_ns: u64,
+    nmt_start: bool,
+    /// Counter of the last SYNC sent (0: none yet).
+    sync_counter: u8,
+    sync_sent_ns: u64,
+    last_heartbeat_ns: Option<u64>,
+    nmt_state: Option<NmtState>,
+    last_nmt_start_ns: Option<u64>,
+    pending_emergency: Option<u16>,
+    last_emergency_code: u16,
+    counters: DaqCounters,
+    bus_off: bool,
+}
+
+impl CanDaq {
+    /// A DAQ on `bus` with the `[bus]` and `[scaling]` settings of `config`; sets the bus's
+    /// receive filters to the DAQ's TPDO1, TPDO2, EMCY and heartbeat.
+    pub fn new(mut bus: Box<dyn Bus>, config: &DaemonConfig) -> Result<Self, BusError> {
+        let BusConfig {
+            node_id,
+            tpdo_deadline_fraction,
+            heartbeat_timeout_ms,
+            nmt_start,
+            ..
+        } = config.bus.clone();
+        let ids = [
+            MessageKind::Tpdo1,
+            MessageKind::Tpdo2,
+            MessageKind::Emcy,
+            MessageKind::Heartbeat,
+        ]
+        .map(|kind| CanFilter::standard(kind.cob_id(node_id)));
+        bus.set_filters(&ids)?;
+        let period_ns = u64::from(config.loop_.period_us) * 1000;
+        Ok(Self {
+            bus,
+            node: node_id,
+            checker: E2eChecker::new(node_id),
+            scaling: config.scaling,
+            tpdo_wait: Duration::from_nanos((period_ns as f64 * tpdo_deadline_fraction) as u64),
+            heartbeat_timeout_ns: u64::from(heartbeat_timeout_ms) * 1_000_000,
+            nmt_start,
+            sync_counter: 0,
+            sync_sent_ns: 0,
+            last_heartbeat_ns: None,
+            nmt_state: None,
+            last_nmt_start_ns: None,
+            pending_emergency: None,
+            last_emergency_code: 0,
+            counters: DaqCounters::default(),
+            bus_off: false,
+        })
+    }
+
+    /// The bus (e.g. for its transport counters).
+    pub fn bus(&self) -> &dyn Bus {
+        self.bus.as_ref()
+    }
+
+    /// The error code of the last EMCY received (0: none).
+    pub fn last_emergency_code(&self) -> u16 {
+        self.last_emergency_code
+    }
+
+    fn send(&mut self, frame: &io_drivers::CanFrame) -> bool {
+        match self.bus.send(frame) {
+            Ok(()) => {
+                self.counters.tx_frames += 1;
+                true
+            }
+            Err(error) => {
+                self.counters.tx_errors += 1;
+                if matches!(error, BusError::BusOff) {
+                    self.bus_off = true;
+                }
+                false
+            }
+        }
+    }
+
+    fn send_rpdo(&mut self, command: ValveCommand) {
+        let rpdo = Rpdo1 {
+            valve_raw: Rpdo1::valve_raw_from_command(command.command),
+            enable: command.enable,
+            counter: self.sync_counter.max(1),
+        };
+        let frame = rpdo.encode(self.node);
+        if self.send(&frame) {
+            self.counters.sync_to_command_ns = monotonic_now_ns().saturating_sub(self.sync_sent_ns);
+        }
+    }
+
+    fn note_check_error(&mut self, error: &io_drivers::protocol::CheckError) {
+        use io_drivers::protocol::CheckError;
+        self.counters.e2e_errors += 1;
+        match error {
+            CheckError::WrongCrc { .. } => self.counters.e2e_crc_errors += 1,
+            CheckError::WrongLength { .. } | CheckError::WrongFrameType { .. } => {
+                self.counters.e2e_length_errors += 1
+            }
+            CheckError::CounterOutOfRange { .. }
+            | CheckError::RepeatedCounter { .. }
+            | CheckError::StaleCounter { .. } => self.counters.e2e_counter_errors += 1,
+            CheckError::UnknownId { .. } => {}
+        }
+    }
+}
+
+impl DaqPort for CanDaq {
+    fn read(&mut self, _cycle: u64) -> Result<Measurement, SampleFault> {
+        let counter = next_counter(self.sync_counter);
+        self.sync_counter = counter;
+        self.checker.expect_counter(counter);
+        self.sync_sent_ns = monotonic_now_ns();
+        let deadline = Instant::now() + self.tpdo_wait;
+        self.send(&Sync { counter }.encode());
+
+        let mut tpdo1 = None;
+        let mut tpdo2 = None;
+        let mut corrupt = false;
+        while tpdo1.is_none() || tpdo2.is_none() {
+            let frame = match self.bus.recv_deadline(deadline) {
+                Ok(Some(frame)) => frame,
+                Ok(None) => break,
+                Err(_) => break,
+            };
+            self.counters.rx_frames += 1;
+            if frame.is_error() {
+                continue; // the transport updates its bus state from error frames
+            }
+            match self.checker.check(&frame) {
+                Ok(DaqMessage::Tpdo1(t)) => tpdo1 = Some(t),
+                Ok(DaqMessage::Tpdo2(t)) => tpdo2 = Some(t),
+                Ok(DaqMessage::Heartbeat(h)) => {
+                    self.counters.heartbeats += 1;
+                    self.last_heartbeat_ns = Some(monotonic_now_ns());
+                    self.nmt_state = Some(h.state);
+                }
+                Ok(DaqMessage::Emcy(e)) => {
+                    self.counters.emergencies += 1;
+                    self.last_emergency_code = e.error_code;
+                    if e.error_code != io_drivers::protocol::EMCY_NO_ERROR {
+                        self.pending_emergency = Some(e.error_code);
+                    }
+                }
+                Ok(_) => {}
+                Err(error) => {
+                    self.note_check_error(&error);
+                    if matches!(
+                        MessageKind::of_cob_id(frame.id(), self.node),
+                        Some(MessageKind::Tpdo1 | MessageKind::Tpdo2)
+                    ) {
+                        corrupt = true;
+                    }
+                }
+            }
+        }
+        match (tpdo1, tpdo2) {
+            (Some(t1), Some(t2)) => {
+                if t2.status & STATUS_SENSOR_FAULT != 0 {
+                    return Err(SampleFault::OutOfRange);
+                }
+                let fast = self.scaling.tpdo1_to_si(&t1);
+                let slow = self.scaling.tpdo2_to_si(&t2);
+                Ok(Measurement {
+                    position_m: fast.position_m,
+                    pressure_1_pa: fast.p1_pa,
+                    pressure_2_pa: fast.p2_pa,
+                    supply_pressure_pa: slow.supply_pa,
+                    truth: None,
+                })
+            }
+            _ => {
+                self.counters.tpdo_timeouts += 1;
+                Err(if corrupt {
+                    SampleFault::Corrupt
+                } else {
+                    SampleFault::Timeout
+                })
+            }
+        }
+    }
+
+    fn write(&mut self, _cycle: u64, command: ValveCommand) {
+        self.send_rpdo(command);
+    }
+
+    fn safe(&mut self) {
+        self.send_rpdo(ValveCommand::default());
+    }
+
+    fn health(&mut self) -> DaqHealth {
+        let now = monotonic_now_ns();
+        let heartbeat_fresh = self
+            .last_heartbeat_ns
+            .is_some_and(|t| now.saturating_sub(t) <= self.heartbeat_timeout_ns);
+        if self.nmt_start
+            && heartbeat_fresh
+            && matches!(
+                self.nmt_state,
+                Some(NmtState::PreOperational | NmtState::BootUp)
+            )
+            && self
+                .last_nmt_start_ns
+                .is_none_or(|t| now.saturating_sub(t) >= NMT_START_INTERVAL_NS)
+        {
+            self.last_nmt_start_ns = Some(now);
+            let nmt = Nmt {
+                command: NmtCommand::Start,
+                target_node: self.node.get(),
+            };
+            self.send(&nmt.encode());
+        }
+        let bus_off = self.bus_off || self.bus.bus_state() == BusState::BusOff;
+        if bus_off && !self.bus_off {
+            self.counters.bus_off_events += 1;
+        }
+        self.bus_off = bus_off;
+        DaqHealth {
+            alive: heartbeat_fresh && self.nmt_state == Some(NmtState::Operational),
+            heartbeat_lost: self.last_heartbeat_ns.is_some() && !heartbeat_fresh,
+            bus_off,
+            emergency_code: self.pending_emergency.take(),
+        }
+    }
+
+    fn counters(&self) -> DaqCounters {
+        self.counters
+    }
+
+    fn shutdown(&mut self) {
+        // A fresh SYNC, so that the safe RPDO carries a counter the DAQ has not seen yet.
+        let counter = next_counter(self.sync_counter);
+        self.sync_counter = counter;
+        self.sync_sent_ns = monotonic_now_ns();
+        self.send(&Sync { counter }.encode());
+        self.send_rpdo(ValveCommand::default());
+    }
+}
+
+/// The real-time clock of `pneumad run`: CLOCK_MONOTONIC, absolute-deadline sleep
+/// (`clock_nanosleep`, TIMER_ABSTIME), loop time 0 = the first deadline.
+#[derive(Debug, Clone, Copy)]
+pub struct RtClock {
+    /// CLOCK_MONOTONIC of loop time 0, ns.
+    origin_ns: u64,
+}
+
+impl RtClock {
+    /// A clock whose loop time 0 is `lead` from now.
+    pub fn starting_in(lead: Duration) -> Self {
+        Self {
+            origin_ns: monotonic_now_ns() + lead.as_nanos() as u64,
+        }
+    }
+
+    /// CLOCK_MONOTONIC of loop time 0, ns.
+    pub fn origin_ns(&self) -> u64 {
+        self.origin_ns
+    }
+}
+
+impl CycleClock for RtClock {
+    fn wait_until(&mut self, deadline_ns: u64) -> u64 {
+        let absolute = self.origin_ns + deadline_ns;
+        // EINTR is retried inside; another error cannot happen with a valid timespec, and if it
+        // did the cycle would just start late (and show it as latency).
+        let _ = sleep_until_ns(absolute);
+        monotonic_now_ns().saturating_sub(absolute)
+    }
+
+    fn now_ns(&mut self) -> u64 {
+        monotonic_now_ns().saturating_sub(self.origin_ns)
+    }
+}

@@ -1,0 +1,303 @@
+//! `pneumad run`: the control loop in real time on the CAN bus (the imperative shell around
+//! [`ControlLoop`]).
+//!
+//! Threads:
+//! - the **RT thread** (SCHED_FIFO, memory locked, stack prefaulted, pinned, from `[realtime]`;
+//!   a refusal runs on at normal priority with a loud warning, or fails the start with
+//!   `require_realtime = true`) owns `ControlLoop<CanDaq, RtClock>` and runs the cycles; after
+//!   each it pushes the sample into a lock-free SPSC ring (never blocking: a full ring drops
+//!   and counts), bumps the cycle counter (an `AtomicU64` the watchdog reads) and applies the
+//!   validated commands waiting in another ring. The whole loop runs under `catch_unwind`: on a
+//!   panic, on a stop request (SIGTERM/SIGINT), at the end of `--duration`, the valve gets the
+//!   safe command (a fresh SYNC, then RPDO1 u = 0, enable off) before the thread lets go of the
+//!   bus;
+//! - the **service thread** (the main thread, normal priority): [`crate::service::Service`]
+//!   (shm, commands, diagnostics, systemd notify).
+//!
+//! The shm services are created before the loop starts (a crashed earlier run's resources are
+//! cleaned up first; another daemon on the same axis is refused).
+
+use std::panic::AssertUnwindSafe;
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use io_drivers::{open_bus, BusAddress};
+use pneuma_rt::{monotonic_now_ns, RtReport};
+use shm_schema::{AxisName, CommandLimits, RejectReason, ShmNode, ShmNodeOptions};
+
+use crate::can_daq::{CanDaq, RtClock};
+use crate::config::DaemonConfig;
+use crate::control_loop::ControlLoop;
+use crate::notify::Notifier;
+use crate::service::{
+    CommandAck, QueuedCommand, RingSample, Service, SharedStatus, COMMAND_RING_CAPACITY,
+    SAMPLE_RING_CAPACITY,
+};
+use crate::stats::{RunAccumulator, RunStats, TimingStats};
+
+/// Stack of the RT thread beyond the prefaulted part, bytes.
+const RT_STACK_MARGIN_BYTES: usize = 1024 * 1024;
+/// Loop time 0 is this far after the RT thread is ready (so the first deadline is ahead).
+const START_LEAD: Duration = Duration::from_millis(2);
+/// How often the service thread polls.
+const SERVICE_INTERVAL: Duration = Duration::from_millis(1);
+
+/// Options of one run (the command line's part; the rest is the config).
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Stop after this much loop time (else run until SIGTERM/SIGINT).
+    pub duration: Option<Duration>,
+    /// Arm as soon as the state machine reaches Ready.
+    pub arm: bool,
+    /// Testing the watchdog: after this much loop time the RT thread stops cycling (it keeps
+    /// the valve safe and waits for the stop request), as a hung loop would.
+    pub stall_after: Option<Duration>,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct RunOutcome {
+    /// The `--stats-json` document.
+    pub stats: RunStats,
+    /// The `--timing-json` document.
+    pub timing: TimingStats,
+    /// The RT setup as granted.
+    pub rt_report: RtReport,
+    /// Samples the RT thread could not hand to the service thread (ring full).
+    pub samples_dropped: u64,
+}
+
+/// A run that could not start or ended abnormally.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// The real-time setup was refused and `require_realtime = true`.
+    #[error("{0}")]
+    RealtimeRefused(String),
+    /// The RT thread panicked (the valve was put to the safe command first).
+    #[error("the RT thread panicked: {0}")]
+    Panicked(String),
+    /// Anything else (bus, shm, threads), with context.
+    #[error("{0:#}")]
+    Other(#[from] anyhow::Error),
+}
+
+/// The transport name of a bus address (`socketcan`, `cannelloni`, ...).
+pub fn transport_name(address: &BusAddress) -> &'static str {
+    match address {
+        BusAddress::SocketCan { .. } => "socketcan",
+        BusAddress::CannelloniUdp { .. } => "cannelloni",
+        BusAddress::CannelloniTcpServer { .. } => "cannelloni-tcp-server",
+        BusAddress::CannelloniTcpClient { .. } => "cannelloni-tcp",
+    }
+}
+
+struct RtThreadResult {
+    accumulator: RunAccumulator,
+    rt_report: RtReport,
+    panic: Option<String>,
+}
+
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(text) = payload.downcast_ref::<&str>() {
+        (*text).to_string()
+    } else if let Some(text) = payload.downcast_ref::<String>() {
+        text.clone()
+    } else {
+        "unknown panic".to_string()
+    }
+}
+
+/// Runs the daemon until `status.stop` is set (signals) or the duration is over.
+/// `config` must be valid ([`DaemonConfig::problems`] empty).
+pub fn run(
+    config: &DaemonConfig,
+    options: &RunOptions,
+    status: Arc<SharedStatus>,
+) -> Result<RunOutcome, RunError> {
+    config
+        .validate()
+        .map_err(|e| anyhow::anyhow!("invalid config: {e}"))?;
+    let period_ns = u64::from(config.loop_.period_us) * 1000;
+
+    // shared memory first: publishers exist before the loop starts
+    let shm = if config.shm.enabled {
+        let axis = AxisName::new(&config.shm.axis).context("shm.axis")?;
+        Some(
+            ShmNode::create(&axis, &ShmNodeOptions::default())
+                .with_context(|| format!("shared memory for axis {axis}"))?,
+        )
+    } else {
+        tracing::info!("shared memory disabled ([shm] enabled = false)");
+        None
+    };
+    let notifier = Notifier::from_env().unwrap_or_else(|error| {
+        tracing::warn!(%error, "systemd notify disabled");
+        Notifier::disabled()
+    });
+
+    let bus = open_bus(&config.bus.address)
+        .with_context(|| format!("opening bus {}", config.bus.address))?;
+    tracing::info!(bus = %config.bus.address, node_id = config.bus.node_id.get(), "bus open");
+    let daq = CanDaq::new(bus, config).context("setting the bus's receive filters")?;
+
+    let (mut sample_tx, sample_rx) = rtrb::RingBuffer::<RingSample>::new(SAMPLE_RING_CAPACITY);
+    let (command_tx, mut command_rx) =
+        rtrb::RingBuffer::<QueuedCommand>::new(COMMAND_RING_CAPACITY);
+    let (mut ack_tx, ack_rx) = rtrb::RingBuffer::<CommandAck>::new(COMMAND_RING_CAPACITY);
+    let (origin_tx, origin_rx) = std::sync::mpsc::channel::<Result<u64, String>>();
+
+    let rt_config = config.realtime.clone();
+    let loop_config = config.clone();
+    let rt_status = Arc::clone(&status);
+    let duration_cycles = options
+        .duration
+        .map(|d| (d.as_nanos() as u64).div_ceil(period_ns));
+    let stall_cycles = options
+        .stall_after
+        .map(|d| (d.as_nanos() as u64).div_ceil(period_ns));
+    let arm = options.arm;
+    let stack = rt_config.prefault_stack_bytes + RT_STACK_MARGIN_BYTES;
+
+    let rt_thread = std::thread::Builder::new()
+        .name("pneumad-rt".to_string())
+        .stack_size(stack.max(2 * RT_STACK_MARGIN_BYTES))
+        .spawn(move || -> Result<RtThreadResult, String> {
+            let rt_report = match pneuma_rt::apply(&rt_config) {
+                Ok(report) => report,
+                Err(error) => {
+                    let text = error.to_string();
+                    let _ = origin_tx.send(Err(text.clone()));
+                    return Err(text);
+                }
+            };
+            rt_status
+                .realtime
+                .store(rt_report.realtime, Ordering::Relaxed);
+            let clock = RtClock::starting_in(START_LEAD);
+            let mut control = match ControlLoop::new(&loop_config, daq, clock) {
+                Ok(control) => control,
+                Err(error) => {
+                    let text = error.to_string();
+                    let _ = origin_tx.send(Err(text.clone()));
+                    return Err(text);
+                }
+            };
+            control.arm_when_ready(arm);
+            let mut accumulator = RunAccumulator::new();
+            let _ = origin_tx.send(Ok(clock.origin_ns()));
+
+            let mut sequence = 0u64;
+            let body = std::panic::catch_unwind(AssertUnwindSafe(|| {
+                while !rt_status.stop.load(Ordering::Relaxed) {
+                    if duration_cycles.is_some_and(|n| control.next_cycle() >= n) {
+                        break;
+                    }
+                    if stall_cycles.is_some_and(|n| control.next_cycle() >= n) {
+                        // injected stall: no more cycles (the DAQ's RPDO deadline makes the
+                        // valve safe on its side); wait for the stop request
+                        control.make_safe();
+                        while !rt_status.stop.load(Ordering::Relaxed) {
+                            std::thread::sleep(Duration::from_millis(5));
+                        }
+                        break;
+                    }
+                    let sample = control.run_cycle();
+                    accumulator.record(&sample);
+                    if sample_tx.push(RingSample { sequence, sample }).is_err() {
+                        rt_status.samples_dropped.fetch_add(1, Ordering::Relaxed);
+                    }
+                    sequence += 1;
+                    rt_status.cycles.store(sequence, Ordering::Release);
+                    while let Ok(queued) = command_rx.pop() {
+                        let outcome = if monotonic_now_ns() > queued.expires_ns {
+                            Err(RejectReason::Busy)
+                        } else {
+                            control.apply_command(queued.command)
+                        };
+                        let _ = ack_tx.push(CommandAck {
+                            id: queued.id,
+                            outcome,
+                            state: control.state(),
+                        });
+                    }
+                }
+            }));
+            // every way out: the valve safe before the bus is let go (dropped with `control`)
+            control.make_safe();
+            let panic = body.err().map(|payload| panic_text(payload.as_ref()));
+            Ok(RtThreadResult {
+                accumulator,
+                rt_report,
+                panic,
+            })
+        })
+        .context("spawning the RT thread")?;
+
+    let origin_ns = match origin_rx.recv() {
+        Ok(Ok(origin)) => origin,
+        Ok(Err(text)) => {
+            let _ = rt_thread.join();
+            return Err(RunError::RealtimeRefused(text));
+        }
+        Err(_) => {
+            let message = match rt_thread.join() {
+                Ok(Err(text)) => text,
+                Ok(Ok(_)) => "the RT thread ended before starting".to_string(),
+                Err(payload) => panic_text(payload.as_ref()),
+            };
+            return Err(RunError::Panicked(message));
+        }
+    };
+
+    let limits = CommandLimits {
+        stroke_m: config.cylinder.stroke_m,
+        ..CommandLimits::default()
+    };
+    let mut service = Service::new(
+        shm,
+        notifier,
+        sample_rx,
+        command_tx,
+        ack_rx,
+        Arc::clone(&status),
+        limits,
+        origin_ns,
+        period_ns,
+    );
+    // the RT thread ends on a stop request or at the end of --duration
+    let rt_watch = Arc::clone(&status);
+    let finished = std::thread::Builder::new()
+        .name("pneumad-join".to_string())
+        .spawn(move || {
+            let result = rt_thread.join();
+            rt_watch.rt_finished.store(true, Ordering::Release);
+            result
+        })
+        .context("spawning the RT join thread")?;
+    service.run_until_rt_finished(SERVICE_INTERVAL);
+    let result = finished
+        .join()
+        .map_err(|_| RunError::Panicked("RT join thread".to_string()))?;
+    let rt = match result {
+        Ok(Ok(rt)) => rt,
+        Ok(Err(text)) => return Err(RunError::Other(anyhow::anyhow!(text))),
+        Err(payload) => return Err(RunError::Panicked(panic_text(payload.as_ref()))),
+    };
+    if let Some(text) = rt.panic {
+        return Err(RunError::Panicked(text));
+    }
+    let stats = rt.accumulator.stats(rt.rt_report.realtime);
+    let timing = rt.accumulator.timing(
+        config.loop_.period_us,
+        transport_name(&config.bus.address),
+        rt.rt_report.sched_fifo_priority,
+    );
+    Ok(RunOutcome {
+        stats,
+        timing,
+        rt_report: rt.rt_report,
+        samples_dropped: status.samples_dropped.load(Ordering::Relaxed),
+    })
+}

@@ -1,0 +1,457 @@
+//! The non-real-time service thread of `pneumad run`: everything the RT thread must not wait
+//! for. Each [`Service::poll`] (every millisecond or so):
+//! - drains the cycle samples the RT thread pushed into its SPSC ring, publishes each as a
+//!   shm `state` sample (never blocking: a full subscriber buffer discards and counts),
+//!   publishes state changes and faults as `events`, and keeps the diagnostics up to date;
+//! - serves the `command` service: each request is decoded and checked with shm-schema's shared
+//!   rules ([`Command::validate`], [`Command::check_state`]); a valid one goes to the RT thread
+//!   through another SPSC ring with an expiry time, and the answer is what the RT thread
+//!   acknowledges (accepted, or the reason it refused); a command the loop did not take before
+//!   its expiry is answered `busy` and is dropped by the loop, never applied late;
+//! - publishes `diagnostics` about once a second (latency histogram, overruns, CAN and E2E
+//!   counters, Q_hat, the real-time flag) and cleans up the resources of dead shm nodes;
+//! - systemd notify: `READY=1` after the first cycle, `WATCHDOG=1` only while the RT cycle
+//!   counter advances, `STATUS=` lines, `STOPPING=1` when asked to stop.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use pneuma_rt::monotonic_now_ns;
+use pneumatics::LawKind;
+use shm_schema::{
+    Command, CommandLimits, CommandResponse, ControlLaw, Diagnostics, EventKind, FaultFlags,
+    MachineState, RejectReason, Rejection, ShmNode, StateSample, SCHEMA_VERSION,
+};
+
+use crate::control_loop::{CommandOutcome, CycleSample};
+use crate::notify::{Notifier, WatchdogGate};
+
+/// Capacity of the RT -> service sample ring (4 s at 1 kHz).
+pub const SAMPLE_RING_CAPACITY: usize = 4096;
+/// Capacity of the command and acknowledgement rings.
+pub const COMMAND_RING_CAPACITY: usize = 16;
+/// How long a command may wait for the RT loop to take it.
+pub const COMMAND_EXPIRY: Duration = Duration::from_millis(200);
+/// Diagnostics, `STATUS=` and dead-node cleanup interval.
+pub const DIAGNOSTICS_INTERVAL: Duration = Duration::from_secs(1);
+
+/// One cycle as handed from the RT thread: its sample and its executed-cycle sequence number
+/// (consecutive, unlike the loop's cycle number, which skips missed deadlines).
+#[derive(Debug, Clone, Copy)]
+pub struct RingSample {
+    /// Executed cycles before this one.
+    pub sequence: u64,
+    /// The cycle.
+    pub sample: CycleSample,
+}
+
+/// A validated command on its way to the RT thread.
+#[derive(Debug, Clone, Copy)]
+pub struct QueuedCommand {
+    /// Id to match the acknowledgement.
+    pub id: u64,
+    /// The command (validated with shm-schema's rules).
+    pub command: Command,
+    /// CLOCK_MONOTONIC after which the loop must drop it, ns.
+    pub expires_ns: u64,
+}
+
+/// The RT thread's answer to a [`QueuedCommand`].
+#[derive(Debug, Clone, Copy)]
+pub struct CommandAck {
+    /// The command's id.
+    pub id: u64,
+    /// Applied, or why not (`Busy` when it expired before the loop took it).
+    pub outcome: CommandOutcome,
+    /// The state after applying it.
+    pub state: MachineState,
+}
+
+/// What the threads share besides the rings.
+#[derive(Debug, Default)]
+pub struct SharedStatus {
+    /// Executed RT cycles (the watchdog looks at this).
+    pub cycles: AtomicU64,
+    /// Stop requested (SIGTERM/SIGINT through `signal_hook::flag`, or a caller).
+    pub stop: Arc<AtomicBool>,
+    /// The RT thread has let go of the bus.
+    pub rt_finished: AtomicBool,
+    /// The RT setup was fully granted.
+    pub realtime: AtomicBool,
+    /// Samples the RT thread could not push because the ring was full.
+    pub samples_dropped: AtomicU64,
+}
+
+/// The shm `state` sample of a cycle.
+pub fn state_sample(ring: &RingSample, origin_ns: u64, period_ns: u64) -> StateSample {
+    let s = &ring.sample;
+    let o = &s.output;
+    let m = &s.measurement;
+    StateSample {
+        schema_version: SCHEMA_VERSION,
+        machine_state: s.state as u32,
+        cycle: ring.sequence,
+        monotonic_ns: origin_ns + s.cycle * period_ns,
+        t_s: s.time_s,
+        fault_flags: s.faults.0,
+        law: match s.law {
+            LawKind::Proportional => ControlLaw::Proportional as u32,
+            LawKind::VariableStructure => ControlLaw::VariableStructure as u32,
+        },
+        y_d: s.reference.position_m,
+        y_d_dot: s.reference.velocity_mps,
+        y: m.position_m,
+        y_dot: o.velocity_mps,
+        y_ddot: o.acceleration_mps2,
+        p1: m.pressure_1_pa,
+        p2: m.pressure_2_pa,
+        p_supply: m.supply_pressure_pa,
+        p_delta: m.pressure_1_pa - m.pressure_2_pa,
+        p_delta_d: o.mechanical.p_delta_desired_pa,
+        tracking_error: m.position_m - s.reference.position_m,
+        s: o.mechanical.sliding_mps,
+        u_hat: o.u_hat_desired_pa_per_s,
+        u: s.command.command,
+        q_hat: s.q_hat_kgps,
+        wake_latency_ns: s.wake_latency_ns,
+        exec_time_ns: s.execution_ns,
+        missed_samples: s.missed_samples,
+        overruns: s.overruns,
+        saturated: u8::from(o.saturated && s.state == MachineState::Running),
+        adaptation_on: u8::from(s.adaptation_on),
+        reserved: [0; 6],
+    }
+}
+
+/// The text of an accepted command.
+fn accepted_text(command: &Command) -> String {
+    match *command {
+        Command::Arm => "armed".to_string(),
+        Command::Disarm => "disarmed: valve at the safe command".to_string(),
+        Command::Reset => "faults cleared".to_string(),
+        Command::SetLaw(law) => format!("law {}", law.short_name()),
+        Command::TrajectorySine {
+            amplitude_m,
+            omega_rad_s,
+            offset_m,
+        } => format!("sine {amplitude_m} m at {omega_rad_s} rad/s around {offset_m} m"),
+        Command::TrajectoryMove { to_m, time_s } => format!("move to {to_m} m in {time_s} s"),
+        Command::SetGain { key, value } => format!("{} = {value}", key.name()),
+        Command::Adaptation(mode) => format!("adaptation {}", mode.name()),
+    }
+}
+
+/// The text of a refusal by the RT loop.
+fn refusal_text(reason: RejectReason, state: MachineState) -> String {
+    match reason {
+        RejectReason::Busy => "the control loop did not take the command in time".to_string(),
+        RejectReason::ArmWhileFaulted => "cannot arm while faulted: reset first".to_string(),
+        RejectReason::NotReady => format!("cannot arm in {}", state.name()),
+        RejectReason::AlreadyRunning => "already running".to_string(),
+        RejectReason::NotFaulted => format!("nothing to reset in {}", state.name()),
+        other => format!("refused by the control loop ({})", other.name()),
+    }
+}
+
+/// The service thread's state. See the module docs.
+pub struct Service {
+    shm: Option<ShmNode>,
+    notifier: Notifier,
+    samples: rtrb::Consumer<RingSample>,
+    commands: rtrb::Producer<QueuedCommand>,
+    acks: rtrb::Consumer<CommandAck>,
+    status: Arc<SharedStatus>,
+    limits: CommandLimits,
+    origin_ns: u64,
+    period_ns: u64,
+    diagnostics: Box<Diagnostics>,
+    exec_sum_ns: u64,
+    exec_count: u64,
+    last_state: MachineState,
+    last_faults: FaultFlags,
+    last_sample: Option<RingSample>,
+    next_command_id: u64,
+    gate: WatchdogGate,
+    ready_sent: bool,
+    stopping_sent: bool,
+    last_watchdog: Option<Instant>,
+    last_diagnostics: Option<Instant>,
+}
+
+impl Service {
+    /// A service over the rings of one run. `origin_ns` is CLOCK_MONOTONIC of loop time 0.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        shm: Option<ShmNode>,
+        notifier: Notifier,
+        samples: rtrb::Consumer<RingSample>,
+        commands: rtrb::Producer<QueuedCommand>,
+        acks: rtrb::Consumer<CommandAck>,
+        status: Arc<SharedStatus>,
+        limits: CommandLimits,
+        origin_ns: u64,
+        period_ns: u64,
+    ) -> Self {
+        let diagnostics = Box::new(Diagnostics {
+            period_ns,
+            ..Diagnostics::default()
+        });
+        Self {
+            shm,
+            notifier,
+            samples,
+            commands,
+            acks,
+            status,
+            limits,
+            origin_ns,
+            period_ns,
+            diagnostics,
+            exec_sum_ns: 0,
+            exec_count: 0,
+            last_state: MachineState::Boot,
+            last_faults: FaultFlags::NONE,
+            last_sample: None,
+            next_command_id: 1,
+            gate: WatchdogGate::default(),
+            ready_sent: false,
+            stopping_sent: false,
+            last_watchdog: None,
+            last_diagnostics: None,
+        }
+    }
+
+    /// The state of the last sample seen.
+    pub fn last_state(&self) -> MachineState {
+        self.last_state
+    }
+
+    fn publish_event(&mut self, kind: EventKind, code: u32, detail: u32, text: &str) {
+        tracing::info!(event = kind.name(), "{text}");
+        if let Some(shm) = self.shm.as_mut() {
+            shm.publish_event(kind, code, detail, text);
+        }
+    }
+
+    fn drain_samples(&mut self) {
+        while let Ok(ring) = self.samples.pop() {
+            let s = ring.sample;
+            if let Some(shm) = self.shm.as_mut() {
+                shm.publish_state(&state_sample(&ring, self.origin_ns, self.period_ns));
+            }
+            self.diagnostics.record_latency(s.wake_latency_ns);
+            self.exec_sum_ns = self.exec_sum_ns.saturating_add(s.execution_ns);
+            self.exec_count += 1;
+            self.diagnostics.exec_time_max_ns =
+                self.diagnostics.exec_time_max_ns.max(s.execution_ns);
+            if s.state != self.last_state {
+                let text = format!("{} -> {}", self.last_state.name(), s.state.name());
+                self.publish_event(
+                    EventKind::StateChange,
+                    s.state as u32,
+                    self.last_state as u32,
+                    &text,
+                );
+                let status = format!("STATUS={} (cycle {})", s.state.name(), ring.sequence);
+                self.notifier.notify(&status);
+            }
+            if !s.new_faults.is_empty() {
+                let text = format!("fault: {}", s.new_faults.names().join(", "));
+                tracing::warn!(cycle = s.cycle, "{text}");
+                self.publish_event(EventKind::FaultRaised, s.new_faults.0, 0, &text);
+            }
+            let cleared = FaultFlags(self.last_faults.0 & !s.faults.0);
+            if !cleared.is_empty() {
+                let text = format!("faults cleared: {}", cleared.names().join(", "));
+                self.publish_event(EventKind::FaultCleared, cleared.0, 0, &text);
+            }
+            self.last_state = s.state;
+            self.last_faults = s.faults;
+            self.last_sample = Some(ring);
+        }
+    }
+
+    fn serve_commands(&mut self) {
+        let Self {
+            shm,
+            commands,
+            acks,
+            limits,
+            last_state,
+            next_command_id,
+            ..
+        } = self;
+        let Some(shm) = shm.as_mut() else {
+            return;
+        };
+        let state = *last_state;
+        let result = shm.poll_commands(|command| {
+            let checked = command
+                .validate(limits)
+                .and_then(|()| command.check_state(state));
+            if let Err(rejection) = checked {
+                tracing::info!(
+                    command = command.kind().name(),
+                    reason = rejection.reason.name(),
+                    "command rejected"
+                );
+                return CommandResponse::rejected(0, state, &rejection);
+            }
+            let id = *next_command_id;
+            *next_command_id += 1;
+            let queued = QueuedCommand {
+                id,
+                command,
+                expires_ns: monotonic_now_ns() + COMMAND_EXPIRY.as_nanos() as u64,
+            };
+            if commands.push(queued).is_err() {
+                return CommandResponse::rejected(
+                    0,
+                    state,
+                    &Rejection::new(
+                        RejectReason::Busy,
+                        "command queue to the control loop is full",
+                    ),
+                );
+            }
+            // wait for the loop's acknowledgement (a cycle or two), at most past the expiry
+            let give_up = Instant::now() + COMMAND_EXPIRY + Duration::from_millis(50);
+            loop {
+                match acks.pop() {
+                    Ok(ack) if ack.id == id => {
+                        return match ack.outcome {
+                            Ok(()) => {
+                                tracing::info!(command = command.kind().name(), "command applied");
+                                CommandResponse::accepted(0, ack.state, &accepted_text(&command))
+                            }
+                            Err(reason) => CommandResponse::rejected(
+                                0,
+                                ack.state,
+                                &Rejection::new(reason, &refusal_text(reason, ack.state)),
+                            ),
+                        };
+                    }
+                    Ok(_) => continue, // an earlier command's late acknowledgement
+                    Err(_) if Instant::now() < give_up => {
+                        std::thread::sleep(Duration::from_micros(200))
+                    }
+                    Err(_) => {
+                        return CommandResponse::rejected(
+                            0,
+                            state,
+                            &Rejection::new(
+                                RejectReason::Busy,
+                                &refusal_text(RejectReason::Busy, state),
+                            ),
+                        )
+                    }
+                }
+            }
+        });
+        if let Err(error) = result {
+            tracing::warn!(%error, "serving commands failed");
+        }
+    }
+
+    fn publish_diagnostics(&mut self) {
+        let Some(ring) = self.last_sample else {
+            return;
+        };
+        let s = ring.sample;
+        let d = &mut self.diagnostics;
+        d.realtime = u8::from(self.status.realtime.load(Ordering::Relaxed));
+        d.adaptation_on = u8::from(s.adaptation_on);
+        d.cycle = ring.sequence;
+        d.monotonic_ns = monotonic_now_ns();
+        d.t_s = s.time_s;
+        d.exec_time_avg_ns = if self.exec_count > 0 {
+            self.exec_sum_ns / self.exec_count
+        } else {
+            0
+        };
+        d.overruns = s.overruns;
+        d.missed_samples = s.missed_samples;
+        d.can_tx_frames = s.daq.tx_frames;
+        d.can_rx_frames = s.daq.rx_frames;
+        d.can_tx_errors = s.daq.tx_errors;
+        d.can_bus_off = s.daq.bus_off_events;
+        d.e2e_crc_errors = s.daq.e2e_crc_errors;
+        d.e2e_counter_errors = s.daq.e2e_counter_errors;
+        d.e2e_length_errors = s.daq.e2e_length_errors;
+        d.e2e_timeouts = s.daq.tpdo_timeouts;
+        d.q_hat = s.q_hat_kgps;
+        if let Some(shm) = self.shm.as_mut() {
+            if let Err(error) = shm.publish_diagnostics(d) {
+                tracing::debug!(%error, "diagnostics not published");
+            }
+            let cleaned = shm.cleanup_dead_nodes();
+            if cleaned > 0 {
+                tracing::info!(cleaned, "removed the shm resources of dead nodes");
+            }
+        }
+        let status = format!(
+            "STATUS={} cycle {} faults {} overruns {} missed {}",
+            s.state.name(),
+            ring.sequence,
+            if s.faults.is_empty() {
+                "none".to_string()
+            } else {
+                s.faults.names().join(",")
+            },
+            s.overruns,
+            s.missed_samples
+        );
+        self.notifier.notify(&status);
+    }
+
+    /// One round of the service work (see the module docs).
+    pub fn poll(&mut self) {
+        self.drain_samples();
+        self.serve_commands();
+        let now = Instant::now();
+        let cycles = self.status.cycles.load(Ordering::Acquire);
+        if !self.ready_sent && cycles > 0 {
+            self.ready_sent = true;
+            self.notifier.notify("READY=1\nSTATUS=control loop running");
+            tracing::info!("control loop running (READY=1)");
+        }
+        if let Some(interval) = self.notifier.watchdog_interval() {
+            if self
+                .last_watchdog
+                .is_none_or(|t| now.duration_since(t) >= interval / 2)
+            {
+                self.last_watchdog = Some(now);
+                if self.gate.should_ping(cycles) {
+                    self.notifier.notify("WATCHDOG=1");
+                } else if cycles > 0 {
+                    tracing::warn!(cycles, "RT loop made no progress: no watchdog ping");
+                }
+            }
+        }
+        if self.status.stop.load(Ordering::Relaxed) && !self.stopping_sent {
+            self.stopping_sent = true;
+            self.notifier.notify("STOPPING=1\nSTATUS=stopping");
+            tracing::info!("stopping (STOPPING=1)");
+        }
+        if self
+            .last_diagnostics
+            .is_none_or(|t| now.duration_since(t) >= DIAGNOSTICS_INTERVAL)
+        {
+            self.last_diagnostics = Some(now);
+            self.publish_diagnostics();
+        }
+    }
+
+    /// Polls every `interval` until the RT thread has finished, then drains what is left.
+    pub fn run_until_rt_finished(&mut self, interval: Duration) {
+        while !self.status.rt_finished.load(Ordering::Acquire) {
+            self.poll();
+            std::thread::sleep(interval);
+        }
+        self.poll();
+        self.publish_diagnostics();
+        let info = "daemon stopped";
+        self.publish_event(EventKind::Info, 0, 0, info);
+    }
+}
