@@ -140,6 +140,43 @@ impl RecordSummary {
     }
 }
 
+/// Reports gaps at most once a second (a logger that falls behind would otherwise flood its
+/// own log): the first gap at once, then a sum per second.
+#[derive(Debug, Default)]
+struct GapReporter {
+    gaps: u64,
+    missing: u64,
+    last_report: Option<Instant>,
+}
+
+impl GapReporter {
+    fn note(&mut self, cycle: u64, missing: u64) {
+        if self.last_report.is_none() {
+            tracing::warn!(cycle, missing, "gap in the cycle numbers");
+            self.last_report = Some(Instant::now());
+        } else {
+            self.gaps += 1;
+            self.missing += missing;
+        }
+    }
+
+    fn flush_if_due(&mut self) {
+        if self.gaps > 0
+            && self
+                .last_report
+                .is_some_and(|at| at.elapsed() >= Duration::from_secs(1))
+        {
+            tracing::warn!(
+                gaps = self.gaps,
+                missing = self.missing,
+                "more gaps in the cycle numbers"
+            );
+            (self.gaps, self.missing) = (0, 0);
+            self.last_report = Some(Instant::now());
+        }
+    }
+}
+
 fn wall_clock_ns() -> u64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -215,6 +252,7 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
     let mut gaps = GapCounter::default();
     let mut latency = LatencyHistogram::default();
     let (mut diagnostics_written, mut events_written, mut max_backlog) = (0u64, 0u64, 0u64);
+    let mut gap_reporter = GapReporter::default();
     let mut daemon_gone_reported = false;
     let mut last_sample_at = Instant::now();
     loop {
@@ -231,9 +269,7 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
             latency.record(received_ns.saturating_sub(sample.monotonic_ns));
             match gaps.observe(sample.cycle) {
                 Observation::InOrder => {}
-                Observation::Gap { missing } => {
-                    tracing::warn!(cycle = sample.cycle, missing, "gap in the cycle numbers")
-                }
+                Observation::Gap { missing } => gap_reporter.note(sample.cycle, missing),
                 Observation::Restart => tracing::warn!(
                     cycle = sample.cycle,
                     "cycle number went back: daemon restarted"
@@ -268,6 +304,7 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
             )?;
             events_written += 1;
         }
+        gap_reporter.flush_if_due();
         max_backlog = max_backlog.max(drained);
         if drained > 0 {
             last_sample_at = Instant::now();
