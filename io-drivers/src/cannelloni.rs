@@ -243,6 +243,115 @@ pub fn encode_udp_packet(seq_no: u8, frames: &[CanFrame], out: &mut [u8]) -> Opt
     Some(at)
 }
 
+/// The receiving half of a cannelloni TCP connection as plain state, no socket: the peer's
+/// `CANNELLONIv1` handshake, then frames back to back. Bytes go in through
+/// [`Self::unfilled`] + [`Self::filled`] (a socket `read`) or [`Self::push`]; frames come out of
+/// [`Self::next_frame`]. The buffer is allocated once, in [`Self::new`]; nothing per frame.
+///
+/// A stream cannot resynchronise after garbage: once [`Self::next_frame`] returns an error the
+/// connection must be dropped (the decoder keeps returning errors).
+#[derive(Debug, Clone)]
+pub struct TcpStreamDecoder {
+    /// Bytes of the peer's handshake received and checked so far (12 = negotiated).
+    handshake_received: usize,
+    buffer: Box<[u8]>,
+    /// Undecoded bytes are `buffer[start..end]`.
+    start: usize,
+    end: usize,
+}
+
+impl TcpStreamDecoder {
+    /// The buffer size the TCP transport uses, bytes.
+    pub const DEFAULT_CAPACITY: usize = 16 * 1024;
+
+    /// A decoder for a new connection with a buffer of `capacity` bytes (at least
+    /// [`MAX_FRAME_WIRE_LEN`]; a smaller value is raised to it).
+    pub fn new(capacity: usize) -> Self {
+        TcpStreamDecoder {
+            handshake_received: 0,
+            buffer: vec![0u8; capacity.max(MAX_FRAME_WIRE_LEN)].into_boxed_slice(),
+            start: 0,
+            end: 0,
+        }
+    }
+
+    /// True once the whole handshake has arrived.
+    pub fn is_negotiated(&self) -> bool {
+        self.handshake_received == TCP_HANDSHAKE.len()
+    }
+
+    /// True if the stream stopped inside the handshake or a frame (bytes are buffered that do
+    /// not make a whole frame yet): a peer closing now is [`Malformed::DisconnectedMidFrame`].
+    pub fn is_mid_frame(&self) -> bool {
+        self.end > self.start || (self.handshake_received > 0 && !self.is_negotiated())
+    }
+
+    /// Bytes buffered and not yet decoded.
+    pub fn buffered_len(&self) -> usize {
+        self.end - self.start
+    }
+
+    /// The free end of the buffer, to read into (then call [`Self::filled`]). Moves the
+    /// undecoded bytes to the front first when the free end would be short of a whole frame.
+    /// Empty only if the buffer is full of bytes nobody took with [`Self::next_frame`] (a
+    /// decoder that is drained after each read always has room for at least one frame).
+    pub fn unfilled(&mut self) -> &mut [u8] {
+        if self.start == self.end {
+            self.start = 0;
+            self.end = 0;
+        } else if self.buffer.len() - self.end < MAX_FRAME_WIRE_LEN && self.start > 0 {
+            self.buffer.copy_within(self.start..self.end, 0);
+            self.end -= self.start;
+            self.start = 0;
+        }
+        &mut self.buffer[self.end..]
+    }
+
+    /// Marks `count` bytes of [`Self::unfilled`] as written (clamped to its length).
+    pub fn filled(&mut self, count: usize) {
+        self.end = (self.end + count).min(self.buffer.len());
+    }
+
+    /// Copies as much of `bytes` as fits into the buffer; returns how many bytes were taken.
+    pub fn push(&mut self, bytes: &[u8]) -> usize {
+        let free = self.unfilled();
+        let count = free.len().min(bytes.len());
+        free[..count].copy_from_slice(&bytes[..count]);
+        self.filled(count);
+        count
+    }
+
+    /// Checks the handshake bytes buffered so far, taking none of the frames after it.
+    /// `Err(BadHandshake)` on the first byte that differs from `CANNELLONIv1`.
+    pub fn check_handshake(&mut self) -> Result<(), Malformed> {
+        while !self.is_negotiated() && self.start < self.end {
+            if self.buffer[self.start] != TCP_HANDSHAKE[self.handshake_received] {
+                return Err(Malformed::BadHandshake);
+            }
+            self.handshake_received += 1;
+            self.start += 1;
+        }
+        Ok(())
+    }
+
+    /// The next whole frame: `Ok(None)` if more bytes are needed (before the handshake is
+    /// complete, or inside a frame), an error if the stream is malformed.
+    pub fn next_frame(&mut self) -> Result<Option<CanFrame>, Malformed> {
+        self.check_handshake()?;
+        if !self.is_negotiated() {
+            return Ok(None);
+        }
+        match decode_frame(&self.buffer[self.start..self.end]) {
+            Ok((frame, used)) => {
+                self.start += used;
+                Ok(Some(frame))
+            }
+            Err(Malformed::Truncated) => Ok(None),
+            Err(kind) => Err(kind),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -330,6 +439,102 @@ mod tests {
             );
         }
         assert_eq!(decode_frame(&buffer[..n]), Ok((frame, n)));
+    }
+
+    fn stream_of(frames: &[CanFrame]) -> Vec<u8> {
+        let mut stream = TCP_HANDSHAKE.to_vec();
+        for frame in frames {
+            let mut wire = [0u8; MAX_FRAME_WIRE_LEN];
+            let n = encode_frame(frame, &mut wire).unwrap();
+            stream.extend_from_slice(&wire[..n]);
+        }
+        stream
+    }
+
+    /// Drains `decoder` after pushing each chunk of `stream`; the frames and the final error.
+    fn decode_in_chunks(
+        decoder: &mut TcpStreamDecoder,
+        stream: &[u8],
+        chunk: usize,
+    ) -> (Vec<CanFrame>, Option<Malformed>) {
+        let mut frames = Vec::new();
+        for mut piece in stream.chunks(chunk) {
+            while !piece.is_empty() {
+                let taken = decoder.push(piece);
+                assert!(taken > 0, "a drained decoder has room");
+                piece = &piece[taken..];
+                loop {
+                    match decoder.next_frame() {
+                        Ok(Some(frame)) => frames.push(frame),
+                        Ok(None) => break,
+                        Err(kind) => return (frames, Some(kind)),
+                    }
+                }
+            }
+        }
+        (frames, None)
+    }
+
+    #[test]
+    fn tcp_stream_decodes_the_same_in_any_chunking() {
+        let frames = [
+            CanFrame::new_standard(0x190, &[1, 2, 3, 4, 5, 6, 7, 8]).unwrap(),
+            CanFrame::new_remote(0x7FF, false, 3).unwrap(),
+            CanFrame::new_fd(0x10, true, &[0xAB; 64], crate::frame::CANFD_ESI).unwrap(),
+            CanFrame::new_extended(0x1234_5678, &[]).unwrap(),
+        ];
+        let stream = stream_of(&frames);
+        for chunk in [1, 2, 5, 11, 12, 13, 70, stream.len()] {
+            // The smallest buffer forces a compaction on nearly every push.
+            for capacity in [
+                0,
+                MAX_FRAME_WIRE_LEN + 1,
+                TcpStreamDecoder::DEFAULT_CAPACITY,
+            ] {
+                let mut decoder = TcpStreamDecoder::new(capacity);
+                let (got, error) = decode_in_chunks(&mut decoder, &stream, chunk);
+                assert_eq!(error, None, "chunk {chunk}, capacity {capacity}");
+                assert_eq!(got, frames.to_vec(), "chunk {chunk}, capacity {capacity}");
+                assert!(decoder.is_negotiated());
+                assert!(!decoder.is_mid_frame());
+            }
+        }
+    }
+
+    #[test]
+    fn tcp_stream_reports_where_it_stopped() {
+        let mut decoder = TcpStreamDecoder::new(0);
+        assert!(!decoder.is_mid_frame());
+        decoder.push(b"CANNEL");
+        assert_eq!(decoder.next_frame(), Ok(None));
+        assert!(decoder.is_mid_frame(), "half a handshake");
+        decoder.push(b"LONIv1");
+        assert_eq!(decoder.next_frame(), Ok(None));
+        assert!(decoder.is_negotiated() && !decoder.is_mid_frame());
+        decoder.push(&[0, 0, 0x01, 0x90, 2, 0xAA]);
+        assert_eq!(decoder.next_frame(), Ok(None));
+        assert!(decoder.is_mid_frame(), "half a frame");
+        assert_eq!(decoder.buffered_len(), 6);
+        decoder.push(&[0xBB]);
+        let frame = CanFrame::new_standard(0x190, &[0xAA, 0xBB]).unwrap();
+        assert_eq!(decoder.next_frame(), Ok(Some(frame)));
+        assert!(!decoder.is_mid_frame());
+    }
+
+    #[test]
+    fn tcp_stream_rejects_bad_handshakes_and_garbage() {
+        let mut decoder = TcpStreamDecoder::new(0);
+        decoder.push(b"CANNELLONIv2");
+        assert_eq!(decoder.next_frame(), Err(Malformed::BadHandshake));
+        let mut decoder = TcpStreamDecoder::new(0);
+        decoder.push(b"CANNELLONIv1");
+        decoder.push(&[0, 0, 0x01, 0x90, 9]);
+        assert_eq!(decoder.next_frame(), Err(Malformed::Oversized));
+        assert_eq!(
+            decoder.next_frame(),
+            Err(Malformed::Oversized),
+            "stays broken"
+        );
     }
 
     #[test]

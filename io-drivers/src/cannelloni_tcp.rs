@@ -10,6 +10,7 @@
 //! A stream cannot resynchronise after garbage, so malformed input (bad handshake, oversized or
 //! invalid frame) is counted and the connection dropped, as cannelloni does. A peer that closes
 //! in the middle of a frame is counted too. All buffers are allocated per connection, none per frame.
+//! The receiving half is [`TcpStreamDecoder`] (pure state, fuzzed in `fuzz/`); this module adds the socket.
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
@@ -17,7 +18,9 @@ use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant};
 
 use crate::bus::{passes_filters, Bus, BusCounters, BusError, BusState, CanFilter};
-use crate::cannelloni::{decode_frame, encode_frame, Malformed, MAX_FRAME_WIRE_LEN, TCP_HANDSHAKE};
+use crate::cannelloni::{
+    encode_frame, Malformed, TcpStreamDecoder, MAX_FRAME_WIRE_LEN, TCP_HANDSHAKE,
+};
 use crate::cannelloni_udp::wait_readable;
 use crate::frame::CanFrame;
 
@@ -28,7 +31,6 @@ pub const CONNECT_TIMEOUT: Duration = Duration::from_millis(200);
 /// A frame that has started to go out is finished within this time, or the connection is dropped
 /// (a half-written frame would corrupt the stream).
 pub const SEND_TIMEOUT: Duration = Duration::from_millis(100);
-const RX_BUFFER_LEN: usize = 16 * 1024;
 
 enum Role {
     Server {
@@ -42,19 +44,13 @@ enum Role {
 
 struct Connection {
     stream: TcpStream,
-    /// Bytes of the peer's handshake received and checked so far (12 = negotiated).
-    handshake_received: usize,
-    rx_buffer: Box<[u8]>,
-    rx_start: usize,
-    rx_end: usize,
+    /// The receiving half: handshake check and frame decoding over a buffer (pure state).
+    decoder: TcpStreamDecoder,
 }
 
 impl Connection {
     fn negotiated(&self) -> bool {
-        self.handshake_received == TCP_HANDSHAKE.len()
-    }
-    fn mid_frame(&self) -> bool {
-        self.rx_end > self.rx_start || (self.handshake_received > 0 && !self.negotiated())
+        self.decoder.is_negotiated()
     }
 }
 
@@ -175,10 +171,7 @@ impl CannelloniTcpBus {
         self.counters.connections += 1;
         self.connection = Some(Connection {
             stream,
-            handshake_received: 0,
-            rx_buffer: vec![0u8; RX_BUFFER_LEN].into_boxed_slice(),
-            rx_start: 0,
-            rx_end: 0,
+            decoder: TcpStreamDecoder::new(TcpStreamDecoder::DEFAULT_CAPACITY),
         });
     }
 
@@ -228,17 +221,9 @@ impl CannelloniTcpBus {
     /// Takes the next complete frame out of the receive buffer, checking the handshake first.
     /// `Ok(None)`: more bytes are needed.
     fn take_buffered(&mut self) -> Result<Option<CanFrame>, Malformed> {
-        self.take_buffered_handshake_only()?;
-        let Some(connection) = self.connection.as_mut().filter(|c| c.negotiated()) else {
-            return Ok(None);
-        };
-        match decode_frame(&connection.rx_buffer[connection.rx_start..connection.rx_end]) {
-            Ok((frame, used)) => {
-                connection.rx_start += used;
-                Ok(Some(frame))
-            }
-            Err(Malformed::Truncated) => Ok(None),
-            Err(kind) => Err(kind),
+        match self.connection.as_mut() {
+            Some(connection) => connection.decoder.next_frame(),
+            None => Ok(None),
         }
     }
 
@@ -247,23 +232,15 @@ impl CannelloniTcpBus {
         let Some(connection) = self.connection.as_mut() else {
             return Ok(false);
         };
-        if connection.rx_start == connection.rx_end {
-            connection.rx_start = 0;
-            connection.rx_end = 0;
-        } else if connection.rx_end == connection.rx_buffer.len() {
-            connection
-                .rx_buffer
-                .copy_within(connection.rx_start..connection.rx_end, 0);
-            connection.rx_end -= connection.rx_start;
-            connection.rx_start = 0;
+        let free = connection.decoder.unfilled();
+        if free.is_empty() {
+            // Only if frames were left undecoded; `recv_deadline` drains before it reads.
+            return Ok(false);
         }
-        let closed = match connection
-            .stream
-            .read(&mut connection.rx_buffer[connection.rx_end..])
-        {
+        let closed = match connection.stream.read(free) {
             Ok(0) => true,
             Ok(n) => {
-                connection.rx_end += n;
+                connection.decoder.filled(n);
                 return Ok(true);
             }
             Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
@@ -276,7 +253,8 @@ impl CannelloniTcpBus {
         };
         if closed {
             let reason = connection
-                .mid_frame()
+                .decoder
+                .is_mid_frame()
                 .then_some(Malformed::DisconnectedMidFrame);
             self.drop_connection(reason);
         }
@@ -305,7 +283,11 @@ impl Bus for CannelloniTcpBus {
         if !self.is_negotiated() {
             // Pick up the peer's handshake if it is already there.
             self.fill()?;
-            if let Err(kind) = self.take_buffered_handshake_only() {
+            let checked = match self.connection.as_mut() {
+                Some(connection) => connection.decoder.check_handshake(),
+                None => Ok(()),
+            };
+            if let Err(kind) = checked {
                 self.drop_connection(Some(kind));
             }
         }
@@ -400,24 +382,5 @@ impl Bus for CannelloniTcpBus {
 
     fn name(&self) -> &str {
         &self.name
-    }
-}
-
-impl CannelloniTcpBus {
-    /// Checks handshake bytes already received, without taking any frame.
-    fn take_buffered_handshake_only(&mut self) -> Result<(), Malformed> {
-        let Some(connection) = self.connection.as_mut() else {
-            return Ok(());
-        };
-        while !connection.negotiated() && connection.rx_start < connection.rx_end {
-            if connection.rx_buffer[connection.rx_start]
-                != TCP_HANDSHAKE[connection.handshake_received]
-            {
-                return Err(Malformed::BadHandshake);
-            }
-            connection.handshake_received += 1;
-            connection.rx_start += 1;
-        }
-        Ok(())
     }
 }
