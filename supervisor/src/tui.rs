@@ -503,6 +503,47 @@ fn drain(attachment: &mut Attachment, app: &mut App) -> Result<bool, ShmError> {
     Ok(!silent || attachment.state.publisher_connected())
 }
 
+/// What the terminal has for us.
+enum TerminalInput {
+    /// Nothing within the timeout.
+    Idle,
+    /// Input to read.
+    Ready,
+    /// The terminal is gone (tmux session killed, ssh dropped): time to leave.
+    HungUp,
+}
+
+/// Waits up to `timeout` for terminal input on stdin. crossterm's own `poll` spins forever on a
+/// hung-up terminal, so the hang-up is detected here first with poll(2).
+fn terminal_input(timeout: Duration) -> TerminalInput {
+    // SAFETY: isatty on fd 0 only queries it.
+    if unsafe { libc::isatty(0) } != 1 {
+        // Not a tty on stdin (crossterm then reads /dev/tty): let crossterm wait.
+        return match event::poll(timeout) {
+            Ok(true) => TerminalInput::Ready,
+            Ok(false) => TerminalInput::Idle,
+            Err(_) => TerminalInput::HungUp,
+        };
+    }
+    let mut descriptor = libc::pollfd {
+        fd: 0,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    // SAFETY: one valid pollfd, its count, a bounded timeout.
+    let result = unsafe { libc::poll(&mut descriptor, 1, timeout.as_millis() as libc::c_int) };
+    if result < 0 {
+        return TerminalInput::Idle; // EINTR (a signal): the caller re-checks its stop flag
+    }
+    if descriptor.revents & (libc::POLLHUP | libc::POLLERR | libc::POLLNVAL) != 0 {
+        TerminalInput::HungUp
+    } else if descriptor.revents & libc::POLLIN != 0 {
+        TerminalInput::Ready
+    } else {
+        TerminalInput::Idle
+    }
+}
+
 /// Runs the UI on `axis` until the operator quits or `stop` is set (SIGTERM).
 pub fn run(
     axis: &AxisName,
@@ -542,7 +583,12 @@ pub fn run(
                 }
             }
             terminal.draw(|frame| app.draw(frame)).context("drawing")?;
-            if event::poll(Duration::from_millis(40)).context("reading keys")? {
+            match terminal_input(Duration::from_millis(40)) {
+                TerminalInput::HungUp => break,
+                TerminalInput::Idle => continue,
+                TerminalInput::Ready => {}
+            }
+            if event::poll(Duration::ZERO).context("reading keys")? {
                 if let Event::Key(key) = event::read().context("reading keys")? {
                     if key.kind != KeyEventKind::Press {
                         continue;

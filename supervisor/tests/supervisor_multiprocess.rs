@@ -227,6 +227,17 @@ fn start_watch(session: &str, axis: &str) {
     );
 }
 
+/// Whether `pid` exists and is not a zombie.
+fn process_alive(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => stat
+            .rsplit(')')
+            .next()
+            .is_some_and(|rest| !rest.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
 fn cycle_on_screen(screen: &str) -> Option<u64> {
     let rest = &screen[screen.find(" cycle ")? + 7..];
     rest.split_whitespace().next()?.parse().ok()
@@ -268,9 +279,20 @@ fn tui_in_tmux_shows_axis_state_and_moving_values_survives_sigkill_and_reattache
     start_watch(&session, &axis);
     let again = wait_for_screen(&session, "state Running");
     assert!(again.contains(&format!("axis {axis}")));
-    tmux(&["send-keys", "-t", &session, "q"]);
-    std::thread::sleep(Duration::from_millis(300));
+    // Closing the terminal (tmux session killed) ends the UI instead of leaving it spinning.
+    let pid: i32 = stdout(&tmux(&["list-panes", "-t", &session, "-F", "#{pane_pid}"]))
+        .trim()
+        .parse()
+        .unwrap();
     tmux(&["kill-session", "-t", &session]);
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while process_alive(pid) {
+        assert!(
+            Instant::now() < deadline,
+            "supervisor {pid} still runs after its terminal closed"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
 
     let summary = stop_daemon(daemon);
     // The killed UI's subscription was cleaned up before its buffer could fill.
