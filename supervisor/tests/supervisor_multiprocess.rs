@@ -193,17 +193,33 @@ fn capture(session: &str) -> String {
 }
 
 fn wait_for_screen(session: &str, needle: &str) -> String {
+    wait_for_screen_all(session, &[needle])
+}
+
+/// Waits until one capture shows every needle (a capture can fall between two partial redraws).
+fn wait_for_screen_all(session: &str, needles: &[&str]) -> String {
     let deadline = Instant::now() + Duration::from_secs(20);
     loop {
         let screen = capture(session);
-        if screen.contains(needle) {
+        if needles.iter().all(|needle| screen.contains(needle)) {
             return screen;
         }
         assert!(
             Instant::now() < deadline,
-            "screen never showed {needle:?}:\n{screen}"
+            "screen never showed {needles:?}:\n{screen}"
         );
         std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Kills the tmux session when the test ends, also when it fails.
+struct SessionGuard(String);
+
+impl Drop for SessionGuard {
+    fn drop(&mut self) {
+        let _ = Command::new("tmux")
+            .args(["kill-session", "-t", &self.0])
+            .output();
     }
 }
 
@@ -247,11 +263,15 @@ fn cycle_on_screen(screen: &str) -> Option<u64> {
 fn tui_in_tmux_shows_axis_state_and_moving_values_survives_sigkill_and_reattaches() {
     let axis = unique_axis("tui");
     let session = format!("pneuma-test-{axis}");
+    let _cleanup = SessionGuard(session.clone());
     start_watch(&session, &axis);
     wait_for_screen(&session, &format!("daemon not running on axis {axis}"));
 
     let daemon = spawn_daemon(&axis, &["--armed"]);
-    let first = wait_for_screen(&session, "state Running");
+    let first = wait_for_screen_all(
+        &session,
+        &["state Running", "y, y_d [m]", "Q_hat", "events"],
+    );
     assert!(first.contains(&format!("axis {axis}")), "{first}");
     assert!(
         first.contains("y, y_d [m]") && first.contains("Q_hat"),
