@@ -179,7 +179,7 @@ fn status(axis: &AxisName, timeout: Duration, json: bool) -> ExitCode {
         Err(error) => return fail(&error),
     };
     let opened = client
-        .open_state(64)
+        .open_state(4096) // deep enough that a descheduled status never makes the daemon discard
         .and_then(|state| Ok((state, client.open_diagnostics()?, client.open_events()?)));
     let (state, diagnostics, events) = match opened {
         Ok(opened) => opened,
