@@ -31,6 +31,9 @@ use pneumatics::Measurement;
 use crate::config::{BusConfig, DaemonConfig};
 use crate::control_loop::{CycleClock, DaqCounters, DaqHealth, DaqPort, SampleFault, ValveCommand};
 
+/// Sleep between two receive polls while waiting for the TPDOs (the in-cycle deadline's
+/// resolution).
+const RECEIVE_POLL_INTERVAL: Duration = Duration::from_micros(20);
 /// Shortest interval between two NMT start requests, ns.
 const NMT_START_INTERVAL_NS: u64 = 100_000_000;
 
@@ -163,9 +166,19 @@ impl DaqPort for CanDaq {
         let mut tpdo2 = None;
         let mut corrupt = false;
         while tpdo1.is_none() || tpdo2.is_none() {
-            let frame = match self.bus.recv_deadline(deadline) {
+            // Poll without waiting, then sleep a short slice: the transports' own waits
+            // (poll(2)) have millisecond granularity, far coarser than a sub-millisecond
+            // in-cycle deadline.
+            let frame = match self.bus.recv_deadline(Instant::now()) {
                 Ok(Some(frame)) => frame,
-                Ok(None) => break,
+                Ok(None) => {
+                    let now = Instant::now();
+                    if now >= deadline {
+                        break;
+                    }
+                    std::thread::sleep(RECEIVE_POLL_INTERVAL.min(deadline - now));
+                    continue;
+                }
                 Err(_) => break,
             };
             self.counters.rx_frames += 1;

@@ -1,0 +1,339 @@
+//! `pneumad run`'s loop in real time over cannelloni UDP on loopback, against the in-test DAQ
+//! ([`common::Responder`], sync-stepped plant): the closed loop matches `pneumad simulate`,
+//! faults are detected with the right flag and the valve gets the safe command within
+//! `max_missed_samples + 1` cycles, and commands over shm change the published state.
+
+mod common;
+
+use std::sync::atomic::Ordering;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use common::{scenario_config, Behaviour, Responder};
+use pneuma_daemon::run::{run, RunOptions};
+use pneuma_daemon::service::SharedStatus;
+use shm_schema::{
+    AxisName, ClientNode, Command, ControlLaw, GainKey, MachineState, RejectReason, StateSample,
+};
+
+fn run_against(
+    config: &pneuma_daemon::DaemonConfig,
+    duration_s: f64,
+) -> pneuma_daemon::run::RunOutcome {
+    let options = RunOptions {
+        duration: Some(Duration::from_secs_f64(duration_s)),
+        arm: true,
+        stall_after: None,
+    };
+    run(config, &options, Arc::new(SharedStatus::default())).expect("run")
+}
+
+#[test]
+fn closed_loop_over_udp_tracks_like_simulate() {
+    let _serial = common::exclusive();
+    let scenario = "paper-vsc-under50-estimated";
+    let (mut config, plant) = scenario_config(scenario);
+    let responder = Responder::start(plant, config.loop_.period_s(), 7, Behaviour::default());
+    config.bus.address = responder.daemon_address().parse().unwrap();
+    // 4 s of trajectory after the arm (about 0.1 s of boot before it)
+    let outcome = run_against(&config, 4.2);
+    let report = responder.stop();
+
+    let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
+    file.simulation.duration_s = 4.0;
+    let sim = pneuma_daemon::sim::run(&file, scenario).unwrap().summary;
+    let bus = &outcome.stats;
+    eprintln!(
+        "bus: max after 2 s {:.3} mm rms {:.3} mm (cycles {}, missed {}, e2e {}, faults {:?}); \
+         simulate: {:.3} mm rms {:.3} mm; SYNC->RPDO p50 {} us p99 {} us",
+        bus.tracking_error_mm.max_after_2s,
+        bus.tracking_error_mm.rms,
+        bus.cycles,
+        bus.missed_samples,
+        bus.e2e_errors,
+        bus.faults,
+        sim.max_abs_err_mm_after_2s,
+        sim.rms_err_mm_after_2s,
+        outcome.timing.sync_to_command_us.p50_us,
+        outcome.timing.sync_to_command_us.p99_us,
+    );
+    assert!(bus.faults.is_empty(), "{:?}", bus.faults);
+    assert!(report.rpdo_applied > 3500, "{report:?}");
+    assert_eq!(report.rpdo_rejected, 0);
+    assert!(
+        (bus.tracking_error_mm.max_after_2s - sim.max_abs_err_mm_after_2s).abs() <= 1.0,
+        "bus {} mm vs simulate {} mm",
+        bus.tracking_error_mm.max_after_2s,
+        sim.max_abs_err_mm_after_2s
+    );
+}
+
+/// Runs armed against a responder with `behaviour`; returns the outcome and its report.
+fn fault_run(
+    behaviour: Behaviour,
+    duration_s: f64,
+) -> (pneuma_daemon::run::RunOutcome, common::Report) {
+    let _serial = common::exclusive();
+    let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
+    config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let responder = Responder::start(plant, config.loop_.period_s(), 3, behaviour);
+    config.bus.address = responder.daemon_address().parse().unwrap();
+    let outcome = run_against(&config, duration_s);
+    (outcome, responder.stop())
+}
+
+#[test]
+fn a_silent_daq_faults_and_gets_the_safe_command_within_max_missed_plus_one() {
+    let silent_after = 400;
+    let (outcome, report) = fault_run(
+        Behaviour {
+            silent_after: Some(silent_after),
+            ..Default::default()
+        },
+        1.0,
+    );
+    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
+    assert_eq!(faults.first(), Some(&"sensor_timeout"), "{faults:?}");
+    let disabled_at = report.first_disable_at_sync.expect("a safe RPDO");
+    eprintln!("silent after SYNC {silent_after}, safe RPDO after SYNC {disabled_at}");
+    assert!(
+        disabled_at > silent_after && disabled_at <= silent_after + 3 + 1,
+        "safe command after SYNC {disabled_at}, DAQ silent after {silent_after}"
+    );
+    assert_eq!(outcome.timing.final_state, "Fault");
+}
+
+#[test]
+fn corrupted_tpdos_fault_as_e2e_errors() {
+    let (outcome, report) = fault_run(
+        Behaviour {
+            corrupt_tpdo_from: Some(300),
+            ..Default::default()
+        },
+        0.8,
+    );
+    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
+    assert_eq!(faults.first(), Some(&"e2e_error"), "{faults:?}");
+    assert!(outcome.stats.e2e_errors >= 4, "{}", outcome.stats.e2e_errors);
+    let disabled_at = report.first_disable_at_sync.expect("a safe RPDO");
+    assert!(disabled_at <= 300 + 3, "safe command after SYNC {disabled_at}");
+}
+
+#[test]
+fn an_emcy_and_a_lost_heartbeat_are_faults() {
+    let (outcome, _) = fault_run(
+        Behaviour {
+            emergency_at: Some(300),
+            ..Default::default()
+        },
+        0.6,
+    );
+    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
+    assert_eq!(faults, ["daq_emergency"]);
+
+    let (outcome, report) = fault_run(
+        Behaviour {
+            heartbeat_stop_after: Some(200),
+            ..Default::default()
+        },
+        1.0,
+    );
+    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
+    assert_eq!(faults, ["heartbeat_lost"]);
+    // the heartbeat timeout is 350 ms: the fault comes 250..=450 ms after the last heartbeat
+    let at = outcome.stats.faults[0].cycle;
+    assert!((300..=800).contains(&at), "heartbeat fault at cycle {at}");
+    assert!(report.first_disable_at_sync.is_some());
+}
+
+fn wait_for_state(
+    subscriber: &shm_schema::StateSubscriber,
+    timeout: Duration,
+    mut predicate: impl FnMut(&StateSample) -> bool,
+) -> Option<StateSample> {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        while let Some(sample) = subscriber.receive().unwrap() {
+            if predicate(&sample) {
+                return Some(sample);
+            }
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    None
+}
+
+#[test]
+fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing() {
+    let _serial = common::exclusive();
+    let (mut config, plant) = scenario_config("paper-prop-under50-estimated");
+    let responder = Responder::start(
+        plant,
+        config.loop_.period_s(),
+        5,
+        Behaviour {
+            emergency_at: Some(4000),
+            ..Default::default()
+        },
+    );
+    config.bus.address = responder.daemon_address().parse().unwrap();
+    config.shm.enabled = true;
+    config.shm.axis = format!("cmdtest{}", std::process::id());
+    let axis = AxisName::new(&config.shm.axis).unwrap();
+    let status = Arc::new(SharedStatus::default());
+    let daemon_status = Arc::clone(&status);
+    let daemon = std::thread::spawn(move || {
+        run(
+            &config,
+            &RunOptions {
+                duration: Some(Duration::from_secs(10)),
+                arm: false,
+                stall_after: None,
+            },
+            daemon_status,
+        )
+    });
+
+    let client = {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            match ClientNode::new(&axis, "cmdtest") {
+                Ok(client) => match (client.open_state(4096), client.open_commands()) {
+                    (Ok(state), Ok(commands)) if commands.server_connected() => {
+                        break (client, state, commands)
+                    }
+                    _ => {}
+                },
+                Err(_) => {}
+            }
+            assert!(Instant::now() < deadline, "daemon's services did not appear");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let (_node, state, mut commands) = client;
+    let timeout = Duration::from_secs(2);
+    let ready = wait_for_state(&state, Duration::from_secs(3), |s| {
+        s.machine_state() == Some(MachineState::Ready)
+    })
+    .expect("Ready");
+    assert_eq!(ready.u, 0.0);
+
+    // invalid commands are rejected with a reason and change nothing
+    let reject = |commands: &mut shm_schema::CommandClient, command: Command| {
+        let answer = commands.send(&command, timeout).unwrap();
+        assert!(!answer.is_accepted(), "{command:?} accepted");
+        answer.reject_reason().unwrap()
+    };
+    assert_eq!(reject(&mut commands, Command::Reset), RejectReason::NotFaulted);
+    assert_eq!(
+        reject(
+            &mut commands,
+            Command::SetGain {
+                key: GainKey::Kp,
+                value: -1.0
+            }
+        ),
+        RejectReason::NonPositiveGain
+    );
+    assert_eq!(
+        reject(
+            &mut commands,
+            Command::TrajectorySine {
+                amplitude_m: 0.6,
+                omega_rad_s: 2.0,
+                offset_m: 0.5
+            }
+        ),
+        RejectReason::TrajectoryOutsideStroke
+    );
+    let mut unknown_law = Command::SetLaw(ControlLaw::Proportional).to_request(0);
+    unknown_law.arg_code = 77;
+    let answer = commands.send_request(unknown_law, timeout).unwrap();
+    assert_eq!(answer.reject_reason(), Some(RejectReason::UnknownLaw));
+    let still = wait_for_state(&state, timeout, |_| true).unwrap();
+    assert_eq!(still.machine_state(), Some(MachineState::Ready));
+    assert_eq!(still.law(), Some(ControlLaw::Proportional));
+
+    // arm: Running, the valve moves
+    let answer = commands.send(&Command::Arm, timeout).unwrap();
+    assert!(answer.is_accepted(), "{answer:?}");
+    assert_eq!(answer.machine_state, MachineState::Running as u32);
+    let running = wait_for_state(&state, timeout, |s| {
+        s.machine_state() == Some(MachineState::Running) && s.u != 0.0
+    });
+    assert!(running.is_some());
+
+    // law switch while running: bumpless (no jump in u beyond the normal cycle-to-cycle change)
+    let mut before = Vec::new();
+    wait_for_state(&state, Duration::from_secs(3), |s| {
+        before.push(s.u);
+        before.len() >= 1500
+    });
+    let answer = commands
+        .send(&Command::SetLaw(ControlLaw::VariableStructure), timeout)
+        .unwrap();
+    assert!(answer.is_accepted());
+    let mut after = Vec::new();
+    let mut missed = (0, 0);
+    wait_for_state(&state, timeout, |s| {
+        if s.law() == Some(ControlLaw::VariableStructure) {
+            if after.is_empty() {
+                missed.0 = s.missed_samples;
+            }
+            missed.1 = s.missed_samples;
+            after.push(s.u);
+        }
+        after.len() >= 100
+    });
+    let max_step = |u: &[f64]| u.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+    let (normal, switched) = (max_step(&before[before.len() - 300..]), max_step(&after));
+    eprintln!(
+        "max |du| per cycle: normal {normal:.4}, after the law switch {switched:.4} \
+         (samples missed meanwhile: {})",
+        missed.1 - missed.0
+    );
+    assert!(switched <= 2.0 * normal.max(0.01), "{switched} vs {normal}");
+
+    // a gain change is applied and a trajectory command accepted
+    assert!(commands
+        .send(
+            &Command::SetGain {
+                key: GainKey::Lambda,
+                value: 40.0
+            },
+            timeout
+        )
+        .unwrap()
+        .is_accepted());
+    assert!(commands
+        .send(
+            &Command::TrajectoryMove {
+                to_m: 0.4,
+                time_s: 0.5
+            },
+            timeout
+        )
+        .unwrap()
+        .is_accepted());
+    let moved = wait_for_state(&state, Duration::from_secs(2), |s| (s.y_d - 0.4).abs() < 1e-9);
+    assert!(moved.is_some(), "y_d did not reach the move's target");
+
+    // the responder's EMCY at SYNC 4000 faults the loop: arm refused until reset
+    let faulted = wait_for_state(&state, Duration::from_secs(6), |s| {
+        s.machine_state() == Some(MachineState::Fault)
+    })
+    .expect("Fault");
+    assert_eq!(faulted.u, 0.0);
+    assert!(faulted
+        .faults()
+        .contains(shm_schema::FaultFlags::DAQ_EMERGENCY));
+    assert_eq!(reject(&mut commands, Command::Arm), RejectReason::ArmWhileFaulted);
+    let answer = commands.send(&Command::Reset, timeout).unwrap();
+    assert!(answer.is_accepted(), "{answer:?}");
+    assert_eq!(answer.machine_state, MachineState::Ready as u32);
+
+    status.stop.store(true, Ordering::Relaxed);
+    let outcome = daemon.join().unwrap().unwrap();
+    assert_eq!(outcome.stats.faults.len(), 1);
+    drop(responder);
+}
