@@ -202,6 +202,85 @@ impl CommandProfile {
     }
 }
 
+/// The values of a profile at `t = k * step_s`, k = 0, 1, 2, ..., cheaper than calling
+/// [`CommandProfile::value_at`] at every integrator step: the sine advances its phase by a
+/// rotation (re-synchronized with `sin`/`cos` every [`SINE_RESYNC_STEPS`] steps, so the error
+/// stays below 1e-13), the table keeps a cursor instead of searching. Allocation-free.
+#[derive(Debug, Clone)]
+pub struct CommandSampler<'a> {
+    profile: &'a CommandProfile,
+    step_s: f64,
+    index: u64,
+    /// Sine: `(sin, cos)` of the current phase, and of one step's phase increment.
+    rotation: (f64, f64, f64, f64),
+    /// Table: index of the first time > t.
+    cursor: usize,
+}
+
+/// Steps between exact re-evaluations of the sine in [`CommandSampler`].
+pub const SINE_RESYNC_STEPS: u64 = 1024;
+
+impl CommandProfile {
+    /// A sampler of this profile at `t = k * step_s` (`step_s` > 0).
+    pub fn sampler(&self, step_s: f64) -> CommandSampler<'_> {
+        let increment = match self {
+            Self::Sine { frequency_hz, .. } => std::f64::consts::TAU * frequency_hz * step_s,
+            _ => 0.0,
+        };
+        CommandSampler {
+            profile: self,
+            step_s,
+            index: 0,
+            rotation: (0.0, 1.0, increment.sin(), increment.cos()),
+            cursor: 0,
+        }
+    }
+}
+
+impl CommandSampler<'_> {
+    /// The command at `t = k * step_s` for the next k (starting at 0).
+    #[inline]
+    pub fn next_value(&mut self) -> f64 {
+        let k = self.index;
+        self.index += 1;
+        let t_s = k as f64 * self.step_s;
+        match self.profile {
+            CommandProfile::Sine {
+                amplitude,
+                frequency_hz,
+            } => {
+                let (sin, cos, sin_step, cos_step) = self.rotation;
+                let (sin, cos) = if k % SINE_RESYNC_STEPS == 0 {
+                    let phase = std::f64::consts::TAU * frequency_hz * t_s;
+                    (phase.sin(), phase.cos())
+                } else {
+                    (sin, cos)
+                };
+                // rotate to the next step's phase
+                self.rotation.0 = sin * cos_step + cos * sin_step;
+                self.rotation.1 = cos * cos_step - sin * sin_step;
+                amplitude * sin
+            }
+            CommandProfile::Table { times_s, values } => {
+                while self.cursor < times_s.len() && times_s[self.cursor] <= t_s {
+                    self.cursor += 1;
+                }
+                let upper = self.cursor;
+                if upper == 0 {
+                    values[0]
+                } else if upper == times_s.len() {
+                    values[values.len() - 1]
+                } else {
+                    let (t0, t1) = (times_s[upper - 1], times_s[upper]);
+                    let (u0, u1) = (values[upper - 1], values[upper]);
+                    u0 + (u1 - u0) * (t_s - t0) / (t1 - t0)
+                }
+            }
+            other => other.value_at(t_s),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -235,6 +314,28 @@ mod tests {
         assert_eq!(p.value_at(1.0), 0.5);
         assert!((p.value_at(2.0) - 0.0).abs() < 1e-12);
         assert_eq!(p.value_at(10.0), -0.5);
+    }
+
+    #[test]
+    fn sampler_matches_value_at_on_the_step_grid() {
+        let table =
+            CommandProfile::from_csv_text("0.001,0.1\n0.5,-0.7\n0.50001,0.9\n3,0.2\n").unwrap();
+        for profile in [
+            CommandProfile::parse("sine:0.3,1.0").unwrap(),
+            CommandProfile::parse("sine:1,37.5").unwrap(),
+            CommandProfile::parse("step:0.4@0.25").unwrap(),
+            CommandProfile::parse("const:-0.2").unwrap(),
+            table,
+        ] {
+            let step_s = 1e-5;
+            let mut sampler = profile.sampler(step_s);
+            let mut worst: f64 = 0.0;
+            for k in 0..400_000u64 {
+                let expected = profile.value_at(k as f64 * step_s);
+                worst = worst.max((sampler.next_value() - expected).abs());
+            }
+            assert!(worst < 1e-12, "{profile:?}: differs by {worst}");
+        }
     }
 
     #[test]

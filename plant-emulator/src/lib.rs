@@ -22,7 +22,7 @@ pub mod rng;
 pub mod sensors;
 pub mod valve;
 
-pub use command::{CommandProfile, CommandSpecError};
+pub use command::{CommandProfile, CommandSampler, CommandSpecError};
 pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
 pub use friction::{FrictionConfig, LuGre};
 pub use offline::{run_offline, OfflineSummary, CSV_HEADER};

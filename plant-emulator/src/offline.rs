@@ -92,10 +92,12 @@ pub fn run_offline<W: Write>(
     writeln!(csv, "{CSV_HEADER}")?;
     write_row(csv, plant, &state, profile.value_at(0.0))?;
     summary.rows += 1;
+    let mut commands = profile.sampler(h);
     for k in 1..=steps {
         let t0 = (k - 1) as f64 * h;
         let step = if k == steps { duration_s - t0 } else { h };
-        plant.step_by(&mut state, profile.value_at(t0), step);
+        // the command at t0 = (k - 1) h, held over the step
+        plant.step_by(&mut state, commands.next_value(), step);
         // time from the step count, not from summing steps (no drift in long runs)
         state.time_s = if k == steps { duration_s } else { k as f64 * h };
         summary.position_min_m = summary.position_min_m.min(state.position_m);

@@ -27,7 +27,7 @@ unsafe impl GlobalAlloc for CountingAllocator {
 static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
-fn advance_signals_profiles_and_sensors_do_not_allocate() {
+fn advance_signals_profiles_samplers_and_sensors_do_not_allocate() {
     for kind in [ValveKind::Polynomial, ValveKind::Iso6358] {
         let mut config = PlantConfig::default();
         config.valve.kind = kind;
@@ -39,6 +39,7 @@ fn advance_signals_profiles_and_sensors_do_not_allocate() {
         sensors.set_fault(SensorChannel::P2, SensorFault::Dropout(0.5));
         let mut state = plant.initial_state();
         let mut checksum = 0.0;
+        let table = CommandProfile::from_csv_text("0,0\n0.5,0.5\n1.5,-0.5\n").expect("valid table");
 
         let before = ALLOCATIONS.load(Ordering::SeqCst);
         for _ in 0..2000 {
@@ -47,6 +48,12 @@ fn advance_signals_profiles_and_sensors_do_not_allocate() {
             let signals = plant.signals(&state, u);
             let counts = sensors.sample(&state, config.cylinder.supply_pressure_pa);
             checksum += signals.friction_n + f64::from(counts.p1);
+        }
+        for sampled in [&profile, &table] {
+            let mut sampler = sampled.sampler(1e-5);
+            for _ in 0..200_000 {
+                checksum += sampler.next_value();
+            }
         }
         let allocated = ALLOCATIONS.load(Ordering::SeqCst) - before;
 
