@@ -33,6 +33,12 @@ fn closed_loop_over_udp_tracks_like_simulate() {
     let _serial = common::exclusive();
     let scenario = "paper-vsc-under50-estimated";
     let (mut config, plant) = scenario_config(scenario);
+    // co-simulation: every deadline runs (a skipped one would put the loop's time a period
+    // ahead of the sync-stepped plant), and a VM's multi-millisecond wake-up stalls are held
+    // through rather than faulted
+    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+    config.loop_.max_missed_samples = 20;
+    config.loop_.max_consecutive_overruns = 50;
     let responder = Responder::start(plant, config.loop_.period_s(), 7, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
     // 4 s of trajectory after the arm (about 0.1 s of boot before it)
@@ -114,9 +120,16 @@ fn corrupted_tpdos_fault_as_e2e_errors() {
     );
     let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
     assert_eq!(faults.first(), Some(&"e2e_error"), "{faults:?}");
-    assert!(outcome.stats.e2e_errors >= 4, "{}", outcome.stats.e2e_errors);
+    assert!(
+        outcome.stats.e2e_errors >= 4,
+        "{}",
+        outcome.stats.e2e_errors
+    );
     let disabled_at = report.first_disable_at_sync.expect("a safe RPDO");
-    assert!(disabled_at <= 300 + 3, "safe command after SYNC {disabled_at}");
+    assert!(
+        disabled_at <= 300 + 3,
+        "safe command after SYNC {disabled_at}"
+    );
 }
 
 #[test]
@@ -206,7 +219,10 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
                 },
                 Err(_) => {}
             }
-            assert!(Instant::now() < deadline, "daemon's services did not appear");
+            assert!(
+                Instant::now() < deadline,
+                "daemon's services did not appear"
+            );
             std::thread::sleep(Duration::from_millis(20));
         }
     };
@@ -224,7 +240,10 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
         assert!(!answer.is_accepted(), "{command:?} accepted");
         answer.reject_reason().unwrap()
     };
-    assert_eq!(reject(&mut commands, Command::Reset), RejectReason::NotFaulted);
+    assert_eq!(
+        reject(&mut commands, Command::Reset),
+        RejectReason::NotFaulted
+    );
     assert_eq!(
         reject(
             &mut commands,
@@ -285,7 +304,11 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
         }
         after.len() >= 100
     });
-    let max_step = |u: &[f64]| u.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0.0, f64::max);
+    let max_step = |u: &[f64]| {
+        u.windows(2)
+            .map(|w| (w[1] - w[0]).abs())
+            .fold(0.0, f64::max)
+    };
     let (normal, switched) = (max_step(&before[before.len() - 300..]), max_step(&after));
     eprintln!(
         "max |du| per cycle: normal {normal:.4}, after the law switch {switched:.4} \
@@ -315,7 +338,9 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
         )
         .unwrap()
         .is_accepted());
-    let moved = wait_for_state(&state, Duration::from_secs(2), |s| (s.y_d - 0.4).abs() < 1e-9);
+    let moved = wait_for_state(&state, Duration::from_secs(2), |s| {
+        (s.y_d - 0.4).abs() < 1e-9
+    });
     assert!(moved.is_some(), "y_d did not reach the move's target");
 
     // the responder's EMCY at SYNC 4000 faults the loop: arm refused until reset
@@ -327,7 +352,10 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     assert!(faulted
         .faults()
         .contains(shm_schema::FaultFlags::DAQ_EMERGENCY));
-    assert_eq!(reject(&mut commands, Command::Arm), RejectReason::ArmWhileFaulted);
+    assert_eq!(
+        reject(&mut commands, Command::Arm),
+        RejectReason::ArmWhileFaulted
+    );
     let answer = commands.send(&Command::Reset, timeout).unwrap();
     assert!(answer.is_accepted(), "{answer:?}");
     assert_eq!(answer.machine_state, MachineState::Ready as u32);

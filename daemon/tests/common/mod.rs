@@ -19,8 +19,8 @@ use std::time::{Duration, Instant};
 
 use io_drivers::cannelloni_udp::CannelloniUdpBus;
 use io_drivers::protocol::{
-    DaqMessage, Emcy, Heartbeat, MessageKind, NmtCommand, NmtState, Tpdo1, Tpdo2, EMCY_RPDO_TIMEOUT,
-    STATUS_ENABLED, STATUS_SAFE_STATE,
+    DaqMessage, Emcy, Heartbeat, MessageKind, NmtCommand, NmtState, Tpdo1, Tpdo2,
+    EMCY_RPDO_TIMEOUT, STATUS_ENABLED, STATUS_SAFE_STATE,
 };
 use io_drivers::{Bus, E2eChecker, NodeId};
 use plant_emulator::{Plant, PlantConfig};
@@ -41,6 +41,9 @@ pub struct Behaviour {
 /// What the responder saw.
 #[derive(Debug, Clone, Default)]
 pub struct Report {
+    /// SYNC frames seen in any NMT state.
+    pub sync_frames: u64,
+    /// SYNCs answered (operational).
     pub syncs: u64,
     pub rpdo_valid: u64,
     pub rpdo_rejected: u64,
@@ -145,6 +148,9 @@ impl Responder {
                 };
                 let checked = checker.check(&frame);
                 let mut r = thread_report.lock().unwrap();
+                if matches!(checked, Ok(DaqMessage::Sync(_))) {
+                    r.sync_frames += 1;
+                }
                 match checked {
                     Ok(DaqMessage::Nmt(m)) if m.target_node == 0 || m.target_node == node.get() => {
                         if m.command == NmtCommand::Start {

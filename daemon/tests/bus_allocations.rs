@@ -1,0 +1,123 @@
+//! The RT thread's steady-state work over the bus allocates nothing: a counting global
+//! allocator (counting on the loop's thread only) sees zero allocations in 10 000 cycles of
+//! `ControlLoop<CanDaq, RtClock>` over cannelloni UDP against the in-test DAQ, each cycle also
+//! recorded into the run statistics, pushed into the sample ring, with commands applied.
+
+mod common;
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+use common::{scenario_config, Behaviour, Responder};
+use pneuma_daemon::can_daq::{CanDaq, RtClock};
+use pneuma_daemon::control_loop::ControlLoop;
+use pneuma_daemon::service::RingSample;
+use pneuma_daemon::stats::RunAccumulator;
+use shm_schema::{Command, ControlLaw, MachineState};
+
+struct CountingAllocator;
+
+static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
+thread_local! {
+    static COUNTING: Cell<bool> = const { Cell::new(false) };
+}
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for CountingAllocator {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.with(Cell::get) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: CountingAllocator = CountingAllocator;
+
+fn allocations_during(work: impl FnOnce()) -> u64 {
+    let before = ALLOCATIONS.load(Ordering::Relaxed);
+    COUNTING.with(|c| c.set(true));
+    work();
+    COUNTING.with(|c| c.set(false));
+    ALLOCATIONS.load(Ordering::Relaxed) - before
+}
+
+#[test]
+fn ten_thousand_cycles_over_the_bus_allocate_nothing() {
+    let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
+    // 2 kHz keeps the test at about 5 s; the loop's code path is the same at any period
+    config.loop_.period_us = 500;
+    config.loop_.max_missed_samples = 1000;
+    config.loop_.max_consecutive_overruns = 1000;
+    let responder = Responder::start(plant, config.loop_.period_s(), 11, Behaviour::default());
+    config.bus.address = responder.daemon_address().parse().unwrap();
+
+    let bus = io_drivers::open_bus(&config.bus.address).unwrap();
+    let daq = CanDaq::new(bus, &config).unwrap();
+    let mut control =
+        ControlLoop::new(&config, daq, RtClock::starting_in(Duration::from_millis(1))).unwrap();
+    control.arm_when_ready(true);
+    let mut stats = RunAccumulator::new();
+    let (mut producer, mut consumer) = rtrb::RingBuffer::<RingSample>::new(64);
+    let (mut command_tx, mut command_rx) = rtrb::RingBuffer::<Command>::new(4);
+
+    // start-up: boot, NMT start, Ready, armed, estimators settled
+    for _ in 0..1000 {
+        control.run_cycle();
+    }
+    assert_eq!(control.state(), MachineState::Running);
+
+    let mut running_cycles = 0u64;
+    let mut law_switches = 0u64;
+    let counted = allocations_during(|| {
+        for sequence in 0..10_000u64 {
+            if sequence % 1000 == 500 {
+                // the service thread's side of the command ring, here on the same thread
+                let law = if law_switches % 2 == 0 {
+                    ControlLaw::VariableStructure
+                } else {
+                    ControlLaw::Proportional
+                };
+                let _ = command_tx.push(Command::SetLaw(law));
+                law_switches += 1;
+            }
+            let sample = control.run_cycle();
+            stats.record(&sample);
+            let _ = producer.push(RingSample { sequence, sample });
+            let _ = consumer.pop();
+            while let Ok(command) = command_rx.pop() {
+                let _ = control.apply_command(command);
+            }
+            running_cycles += u64::from(sample.state == MachineState::Running);
+        }
+    });
+    control.make_safe();
+    let report = responder.stop();
+    eprintln!(
+        "{counted} allocations in 10 000 cycles ({running_cycles} running, {} RPDOs applied, \
+         {law_switches} law switches)",
+        report.rpdo_applied
+    );
+    assert_eq!(running_cycles, 10_000);
+    assert!(report.rpdo_applied >= 10_000, "{report:?}");
+    assert_eq!(counted, 0, "allocations in the steady-state cycle");
+
+    // the counter does count on this thread
+    let n = allocations_during(|| {
+        let v: Vec<u64> = std::hint::black_box(Vec::with_capacity(8));
+        std::hint::black_box(&v);
+    });
+    assert!(n > 0);
+}
