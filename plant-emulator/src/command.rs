@@ -250,7 +250,7 @@ impl CommandSampler<'_> {
                 frequency_hz,
             } => {
                 let (sin, cos, sin_step, cos_step) = self.rotation;
-                let (sin, cos) = if k % SINE_RESYNC_STEPS == 0 {
+                let (sin, cos) = if k.is_multiple_of(SINE_RESYNC_STEPS) {
                     let phase = std::f64::consts::TAU * frequency_hz * t_s;
                     (phase.sin(), phase.cos())
                 } else {
