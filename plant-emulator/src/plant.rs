@@ -3,8 +3,8 @@
 //! State `x = [y, y_dot, p1, p2, z, spool position, spool velocity]` (m, m/s, Pa, Pa, m, 1, 1/s):
 //! - mechanics, eq. (1): `M y_dd = A (p1 - p2) - F_friction(y_dot, z) - F_external`;
 //! - chambers, eqs. (2)-(3) with the valve's mass flows (as `pneumatics::model::pressure_rates`,
-//!   regrouped so that the divisions by the volumes run beside the flow computation instead of
-//!   after it: the step is latency-bound, see `evaluate`);
+//!   regrouped so that the divisions by the volumes need not wait for the flows, see
+//!   `evaluate`);
 //! - LuGre bristle state `z` (see [`crate::friction`]);
 //! - optional spool dynamics (see [`crate::valve::SpoolConfig`]).
 //!
@@ -275,8 +275,12 @@ impl Plant {
         self.step_by(state, command, self.step_s());
     }
 
-    /// One step of `h` seconds (sub-stepped where stiff, see the module docs).
+    /// One step of `h` seconds (sub-stepped where stiff, see the module docs); a step that is
+    /// not finite and positive does nothing.
     pub fn step_by(&self, state: &mut PlantState, command: f64, h: f64) {
+        if !(h.is_finite() && h > 0.0) {
+            return;
+        }
         let command = if command.is_finite() {
             command.clamp(-1.0, 1.0)
         } else {
@@ -397,9 +401,9 @@ impl Plant {
         } else {
             (command, 0.0, 0.0)
         };
-        // The step is latency-bound (each RK4 stage waits for the previous one), so every
-        // factor that depends on the position or velocity only is formed beside the chain
-        // pressure -> flow -> pressure rate, not in it.
+        // Each RK4 stage waits for the previous one, so the factors that depend on the
+        // position or velocity only are formed beside the chain pressure -> flow -> pressure
+        // rate, not in it.
         let (volume_1, volume_2) = c.volumes(position);
         let (inverse_volume_1, inverse_volume_2) = (1.0 / volume_1, 1.0 / volume_2);
         let rav = self.heat_ratio_area * velocity;
