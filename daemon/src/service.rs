@@ -365,11 +365,7 @@ impl Service {
         d.cycle = ring.sequence;
         d.monotonic_ns = monotonic_now_ns();
         d.t_s = s.time_s;
-        d.exec_time_avg_ns = if self.exec_count > 0 {
-            self.exec_sum_ns / self.exec_count
-        } else {
-            0
-        };
+        d.exec_time_avg_ns = self.exec_sum_ns.checked_div(self.exec_count).unwrap_or(0);
         d.overruns = s.overruns;
         d.missed_samples = s.missed_samples;
         d.can_tx_frames = s.daq.tx_frames;

@@ -85,7 +85,7 @@ fn ten_thousand_cycles_over_the_bus_allocate_nothing() {
         for sequence in 0..10_000u64 {
             if sequence % 1000 == 500 {
                 // the service thread's side of the command ring, here on the same thread
-                let law = if law_switches % 2 == 0 {
+                let law = if law_switches.is_multiple_of(2) {
                     ControlLaw::VariableStructure
                 } else {
                     ControlLaw::Proportional

@@ -29,7 +29,7 @@ fn ready_watchdog_while_running_none_after_a_stall_stopping_on_sigterm() {
         .unwrap();
 
     let started = Instant::now();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_pneumad"))
+    let child = Command::new(env!("CARGO_BIN_EXE_pneumad"))
         .args(["run", "--arm", "--debug-stall-after", "2", "--config"])
         .arg(&config_path)
         .env("NOTIFY_SOCKET", &socket_path)

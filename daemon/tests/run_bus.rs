@@ -192,6 +192,9 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     config.bus.address = responder.daemon_address().parse().unwrap();
     config.shm.enabled = true;
     config.shm.axis = format!("cmdtest{}", std::process::id());
+    // this test is about commands: hold through this VM's multi-millisecond stalls
+    config.loop_.max_missed_samples = 20;
+    config.loop_.max_consecutive_overruns = 50;
     let axis = AxisName::new(&config.shm.axis).unwrap();
     let status = Arc::new(SharedStatus::default());
     let daemon_status = Arc::clone(&status);
@@ -210,14 +213,13 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     let client = {
         let deadline = Instant::now() + Duration::from_secs(5);
         loop {
-            match ClientNode::new(&axis, "cmdtest") {
-                Ok(client) => match (client.open_state(4096), client.open_commands()) {
-                    (Ok(state), Ok(commands)) if commands.server_connected() => {
-                        break (client, state, commands)
+            if let Ok(client) = ClientNode::new(&axis, "cmdtest") {
+                if let (Ok(state), Ok(commands)) = (client.open_state(4096), client.open_commands())
+                {
+                    if commands.server_connected() {
+                        break (client, state, commands);
                     }
-                    _ => {}
-                },
-                Err(_) => {}
+                }
             }
             assert!(
                 Instant::now() < deadline,
@@ -349,9 +351,7 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     })
     .expect("Fault");
     assert_eq!(faulted.u, 0.0);
-    assert!(faulted
-        .faults()
-        .contains(shm_schema::FaultFlags::DAQ_EMERGENCY));
+    assert_eq!(faulted.faults(), shm_schema::FaultFlags::DAQ_EMERGENCY);
     assert_eq!(
         reject(&mut commands, Command::Arm),
         RejectReason::ArmWhileFaulted
@@ -364,4 +364,113 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     let outcome = daemon.join().unwrap().unwrap();
     assert_eq!(outcome.stats.faults.len(), 1);
     drop(responder);
+}
+
+/// The vcan interface of the vcan suite, or `None` (printing the suite's skip line).
+fn vcan_iface_or_skip(name: &str) -> Option<String> {
+    match std::env::var("PNEUMA_VCAN_IFACE") {
+        Ok(iface) if !iface.is_empty() => Some(iface),
+        _ => {
+            eprintln!("SKIPPED (no vcan): {name}");
+            None
+        }
+    }
+}
+
+/// The closed loop on SocketCAN (vcan), the in-test DAQ on its own socket of the same bus.
+/// The vcan suite may run in a software-emulated VM (wake-up latency p50 about 250 us, p99
+/// beyond 4 ms): the TPDO deadline is 0.9 T there and up to 50 missed samples in a row are
+/// held. The co-simulation's result must still match `pneumad simulate` within 1 mm.
+#[test]
+fn vcan_closed_loop_tracks_like_simulate() {
+    let Some(iface) = vcan_iface_or_skip("vcan_closed_loop_tracks_like_simulate") else {
+        return;
+    };
+    let _serial = common::exclusive();
+    let scenario = "paper-vsc-under50-estimated";
+    let (mut config, plant) = scenario_config(scenario);
+    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+    config.loop_.max_missed_samples = 50;
+    config.loop_.max_consecutive_overruns = 100_000;
+    config.bus.tpdo_deadline_fraction = 0.9;
+    let address = format!("socketcan:{iface}");
+    let daq_bus = io_drivers::open_bus(&address.parse().unwrap()).unwrap();
+    let responder = Responder::start_on(
+        daq_bus,
+        address.clone(),
+        plant,
+        config.loop_.period_s(),
+        7,
+        Behaviour::default(),
+    );
+    config.bus.address = address.parse().unwrap();
+    let outcome = run_against(&config, 4.2);
+    let report = responder.stop();
+    let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
+    file.simulation.duration_s = 4.0;
+    let sim = pneuma_daemon::sim::run(&file, scenario).unwrap().summary;
+    let bus = &outcome.stats;
+    eprintln!(
+        "vcan: max after 2 s {:.3} mm (cycles {}, missed {}, overruns {}, faults {:?}); \
+         simulate {:.3} mm; wake latency p99 {} us; SYNC->RPDO p50 {} us p99 {} us",
+        bus.tracking_error_mm.max_after_2s,
+        bus.cycles,
+        bus.missed_samples,
+        bus.overruns,
+        bus.faults,
+        sim.max_abs_err_mm_after_2s,
+        bus.wake_latency_us.p99,
+        outcome.timing.sync_to_command_us.p50_us,
+        outcome.timing.sync_to_command_us.p99_us,
+    );
+    assert!(bus.faults.is_empty(), "{:?}", bus.faults);
+    assert!(report.rpdo_applied > 3000, "{report:?}");
+    assert!(
+        (bus.tracking_error_mm.max_after_2s - sim.max_abs_err_mm_after_2s).abs() <= 1.0,
+        "vcan {} mm vs simulate {} mm",
+        bus.tracking_error_mm.max_after_2s,
+        sim.max_abs_err_mm_after_2s
+    );
+}
+
+/// On vcan: a silent DAQ faults the loop with `sensor_timeout` and the safe command follows
+/// within `max_missed_samples + 1` SYNCs (counted by the DAQ, so emulated timing does not
+/// matter).
+#[test]
+fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
+    let Some(iface) =
+        vcan_iface_or_skip("vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one")
+    else {
+        return;
+    };
+    let _serial = common::exclusive();
+    let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
+    config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+    config.loop_.max_consecutive_overruns = 100_000;
+    config.bus.tpdo_deadline_fraction = 0.9;
+    let address = format!("socketcan:{iface}");
+    let daq_bus = io_drivers::open_bus(&address.parse().unwrap()).unwrap();
+    let silent_after = 400;
+    let responder = Responder::start_on(
+        daq_bus,
+        address.clone(),
+        plant,
+        config.loop_.period_s(),
+        3,
+        Behaviour {
+            silent_after: Some(silent_after),
+            ..Default::default()
+        },
+    );
+    config.bus.address = address.parse().unwrap();
+    let outcome = run_against(&config, 1.5);
+    let report = responder.stop();
+    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
+    assert!(faults.contains(&"sensor_timeout"), "{faults:?}");
+    let disabled_at = report.first_disable_at_sync.expect("a safe RPDO");
+    assert!(
+        disabled_at > silent_after && disabled_at <= silent_after + 3 + 1,
+        "safe command after SYNC {disabled_at}, DAQ silent after {silent_after}"
+    );
 }

@@ -80,8 +80,7 @@ pub fn free_ports() -> (u16, u16) {
 
 /// A running responder thread.
 pub struct Responder {
-    pub daq_port: u16,
-    pub daemon_port: u16,
+    daemon_address: String,
     stop: Arc<AtomicBool>,
     report: Arc<Mutex<Report>>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -98,7 +97,27 @@ impl Responder {
         let (daq_port, daemon_port) = free_ports();
         let local: SocketAddr = ([127, 0, 0, 1], daq_port).into();
         let remote: SocketAddr = ([127, 0, 0, 1], daemon_port).into();
-        let mut bus = CannelloniUdpBus::open(local, remote).unwrap();
+        let bus = CannelloniUdpBus::open(local, remote).unwrap();
+        let address = format!("cannelloni:127.0.0.1:{daemon_port}:127.0.0.1:{daq_port}");
+        Self::start_on(
+            Box::new(bus),
+            address,
+            plant_config,
+            period_s,
+            seed,
+            behaviour,
+        )
+    }
+
+    /// Starts a DAQ on `bus`; `daemon_address` is the bus address the daemon must open.
+    pub fn start_on(
+        mut bus: Box<dyn Bus>,
+        daemon_address: String,
+        plant_config: PlantConfig,
+        period_s: f64,
+        seed: u64,
+        behaviour: Behaviour,
+    ) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let report = Arc::new(Mutex::new(Report::default()));
         let thread_stop = Arc::clone(&stop);
@@ -152,11 +171,12 @@ impl Responder {
                     r.sync_frames += 1;
                 }
                 match checked {
-                    Ok(DaqMessage::Nmt(m)) if m.target_node == 0 || m.target_node == node.get() => {
-                        if m.command == NmtCommand::Start {
-                            nmt = NmtState::Operational;
-                            r.nmt_starts += 1;
-                        }
+                    Ok(DaqMessage::Nmt(m))
+                        if (m.target_node == 0 || m.target_node == node.get())
+                            && m.command == NmtCommand::Start =>
+                    {
+                        nmt = NmtState::Operational;
+                        r.nmt_starts += 1;
                     }
                     Ok(DaqMessage::Sync(sync)) if nmt == NmtState::Operational => {
                         // DAQ deadline: no valid RPDO for 3 SYNCs while enabled -> safe + EMCY
@@ -264,8 +284,7 @@ impl Responder {
             }
         });
         Self {
-            daq_port,
-            daemon_port,
+            daemon_address,
             stop,
             report,
             thread: Some(thread),
@@ -274,10 +293,7 @@ impl Responder {
 
     /// The daemon's bus address for this responder.
     pub fn daemon_address(&self) -> String {
-        format!(
-            "cannelloni:127.0.0.1:{}:127.0.0.1:{}",
-            self.daemon_port, self.daq_port
-        )
+        self.daemon_address.clone()
     }
 
     /// What it saw so far.
