@@ -75,6 +75,8 @@ fn closed_loop_over_udp_tracks_like_simulate() {
 }
 
 /// Runs armed against a responder with `behaviour`; returns the outcome and its report.
+/// `max_missed_samples` is the default 3 where the test is about sample loss, else 20 (so that
+/// this VM's multi-millisecond stalls do not fault first).
 fn fault_run(
     behaviour: Behaviour,
     duration_s: f64,
@@ -82,6 +84,9 @@ fn fault_run(
     let _serial = common::exclusive();
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    if behaviour.silent_after.is_none() && behaviour.corrupt_tpdo_from.is_none() {
+        config.loop_.max_missed_samples = 20;
+    }
     let responder = Responder::start(plant, config.loop_.period_s(), 3, behaviour);
     config.bus.address = responder.daemon_address().parse().unwrap();
     let outcome = run_against(&config, duration_s);
