@@ -143,7 +143,7 @@ impl ClientNode {
         match error {
             PublishSubscribeOpenError::DoesNotExist => self.not_found(),
             PublishSubscribeOpenError::InsufficientPermissions => ShmError::PermissionDenied {
-                service: service.to_owned(),
+                resource: service.to_owned(),
             },
             PublishSubscribeOpenError::IncompatibleTypes => self.type_mismatch(),
             other => ShmError::iceoryx(format!("open service {service}"), other),
@@ -154,7 +154,7 @@ impl ClientNode {
         match error {
             RequestResponseOpenError::DoesNotExist => self.not_found(),
             RequestResponseOpenError::InsufficientPermissions => ShmError::PermissionDenied {
-                service: service.to_owned(),
+                resource: service.to_owned(),
             },
             RequestResponseOpenError::IncompatibleRequestOrResponseType => self.type_mismatch(),
             other => ShmError::iceoryx(format!("open service {service}"), other),

@@ -40,13 +40,13 @@ pub enum ShmError {
         /// The axis.
         axis: AxisName,
     },
-    /// The shm files exist but belong to another user.
+    /// The shm files or iceoryx2's directories belong to another user.
     #[error(
-        "permission denied on {service}: run as the daemon's user (the `pneuma` user, e.g. `sudo -u pneuma ...`; see the supervisor's README)"
+        "permission denied on {resource}: run as the daemon's user (the `pneuma` user, e.g. `sudo -u pneuma ...`; see the supervisor's README)"
     )]
     PermissionDenied {
-        /// The service name.
-        service: String,
+        /// The service name or directory refused.
+        resource: String,
     },
     /// No answer within the timeout.
     #[error("no answer from the daemon within {timeout_ms} ms")]

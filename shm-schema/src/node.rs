@@ -69,6 +69,28 @@ pub(crate) fn service_name(name: &str) -> Result<ServiceName, ShmError> {
     ServiceName::new(name).map_err(|error| ShmError::iceoryx(format!("service name {name}"), error))
 }
 
+/// iceoryx2 reports a node it may not create as an internal error; name the real cause when
+/// its node directory exists but is not ours to write.
+fn node_creation_error(name: &str, error: impl std::fmt::Debug) -> ShmError {
+    let global = &iceoryx2::prelude::Config::global_config().global;
+    for directory in [
+        global.root_path().to_string(),
+        global.node_dir().to_string(),
+    ] {
+        let Ok(path) = std::ffi::CString::new(directory.as_str()) else {
+            continue;
+        };
+        // SAFETY: access(2) with a valid NUL-terminated path only checks permissions.
+        let allowed = unsafe { libc::access(path.as_ptr(), libc::W_OK | libc::X_OK) } == 0;
+        if std::path::Path::new(&directory).exists() && !allowed {
+            return ShmError::PermissionDenied {
+                resource: directory,
+            };
+        }
+    }
+    ShmError::iceoryx(format!("create node {name}"), error)
+}
+
 /// Builds a node named `name` that leaves SIGINT/SIGTERM to the application, after removing
 /// the resources of dead nodes (a crashed earlier run).
 pub(crate) fn build_node(name: &str) -> Result<Node<ShmService>, ShmError> {
@@ -78,7 +100,7 @@ pub(crate) fn build_node(name: &str) -> Result<Node<ShmService>, ShmError> {
         .name(&node_name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ShmService>()
-        .map_err(|error| ShmError::iceoryx(format!("create node {name}"), error))?;
+        .map_err(|error| node_creation_error(name, error))?;
     let cleanup = node.try_cleanup_dead_nodes();
     if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
         tracing::info!(

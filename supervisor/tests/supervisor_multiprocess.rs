@@ -319,3 +319,50 @@ fn tui_in_tmux_shows_axis_state_and_moving_values_survives_sigkill_and_reattache
     assert_eq!(summary["state_discarded"], 0, "{summary}");
     assert!(summary["commands_answered"].as_u64().unwrap() >= 2);
 }
+
+#[test]
+fn only_the_daemons_user_may_attach() {
+    let axis = unique_axis("perm");
+    let daemon = spawn_daemon(&axis, &[]);
+    status(&axis); // the daemon is up
+                   // iceoryx2's shared-memory segments are owner-only: the model of README.md.
+    let mut segments = 0;
+    for entry in std::fs::read_dir("/dev/shm").unwrap().flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with("iox2_") && name.ends_with(".data") {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = entry.metadata().unwrap().permissions().mode() & 0o777;
+            assert_eq!(mode & 0o077, 0, "{name} has mode {mode:o}");
+            segments += 1;
+        }
+    }
+    assert!(segments >= 1, "no iceoryx2 data segment found");
+    // Another user is refused with a message that says what to do (needs root to switch user).
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } == 0 {
+        let output = Command::new("setpriv")
+            .args([
+                "--reuid=65534",
+                "--regid=65534",
+                "--clear-groups",
+                SUPERVISOR,
+                "--axis",
+                &axis,
+                "arm",
+            ])
+            .output()
+            .expect("setpriv (util-linux)");
+        assert_eq!(output.status.code(), Some(3));
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(
+            stderr.contains("permission denied") && stderr.contains("sudo -u pneuma"),
+            "{stderr}"
+        );
+        assert_eq!(
+            status(&axis)["state"],
+            "Ready",
+            "the refused arm changed nothing"
+        );
+    }
+    stop_daemon(daemon);
+}
