@@ -134,3 +134,63 @@ fn example_config_runs_and_lists_every_key_with_its_default() {
     assert_eq!(summary["cycles"].as_u64(), Some(501));
     assert_eq!(summary["scenario"], "pneumad.example");
 }
+
+#[test]
+fn check_config_accepts_the_example_and_lists_every_problem_by_key() {
+    let out = pneumad(&["check-config", EXAMPLE]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary = String::from_utf8(out.stdout).unwrap();
+    assert!(summary.contains("valid"), "{summary}");
+    assert!(
+        summary.contains("cannelloni:127.0.0.1:20001:127.0.0.1:20000"),
+        "{summary}"
+    );
+
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("bad.toml");
+    std::fs::write(
+        &bad,
+        "[loop]\nmax_consecutive_overruns = 0\n\
+         [bus]\ntpdo_deadline_fraction = 1.5\nheartbeat_timeout_ms = 10\n\
+         [realtime]\npriority = 120\n\
+         [scaling.p1]\nraw = [5, 5]\nphysical = [0.0, 1.0]\n\
+         [shm]\naxis = \"has space\"\n\
+         [limits]\nmin_pressure_pa = -1.0\n",
+    )
+    .unwrap();
+    let out = pneumad(&["check-config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    for key in [
+        "loop.max_consecutive_overruns",
+        "bus.tpdo_deadline_fraction",
+        "bus.heartbeat_timeout_ms",
+        "realtime.priority",
+        "scaling.p1",
+        "shm.axis",
+        "limits.min_pressure_pa",
+    ] {
+        let lines = stderr.lines().filter(|l| l.contains(key)).count();
+        assert_eq!(lines, 1, "{key} should be named on one line:\n{stderr}");
+    }
+    // syntax and unknown keys: exit 2 naming the key
+    std::fs::write(&bad, "[bus]\nadress = \"socketcan:can0\"\n").unwrap();
+    let out = pneumad(&["check-config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("adress"));
+    std::fs::write(&bad, "[bus]\naddress = \"vcan0\"\n").unwrap();
+    let out = pneumad(&["check-config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("prefix"));
+    // run refuses the same way before touching the bus
+    let out = pneumad(&["run", "--config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = pneumad(&["run", "--config", EXAMPLE, "--duration", "-1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--duration"));
+    assert!(pneumad(&["run", "--help"]).status.success());
+}
