@@ -10,10 +10,14 @@
 //! - [`histogram::LatencyHistogram`]: preallocated 1 us buckets, overflows and their cycle
 //!   numbers, percentiles, cyclictest's `-h` output format; [`cyclictest`] reads that format.
 //!
+//! - [`bus_load`]: bit counts of CAN frames with worst-case bit stuffing, the bus load of one
+//!   control cycle of the DAQ protocol and the loop rate at which the bus saturates.
+//!
 //! Nothing in the timer or the histogram allocates after construction. The `pneuma-latency`
 //! binary (src/bin) is a cyclictest-like measuring tool built on these, with a side-by-side
 //! comparison against cyclictest itself.
 
+pub mod bus_load;
 pub mod config;
 pub mod cyclictest;
 pub mod histogram;
