@@ -11,18 +11,26 @@
 //! - module [`sensors`]: 16-bit counts, noise, faults ([`SensorModel`]);
 //! - module [`command`]: open-loop command profiles ([`CommandProfile`]);
 //! - module [`offline`]: an open-loop run to a CSV trace (`pneuma-plant offline`);
-//! - module [`rng`]: the seeded generator behind the noise.
+//! - module [`rng`]: the seeded generator behind the noise;
+//! - module [`daq_node`]: [`DaqNode`], the plant as a CANopen-style DAQ node on the bus (pure
+//!   state machine behind `pneuma-plant serve`); [`daq_faults`]: its fault injection;
+//!   [`serve_config`]: the serve config (`[daq]` + the plant).
 
 pub mod command;
 pub mod config;
+pub mod daq_faults;
+pub mod daq_node;
 pub mod friction;
 pub mod offline;
 pub mod plant;
 pub mod rng;
 pub mod sensors;
+pub mod serve_config;
 pub mod valve;
 
 pub use command::{CommandProfile, CommandSampler, CommandSpecError};
+pub use daq_faults::{FaultControl, FaultKind, FaultSpec, FaultSpecError};
+pub use daq_node::{Actions, ClockMode, DaqNode, NodeSettings, NodeSummary, TraceRow};
 pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
 pub use friction::{FrictionConfig, LuGre};
 pub use offline::{run_offline, OfflineSummary, CSV_HEADER};
@@ -31,4 +39,5 @@ pub use sensors::{
     parse_fault_spec, SensorChannel, SensorConfig, SensorCounts, SensorFault, SensorModel,
     SensorReadings,
 };
+pub use serve_config::{DaqConfig, ServeConfig, ServeConfigError};
 pub use valve::{IsoOpening, OpeningGains, SpoolConfig, Valve, ValveConfig, ValveKind};

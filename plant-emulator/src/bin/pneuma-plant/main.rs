@@ -3,12 +3,14 @@
 //! Subcommands:
 //! - `offline`: runs the plant open loop from a valve command profile and writes a CSV trace
 //!   (see `offline.rs`);
-//! - (issue 5) `serve`, the DAQ node on a CAN bus, goes next to it as its own module.
+//! - `serve`: the plant as a CANopen-style DAQ node on a CAN bus (see `serve.rs`);
+//! - `fault-frame`: prints the fault control frame that switches a `serve` fault at run time.
 //!
 //! Exit codes: 0 success, 2 bad arguments or config (the message names the problem),
 //! 1 any other failure (I/O).
 
 mod offline;
+mod serve;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -25,6 +27,12 @@ struct Cli {
 enum Command {
     /// Run the plant open loop from a valve command profile and write a CSV trace.
     Offline(offline::OfflineArgs),
+    /// Serve the plant as the DAQ node on a CAN bus (vcan, can0 or cannelloni): heartbeat,
+    /// NMT, SYNC -> TPDO1/TPDO2, RPDO1 -> valve, RPDO deadline -> safe state, fault injection.
+    Serve(serve::ServeArgs),
+    /// Print the fault control frame (ID#HEX, for `pneuma-can send`) that switches a fault of
+    /// a running `pneuma-plant serve` on or off.
+    FaultFrame(serve::FaultFrameArgs),
 }
 
 /// An error in what the user gave (arguments, config, command spec): exit code 2.
@@ -44,6 +52,8 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Offline(args) => offline::run(&args),
+        Command::Serve(args) => serve::run(&args),
+        Command::FaultFrame(args) => serve::fault_frame(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,654 @@
+//! Fault injection of the emulated DAQ node (`pneuma-plant serve --fault SPEC`): what can go
+//! wrong on a real CAN I/O module, each observable on the bus.
+//!
+//! # SPEC grammar
+//!
+//! `KIND[:ARGS][@START]`, where START is the node time at which the fault switches on (default
+//! 0, i.e. at once). Node time is plant time: in `--clock sync-stepped` it is `j T` at the
+//! j-th SYNC (the first SYNC is j = 0), in `--clock realtime` the wall time since the node
+//! started. DURATION values take a unit suffix `us`, `ms` or `s` (a bare number is seconds).
+//!
+//! | SPEC | effect on the bus |
+//! |---|---|
+//! | `drop-tpdo:FRACTION` | each TPDO1/TPDO2 frame is dropped with this probability (0..=1, seeded) |
+//! | `duplicate-tpdo` | each TPDO is sent twice (the receiver sees a repeated counter) |
+//! | `delay-tpdo:DURATION` | TPDOs go out DURATION (wall time, 0 < DURATION <= 10 s) after the SYNC |
+//! | `corrupt-crc` | TPDO CRC bytes are inverted (the receiver sees a wrong CRC) |
+//! | `freeze-counter` | TPDO counters stay at the value they had when the fault switched on (valid CRC) |
+//! | `stuck-sensor:CHANNEL` | the channel's reading freezes (CHANNEL: position, p1, p2, supply) |
+//! | `offset-sensor:CHANNEL:VALUE` | VALUE (SI: m or Pa) is added to the channel before quantization |
+//! | `dropout-sensor:CHANNEL[:PROBABILITY]` | the channel reads 0 counts (open wire) with this probability per sample (default 1); a pressure at 0 counts sets TPDO2's sensor-fault bit and sends EMCY 0x7300 |
+//! | `silent-after:DURATION` | from node time DURATION on, the node sends nothing at all (no TPDO, heartbeat or EMCY) but still listens; the same as `silent@DURATION` |
+//! | `silent` | as above, from START |
+//! | `no-heartbeat` | heartbeats stop (TPDOs go on) |
+//! | `stuck-valve:OPENING` | the valve stays at OPENING (-1..=1) whatever the RPDOs or the safe state say |
+//! | `emcy:CODE` | one EMCY with this error code (e.g. `emcy:0x7300`) when the fault switches on |
+//!
+//! Examples: `drop-tpdo:0.1`, `delay-tpdo:300us`, `offset-sensor:p1:20000`,
+//! `corrupt-crc@1.5s`, `silent-after:2s`, `stuck-valve:0.3@0.5s`.
+//!
+//! # Switching at run time: the fault control frame
+//!
+//! Besides `--fault` (scheduled by START), faults are switched while the node runs by a
+//! private frame on COB-ID [`FAULT_CONTROL_BASE`] + node id (0x690 for node 0x10; 0x680..0x6DF
+//! is unassigned in CiA 301's predefined connection set), 8 bytes:
+//!
+//! | byte | meaning |
+//! |---|---|
+//! | 0 | operation: 0x01 switch on, 0x00 switch this kind off, 0xFF switch every fault off |
+//! | 1 | kind code ([`FaultKind::code`]: 1 drop-tpdo, 2 duplicate-tpdo, 3 delay-tpdo, 4 corrupt-crc, 5 freeze-counter, 6 stuck-sensor, 7 offset-sensor, 8 dropout-sensor, 9 silent, 10 no-heartbeat, 11 stuck-valve, 12 emcy) |
+//! | 2 | channel (0 position, 1 p1, 2 p2, 3 supply) for the sensor kinds, else 0 |
+//! | 3 | reserved, 0 |
+//! | 4..8 | parameter, f32 little endian, SI (fraction, seconds, m or Pa, probability, opening, or the EMCY code) |
+//!
+//! `pneuma-plant fault-frame SPEC` prints that frame as `ID#HEX` for `pneuma-can send`.
+//! A silent node still obeys the control frame (it listens), so `silent` can be switched off.
+
+use io_drivers::{CanFrame, NodeId};
+use serde::Serialize;
+
+use crate::sensors::SensorChannel;
+
+/// COB-ID base of the fault control frame (+ node id).
+pub const FAULT_CONTROL_BASE: u32 = 0x680;
+/// Fault control operation: switch every fault off.
+pub const FAULT_OP_CLEAR_ALL: u8 = 0xFF;
+/// Fault control operation: switch a fault on.
+pub const FAULT_OP_ON: u8 = 0x01;
+/// Fault control operation: switch a fault kind off.
+pub const FAULT_OP_OFF: u8 = 0x00;
+/// Longest TPDO delay accepted, s.
+pub const MAX_TPDO_DELAY_S: f64 = 10.0;
+
+/// One kind of fault with its parameter. See the module docs for the effects.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "kebab-case")]
+pub enum FaultKind {
+    /// Drop each TPDO frame with probability `fraction` (0..=1).
+    DropTpdo { fraction: f64 },
+    /// Send each TPDO twice.
+    DuplicateTpdo,
+    /// Send TPDOs `delay_s` (wall time) after the SYNC.
+    DelayTpdo { delay_s: f64 },
+    /// Invert the CRC byte of each TPDO.
+    CorruptCrc,
+    /// Keep the TPDO counter at its value when the fault switched on.
+    FreezeCounter,
+    /// Freeze a sensor channel.
+    StuckSensor { channel: SensorChannel },
+    /// Add `offset` (SI, m or Pa) to a channel.
+    OffsetSensor { channel: SensorChannel, offset: f64 },
+    /// A channel reads 0 counts with `probability` per sample.
+    DropoutSensor {
+        channel: SensorChannel,
+        probability: f64,
+    },
+    /// Send nothing.
+    Silent,
+    /// Send no heartbeat.
+    NoHeartbeat,
+    /// The valve stays at `opening` (-1..=1).
+    StuckValve { opening: f64 },
+    /// One EMCY with `code` when switched on.
+    Emcy { code: u16 },
+}
+
+/// A fault and when it switches on.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FaultSpec {
+    /// What goes wrong.
+    #[serde(flatten)]
+    pub kind: FaultKind,
+    /// Node time at which it switches on, s (0 = at once).
+    pub start_s: f64,
+}
+
+/// A SPEC that cannot be parsed; the message names the part that is wrong.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("fault spec '{spec}': {reason}")]
+pub struct FaultSpecError {
+    /// The spec as given.
+    pub spec: String,
+    /// What is wrong.
+    pub reason: String,
+}
+
+/// A fault control frame that cannot be read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("fault control frame: {0}")]
+pub struct FaultControlError(pub String);
+
+/// What a fault control frame asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaultControl {
+    /// Switch this fault on now.
+    On(FaultKind),
+    /// Switch off the fault of this kind code (for sensor kinds: on this channel).
+    Off {
+        code: u8,
+        channel: Option<SensorChannel>,
+    },
+    /// Switch every fault off.
+    ClearAll,
+}
+
+/// A duration `300us`, `2ms`, `1.5s` or a bare number of seconds, in s.
+pub fn parse_duration_s(text: &str) -> Result<f64, String> {
+    let t = text.trim();
+    let (number, scale) = if let Some(n) = t.strip_suffix("us") {
+        (n, 1e-6)
+    } else if let Some(n) = t.strip_suffix("ms") {
+        (n, 1e-3)
+    } else if let Some(n) = t.strip_suffix('s') {
+        (n, 1.0)
+    } else {
+        (t, 1.0)
+    };
+    match number.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && x >= 0.0 => Ok(x * scale),
+        _ => Err(format!(
+            "'{t}' is not a duration (a number >= 0 with us, ms or s)"
+        )),
+    }
+}
+
+fn parse_channel(text: &str) -> Result<SensorChannel, String> {
+    SensorChannel::ALL
+        .into_iter()
+        .find(|c| c.name() == text.trim())
+        .ok_or_else(|| format!("unknown channel '{text}' (expected position, p1, p2 or supply)"))
+}
+
+fn parse_number(text: &str, what: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() => Ok(x),
+        _ => Err(format!("{what} '{}' is not a finite number", text.trim())),
+    }
+}
+
+fn parse_probability(text: &str, what: &str) -> Result<f64, String> {
+    let p = parse_number(text, what)?;
+    if (0.0..=1.0).contains(&p) {
+        Ok(p)
+    } else {
+        Err(format!("{what} must be in [0, 1], got {p}"))
+    }
+}
+
+fn parse_emcy_code(text: &str) -> Result<u16, String> {
+    let t = text.trim();
+    let parsed = match t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
+        Some(hex) => u16::from_str_radix(hex, 16),
+        None => t.parse::<u16>(),
+    };
+    parsed.map_err(|_| format!("EMCY code '{t}' is not a 16-bit number (e.g. 0x7300)"))
+}
+
+impl FaultKind {
+    /// The kind's name in specs (`drop-tpdo`, ...).
+    pub fn name(&self) -> &'static str {
+        match self {
+            FaultKind::DropTpdo { .. } => "drop-tpdo",
+            FaultKind::DuplicateTpdo => "duplicate-tpdo",
+            FaultKind::DelayTpdo { .. } => "delay-tpdo",
+            FaultKind::CorruptCrc => "corrupt-crc",
+            FaultKind::FreezeCounter => "freeze-counter",
+            FaultKind::StuckSensor { .. } => "stuck-sensor",
+            FaultKind::OffsetSensor { .. } => "offset-sensor",
+            FaultKind::DropoutSensor { .. } => "dropout-sensor",
+            FaultKind::Silent => "silent",
+            FaultKind::NoHeartbeat => "no-heartbeat",
+            FaultKind::StuckValve { .. } => "stuck-valve",
+            FaultKind::Emcy { .. } => "emcy",
+        }
+    }
+
+    /// The kind code of the fault control frame.
+    pub fn code(&self) -> u8 {
+        match self {
+            FaultKind::DropTpdo { .. } => 1,
+            FaultKind::DuplicateTpdo => 2,
+            FaultKind::DelayTpdo { .. } => 3,
+            FaultKind::CorruptCrc => 4,
+            FaultKind::FreezeCounter => 5,
+            FaultKind::StuckSensor { .. } => 6,
+            FaultKind::OffsetSensor { .. } => 7,
+            FaultKind::DropoutSensor { .. } => 8,
+            FaultKind::Silent => 9,
+            FaultKind::NoHeartbeat => 10,
+            FaultKind::StuckValve { .. } => 11,
+            FaultKind::Emcy { .. } => 12,
+        }
+    }
+
+    /// The sensor channel of a sensor fault.
+    pub fn channel(&self) -> Option<SensorChannel> {
+        match self {
+            FaultKind::StuckSensor { channel }
+            | FaultKind::OffsetSensor { channel, .. }
+            | FaultKind::DropoutSensor { channel, .. } => Some(*channel),
+            _ => None,
+        }
+    }
+
+    /// The parameter as carried by the control frame (0 when there is none).
+    fn parameter(&self) -> f64 {
+        match *self {
+            FaultKind::DropTpdo { fraction } => fraction,
+            FaultKind::DelayTpdo { delay_s } => delay_s,
+            FaultKind::OffsetSensor { offset, .. } => offset,
+            FaultKind::DropoutSensor { probability, .. } => probability,
+            FaultKind::StuckValve { opening } => opening,
+            FaultKind::Emcy { code } => f64::from(code),
+            _ => 0.0,
+        }
+    }
+
+    /// The SPEC text of this fault (without START).
+    pub fn spec(&self) -> String {
+        match *self {
+            FaultKind::DropTpdo { fraction } => format!("drop-tpdo:{fraction}"),
+            FaultKind::DelayTpdo { delay_s } => format!("delay-tpdo:{}us", delay_s * 1e6),
+            FaultKind::StuckSensor { channel } => format!("stuck-sensor:{}", channel.name()),
+            FaultKind::OffsetSensor { channel, offset } => {
+                format!("offset-sensor:{}:{offset}", channel.name())
+            }
+            FaultKind::DropoutSensor {
+                channel,
+                probability,
+            } => format!("dropout-sensor:{}:{probability}", channel.name()),
+            FaultKind::StuckValve { opening } => format!("stuck-valve:{opening}"),
+            FaultKind::Emcy { code } => format!("emcy:0x{code:04X}"),
+            _ => self.name().to_string(),
+        }
+    }
+
+    /// A fault from its kind code, channel and parameter (the control frame's fields).
+    fn from_code(code: u8, channel: u8, parameter: f64) -> Result<FaultKind, String> {
+        let channel = || {
+            SensorChannel::ALL
+                .get(usize::from(channel))
+                .copied()
+                .ok_or_else(|| format!("channel {channel} is not 0..=3"))
+        };
+        let probability = |p: f64| {
+            if (0.0..=1.0).contains(&p) {
+                Ok(p)
+            } else {
+                Err(format!("probability {p} is outside [0, 1]"))
+            }
+        };
+        Ok(match code {
+            1 => FaultKind::DropTpdo {
+                fraction: probability(parameter)?,
+            },
+            2 => FaultKind::DuplicateTpdo,
+            3 => {
+                if !(parameter > 0.0 && parameter <= MAX_TPDO_DELAY_S) {
+                    return Err(format!("delay {parameter} s is outside (0, 10] s"));
+                }
+                FaultKind::DelayTpdo { delay_s: parameter }
+            }
+            4 => FaultKind::CorruptCrc,
+            5 => FaultKind::FreezeCounter,
+            6 => FaultKind::StuckSensor {
+                channel: channel()?,
+            },
+            7 => {
+                if !parameter.is_finite() {
+                    return Err("offset is not finite".into());
+                }
+                FaultKind::OffsetSensor {
+                    channel: channel()?,
+                    offset: parameter,
+                }
+            }
+            8 => FaultKind::DropoutSensor {
+                channel: channel()?,
+                probability: probability(parameter)?,
+            },
+            9 => FaultKind::Silent,
+            10 => FaultKind::NoHeartbeat,
+            11 => {
+                if !(-1.0..=1.0).contains(&parameter) {
+                    return Err(format!("opening {parameter} is outside [-1, 1]"));
+                }
+                FaultKind::StuckValve { opening: parameter }
+            }
+            12 => {
+                if !(0.0..=65535.0).contains(&parameter) || parameter.fract() != 0.0 {
+                    return Err(format!("EMCY code {parameter} is not a 16-bit number"));
+                }
+                FaultKind::Emcy {
+                    code: parameter as u16,
+                }
+            }
+            other => return Err(format!("unknown fault kind code {other}")),
+        })
+    }
+}
+
+impl FaultSpec {
+    /// Parses `KIND[:ARGS][@START]` (see the module docs).
+    pub fn parse(spec: &str) -> Result<FaultSpec, FaultSpecError> {
+        Self::parse_inner(spec).map_err(|reason| FaultSpecError {
+            spec: spec.to_string(),
+            reason,
+        })
+    }
+
+    fn parse_inner(spec: &str) -> Result<FaultSpec, String> {
+        let (body, start) = match spec.rsplit_once('@') {
+            Some((body, start)) => (
+                body,
+                parse_duration_s(start).map_err(|e| format!("START: {e}"))?,
+            ),
+            None => (spec, 0.0),
+        };
+        let mut parts = body.trim().splitn(2, ':');
+        let name = parts.next().unwrap_or("").trim();
+        let args = parts.next();
+        let no_args = |kind: FaultKind| match args {
+            None => Ok(kind),
+            Some(_) => Err(format!("{name} takes no argument")),
+        };
+        let need = |what: &str| args.ok_or_else(|| format!("{name} needs {what}: {name}:{what}"));
+        let mut start_s = start;
+        let kind = match name {
+            "drop-tpdo" => FaultKind::DropTpdo {
+                fraction: parse_probability(need("FRACTION")?, "FRACTION")?,
+            },
+            "duplicate-tpdo" => no_args(FaultKind::DuplicateTpdo)?,
+            "delay-tpdo" => {
+                let delay_s = parse_duration_s(need("DURATION")?)?;
+                if !(delay_s > 0.0 && delay_s <= MAX_TPDO_DELAY_S) {
+                    return Err(format!("DURATION must be in (0, 10] s, got {delay_s} s"));
+                }
+                FaultKind::DelayTpdo { delay_s }
+            }
+            "corrupt-crc" => no_args(FaultKind::CorruptCrc)?,
+            "freeze-counter" => no_args(FaultKind::FreezeCounter)?,
+            "stuck-sensor" => FaultKind::StuckSensor {
+                channel: parse_channel(need("CHANNEL")?)?,
+            },
+            "offset-sensor" => {
+                let (channel, value) = need("CHANNEL:VALUE")?
+                    .split_once(':')
+                    .ok_or("offset-sensor needs CHANNEL:VALUE, e.g. offset-sensor:p1:20000")?;
+                FaultKind::OffsetSensor {
+                    channel: parse_channel(channel)?,
+                    offset: parse_number(value, "VALUE")?,
+                }
+            }
+            "dropout-sensor" => {
+                let args = need("CHANNEL")?;
+                let (channel, probability) = match args.split_once(':') {
+                    Some((c, p)) => (c, parse_probability(p, "PROBABILITY")?),
+                    None => (args, 1.0),
+                };
+                FaultKind::DropoutSensor {
+                    channel: parse_channel(channel)?,
+                    probability,
+                }
+            }
+            "silent" => no_args(FaultKind::Silent)?,
+            "silent-after" => {
+                if spec.contains('@') {
+                    return Err("silent-after:DURATION takes no @START (it is one)".into());
+                }
+                start_s = parse_duration_s(need("DURATION")?)?;
+                FaultKind::Silent
+            }
+            "no-heartbeat" => no_args(FaultKind::NoHeartbeat)?,
+            "stuck-valve" => {
+                let opening = parse_number(need("OPENING")?, "OPENING")?;
+                if !(-1.0..=1.0).contains(&opening) {
+                    return Err(format!("OPENING must be in [-1, 1], got {opening}"));
+                }
+                FaultKind::StuckValve { opening }
+            }
+            "emcy" => FaultKind::Emcy {
+                code: parse_emcy_code(need("CODE")?)?,
+            },
+            "" => return Err("empty spec".into()),
+            other => {
+                return Err(format!(
+                    "unknown fault '{other}' (expected drop-tpdo, duplicate-tpdo, delay-tpdo, \
+                     corrupt-crc, freeze-counter, stuck-sensor, offset-sensor, dropout-sensor, \
+                     silent, silent-after, no-heartbeat, stuck-valve or emcy)"
+                ))
+            }
+        };
+        Ok(FaultSpec { kind, start_s })
+    }
+
+    /// The SPEC text (`KIND[:ARGS]@START`).
+    pub fn spec(&self) -> String {
+        if self.start_s > 0.0 {
+            format!("{}@{}s", self.kind.spec(), self.start_s)
+        } else {
+            self.kind.spec()
+        }
+    }
+}
+
+/// The COB-ID of the fault control frame of `node`.
+pub fn fault_control_cob_id(node: NodeId) -> u32 {
+    FAULT_CONTROL_BASE + u32::from(node.get())
+}
+
+fn control_frame(node: NodeId, bytes: [u8; 8]) -> CanFrame {
+    CanFrame::new_standard(fault_control_cob_id(node), &bytes)
+        .unwrap_or_else(|_| unreachable!("0x680 + 127 is an 11-bit id and 8 bytes fit"))
+}
+
+impl FaultControl {
+    /// The control frame for `node`.
+    pub fn encode(&self, node: NodeId) -> CanFrame {
+        match *self {
+            FaultControl::On(kind) => {
+                let channel = kind.channel().map_or(0, channel_index);
+                let [a, b, c, d] = (kind.parameter() as f32).to_le_bytes();
+                control_frame(node, [FAULT_OP_ON, kind.code(), channel, 0, a, b, c, d])
+            }
+            FaultControl::Off { code, channel } => control_frame(
+                node,
+                [
+                    FAULT_OP_OFF,
+                    code,
+                    channel.map_or(0, channel_index),
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                ],
+            ),
+            FaultControl::ClearAll => {
+                control_frame(node, [FAULT_OP_CLEAR_ALL, 0, 0, 0, 0, 0, 0, 0])
+            }
+        }
+    }
+
+    /// Reads a control frame's payload (the COB-ID is checked by the caller).
+    pub fn decode(data: &[u8]) -> Result<FaultControl, FaultControlError> {
+        let bytes: [u8; 8] = data
+            .try_into()
+            .map_err(|_| FaultControlError(format!("expected 8 bytes, got {}", data.len())))?;
+        let parameter = f64::from(f32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]));
+        match bytes[0] {
+            FAULT_OP_ON => FaultKind::from_code(bytes[1], bytes[2], parameter)
+                .map(FaultControl::On)
+                .map_err(FaultControlError),
+            FAULT_OP_OFF => {
+                // validate the code with a neutral parameter
+                let kind = FaultKind::from_code(bytes[1], bytes[2], neutral_parameter(bytes[1]))
+                    .map_err(FaultControlError)?;
+                Ok(FaultControl::Off {
+                    code: bytes[1],
+                    channel: kind.channel(),
+                })
+            }
+            FAULT_OP_CLEAR_ALL => Ok(FaultControl::ClearAll),
+            other => Err(FaultControlError(format!(
+                "unknown operation 0x{other:02X} (0x01 on, 0x00 off, 0xFF clear all)"
+            ))),
+        }
+    }
+}
+
+/// A parameter every kind accepts (for validating an "off" request).
+fn neutral_parameter(code: u8) -> f64 {
+    if code == 3 {
+        1e-3
+    } else {
+        0.0
+    }
+}
+
+fn channel_index(channel: SensorChannel) -> u8 {
+    SensorChannel::ALL
+        .iter()
+        .position(|c| *c == channel)
+        .unwrap_or(0) as u8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_spec_of_the_docs_parses() {
+        let cases = [
+            ("drop-tpdo:0.1", FaultKind::DropTpdo { fraction: 0.1 }, 0.0),
+            ("duplicate-tpdo", FaultKind::DuplicateTpdo, 0.0),
+            (
+                "delay-tpdo:300us",
+                FaultKind::DelayTpdo { delay_s: 300e-6 },
+                0.0,
+            ),
+            ("corrupt-crc@1.5s", FaultKind::CorruptCrc, 1.5),
+            ("freeze-counter@20ms", FaultKind::FreezeCounter, 0.02),
+            (
+                "stuck-sensor:position",
+                FaultKind::StuckSensor {
+                    channel: SensorChannel::Position,
+                },
+                0.0,
+            ),
+            (
+                "offset-sensor:p1:20000",
+                FaultKind::OffsetSensor {
+                    channel: SensorChannel::P1,
+                    offset: 20000.0,
+                },
+                0.0,
+            ),
+            (
+                "dropout-sensor:p2",
+                FaultKind::DropoutSensor {
+                    channel: SensorChannel::P2,
+                    probability: 1.0,
+                },
+                0.0,
+            ),
+            (
+                "dropout-sensor:supply:0.25@1",
+                FaultKind::DropoutSensor {
+                    channel: SensorChannel::Supply,
+                    probability: 0.25,
+                },
+                1.0,
+            ),
+            ("silent-after:2s", FaultKind::Silent, 2.0),
+            ("silent@3ms", FaultKind::Silent, 0.003),
+            ("no-heartbeat", FaultKind::NoHeartbeat, 0.0),
+            (
+                "stuck-valve:0.3",
+                FaultKind::StuckValve { opening: 0.3 },
+                0.0,
+            ),
+            ("emcy:0x7300", FaultKind::Emcy { code: 0x7300 }, 0.0),
+        ];
+        for (spec, kind, start_s) in cases {
+            let parsed = FaultSpec::parse(spec).unwrap_or_else(|e| panic!("{spec}: {e}"));
+            assert_eq!(parsed.kind, kind, "{spec}");
+            assert!((parsed.start_s - start_s).abs() < 1e-15, "{spec}");
+            // the printed spec parses back to the same fault
+            let again = FaultSpec::parse(&parsed.spec()).unwrap();
+            assert_eq!(again.kind, parsed.kind, "{}", parsed.spec());
+            assert!((again.start_s - parsed.start_s).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn bad_specs_say_what_is_wrong() {
+        for (spec, needle) in [
+            ("melt", "unknown fault"),
+            ("drop-tpdo", "needs FRACTION"),
+            ("drop-tpdo:1.5", "in [0, 1]"),
+            ("delay-tpdo:0", "(0, 10]"),
+            ("delay-tpdo:3 parsecs", "not a duration"),
+            ("duplicate-tpdo:2", "takes no argument"),
+            ("stuck-sensor:p3", "unknown channel"),
+            ("offset-sensor:p1", "CHANNEL:VALUE"),
+            ("offset-sensor:p1:lots", "not a finite number"),
+            ("stuck-valve:2", "[-1, 1]"),
+            ("emcy:0x1FFFF", "16-bit"),
+            ("corrupt-crc@-1s", "START"),
+            ("silent-after:1s@2s", "no @START"),
+            ("", "empty"),
+        ] {
+            let error = FaultSpec::parse(spec).unwrap_err().to_string();
+            assert!(error.contains(needle), "{spec}: {error}");
+        }
+    }
+
+    #[test]
+    fn control_frames_round_trip() {
+        let node = NodeId::default();
+        let kinds = [
+            FaultKind::DropTpdo { fraction: 0.5 },
+            FaultKind::DuplicateTpdo,
+            FaultKind::DelayTpdo { delay_s: 0.25 },
+            FaultKind::CorruptCrc,
+            FaultKind::FreezeCounter,
+            FaultKind::StuckSensor {
+                channel: SensorChannel::P2,
+            },
+            FaultKind::OffsetSensor {
+                channel: SensorChannel::P1,
+                offset: 20000.0,
+            },
+            FaultKind::DropoutSensor {
+                channel: SensorChannel::Supply,
+                probability: 0.75,
+            },
+            FaultKind::Silent,
+            FaultKind::NoHeartbeat,
+            FaultKind::StuckValve { opening: -0.5 },
+            FaultKind::Emcy { code: 0x7300 },
+        ];
+        for kind in kinds {
+            let frame = FaultControl::On(kind).encode(node);
+            assert_eq!(frame.id(), 0x690);
+            assert_eq!(
+                FaultControl::decode(frame.data()),
+                Ok(FaultControl::On(kind))
+            );
+            let off = FaultControl::Off {
+                code: kind.code(),
+                channel: kind.channel(),
+            };
+            assert_eq!(FaultControl::decode(off.encode(node).data()), Ok(off));
+        }
+        let clear = FaultControl::ClearAll.encode(node);
+        assert_eq!(
+            FaultControl::decode(clear.data()),
+            Ok(FaultControl::ClearAll)
+        );
+        assert!(FaultControl::decode(&[1, 99, 0, 0, 0, 0, 0, 0]).is_err());
+        assert!(FaultControl::decode(&[7, 1, 0, 0, 0, 0, 0, 0]).is_err());
+        assert!(FaultControl::decode(&[1, 1]).is_err());
+    }
+}
