@@ -37,6 +37,26 @@ pub fn register_font(font: Option<&Path>) -> anyhow::Result<PathBuf> {
     Ok(path)
 }
 
+/// The figures `pneumad simulate` reports with its plots, from the recorded samples: the largest
+/// |y - y_d| after the first 2 s of the recording [mm] and the total variation of u after 2 s
+/// (sum of |u_k - u_k-1|, the chattering measure).
+pub fn tracking_figures(samples: &[StateSample]) -> Option<(f64, f64)> {
+    let start = samples.first()?.t_s + 2.0;
+    let settled: Vec<&StateSample> = samples.iter().filter(|s| s.t_s >= start).collect();
+    if settled.is_empty() {
+        return None;
+    }
+    let max_error_mm = settled
+        .iter()
+        .map(|s| s.tracking_error.abs() * 1e3)
+        .fold(0.0, f64::max);
+    let total_variation = settled
+        .windows(2)
+        .map(|pair| (pair[1].u - pair[0].u).abs())
+        .sum();
+    Some((max_error_mm, total_variation))
+}
+
 /// One line of a panel: label, colour, (t, value) points.
 struct Series {
     label: String,
@@ -186,7 +206,10 @@ pub fn plot_file(
     let bytes = map_file(input).with_context(|| format!("opening {}", input.display()))?;
     let (topic, samples) =
         read_state_samples(&bytes).with_context(|| format!("reading {}", input.display()))?;
-    let title = format!("{topic}  ({} samples)", samples.len());
+    let figures = tracking_figures(&samples).map_or(String::new(), |(error_mm, variation)| {
+        format!("; after 2 s: max |y - y_d| {error_mm:.2} mm, total variation of u {variation:.1}")
+    });
+    let title = format!("{topic}  ({} samples{figures})", samples.len());
     plot_samples(&samples, &title, out, width, height)?;
     Ok(samples.len())
 }
@@ -194,6 +217,23 @@ pub fn plot_file(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tracking_figures_skip_the_first_two_seconds() {
+        let samples: Vec<StateSample> = (0..4000)
+            .map(|cycle| StateSample {
+                cycle,
+                t_s: cycle as f64 * 1e-3,
+                tracking_error: if cycle < 2000 { 0.1 } else { 0.004 },
+                u: if cycle % 2 == 0 { 0.5 } else { -0.5 },
+                ..Default::default()
+            })
+            .collect();
+        let (error_mm, variation) = tracking_figures(&samples).unwrap();
+        assert!((error_mm - 4.0).abs() < 1e-9);
+        assert!((variation - 1999.0).abs() < 1e-9);
+        assert_eq!(tracking_figures(&samples[..100]), None);
+    }
 
     #[test]
     fn decimation_keeps_at_most_the_requested_points() {

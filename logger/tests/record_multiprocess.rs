@@ -400,3 +400,72 @@ fn export_and_plot_a_recording() {
         bytes.len()
     );
 }
+
+#[test]
+fn a_daemon_restart_is_counted_and_recording_continues() {
+    let axis = unique_axis("restart");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("r.mcap");
+    let summary_path = dir.path().join("r.json");
+    let logger = spawn(
+        LOGGER,
+        &[
+            "record",
+            "--axis",
+            &axis,
+            "--out",
+            out.to_str().unwrap(),
+            "--duration",
+            "5",
+            "--wait",
+            "30",
+            "--summary-json",
+            summary_path.to_str().unwrap(),
+        ],
+    );
+    let first = spawn(
+        TESTPUB,
+        &[
+            "--axis",
+            &axis,
+            "--duration",
+            "1.5",
+            "--armed",
+            "--wait-for-subscribers",
+            "1",
+        ],
+    );
+    let first = finish(first, Duration::from_secs(30));
+    assert!(first.status.success());
+    // The second run opens the services the logger keeps alive and starts again at cycle 0.
+    let second = spawn(
+        TESTPUB,
+        &[
+            "--axis",
+            &axis,
+            "--duration",
+            "1.5",
+            "--armed",
+            "--wait-for-subscribers",
+            "1",
+        ],
+    );
+    let second = finish(second, Duration::from_secs(30));
+    assert!(
+        second.status.success(),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    assert!(finish(logger, Duration::from_secs(30)).status.success());
+
+    let cycles_first = json_of(&first)["cycles"].as_u64().unwrap();
+    let cycles_second = json_of(&second)["cycles"].as_u64().unwrap();
+    let summary = read_summary(&summary_path);
+    assert_eq!(summary["gaps"]["restarts"], 1, "{summary}");
+    assert_eq!(summary["gaps"]["gaps"], 0, "{summary}");
+    assert_eq!(
+        summary["samples"].as_u64(),
+        Some(cycles_first + cycles_second),
+        "{summary}"
+    );
+}
