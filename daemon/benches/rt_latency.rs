@@ -44,7 +44,9 @@ fn main() {
         .and_then(|s| s.parse().ok())
         .unwrap_or(10.0);
     let mut transports: Vec<&str> = vec!["cannelloni", "cannelloni-tcp"];
-    let vcan = std::env::var("PNEUMA_VCAN_IFACE").ok().filter(|s| !s.is_empty());
+    let vcan = std::env::var("PNEUMA_VCAN_IFACE")
+        .ok()
+        .filter(|s| !s.is_empty());
     if vcan.is_some() {
         transports.push("socketcan");
     }
@@ -106,17 +108,30 @@ fn main() {
             outcome.stats.faults.iter().map(|f| f.fault).collect::<Vec<_>>(),
             report.rpdo_applied
         );
-        line(&format!("  {transport} wake-up"), &outcome.timing.wake_latency_us);
-        line(&format!("  {transport} SYNC->RPDO"), &outcome.timing.sync_to_command_us);
-        line(&format!("  {transport} execution"), &outcome.timing.exec_time_us);
+        line(
+            &format!("  {transport} wake-up"),
+            &outcome.timing.wake_latency_us,
+        );
+        line(
+            &format!("  {transport} SYNC->RPDO"),
+            &outcome.timing.sync_to_command_us,
+        );
+        line(
+            &format!("  {transport} execution"),
+            &outcome.timing.exec_time_us,
+        );
         if pneumad_wake.is_none() {
             pneumad_wake = Some(outcome.timing.wake_latency_us.clone());
         }
     }
     let loops = (seconds * 1e6 / f64::from(PERIOD_US)).round() as u64;
-    let args = pneuma_rt::cyclictest::cyclictest_args(PRIORITY, u64::from(PERIOD_US), loops, 10_000, None);
+    let args =
+        pneuma_rt::cyclictest::cyclictest_args(PRIORITY, u64::from(PERIOD_US), loops, 10_000, None);
     println!("running: cyclictest {}", args.join(" "));
-    let output = match std::process::Command::new("cyclictest").args(&args).output() {
+    let output = match std::process::Command::new("cyclictest")
+        .args(&args)
+        .output()
+    {
         Ok(output) => output,
         Err(error) => {
             println!("cyclictest not available ({error}): install rt-tests");

@@ -1,0 +1,221 @@
+//! Shared-memory clients come and go without disturbing the loop: `pneumad run` (a process)
+//! against the in-test DAQ, with `pneuma-logger record` and the `pneuma-supervisor watch` TUI
+//! attached and SIGKILLed mid-run, then both attached again. The loop keeps cycling (this
+//! test's own subscriber sees every cycle number), latches no fault, overruns no more than in
+//! the quiet second before, and the re-attached logger records and the supervisor reports.
+
+mod common;
+
+use std::os::unix::process::CommandExt;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{scenario_config, Behaviour, Responder};
+use shm_schema::{AxisName, ClientNode, MachineState, StateSample, StateSubscriber};
+
+/// A workspace binary of the same profile as this test (else the other one).
+fn workspace_binary(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    let profile_dir = exe
+        .parent()
+        .and_then(|deps| deps.parent())
+        .unwrap()
+        .to_path_buf();
+    let target = profile_dir.parent().unwrap().to_path_buf();
+    [
+        profile_dir.join(name),
+        target.join("release").join(name),
+        target.join("debug").join(name),
+    ]
+    .into_iter()
+    .find(|p| p.is_file())
+    .unwrap_or_else(|| panic!("{name} not built: run `cargo build --bins` first"))
+}
+
+fn kill9_group(child: &mut Child) {
+    // SAFETY: kill(2) on the process group of our own child (spawned with process_group(0)).
+    unsafe { libc::kill(-(child.id() as i32), libc::SIGKILL) };
+    let _ = child.wait();
+}
+
+/// Receives for `duration`, checking the cycle numbers are consecutive; returns the samples
+/// seen and the last one.
+fn follow(
+    state: &StateSubscriber,
+    duration: Duration,
+    last_cycle: &mut Option<u64>,
+) -> Vec<StateSample> {
+    let mut seen = Vec::new();
+    let end = Instant::now() + duration;
+    while Instant::now() < end {
+        while let Some(sample) = state.receive().unwrap() {
+            if let Some(last) = *last_cycle {
+                assert_eq!(sample.cycle, last + 1, "gap in the state stream");
+            }
+            *last_cycle = Some(sample.cycle);
+            seen.push(sample);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    seen
+}
+
+#[test]
+fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
+    let _serial = common::exclusive();
+    let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
+    // this shared 2-vCPU VM stalls a whole vCPU for up to ~20 ms now and then (cyclictest's
+    // max here): hold through such stalls; the point is what the clients do
+    config.loop_.max_missed_samples = 20;
+    config.loop_.max_consecutive_overruns = 50;
+    config.shm.enabled = true;
+    config.shm.axis = format!("killtest{}", std::process::id());
+    let axis = AxisName::new(&config.shm.axis).unwrap();
+    let responder = Responder::start(plant, config.loop_.period_s(), 4, Behaviour::default());
+    config.bus.address = responder.daemon_address().parse().unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let config_path = dir.path().join("pneumad.toml");
+    std::fs::write(&config_path, toml::to_string(&config).unwrap()).unwrap();
+    let stats_path = dir.path().join("stats.json");
+    let mut daemon = Command::new(env!("CARGO_BIN_EXE_pneumad"))
+        .args(["run", "--arm", "--duration", "9", "--config"])
+        .arg(&config_path)
+        .arg("--stats-json")
+        .arg(&stats_path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+
+    let node = {
+        let deadline = Instant::now() + Duration::from_secs(5);
+        loop {
+            if let Ok(node) = ClientNode::new(&axis, "killtest") {
+                if node.open_state(4096).is_ok() {
+                    break node;
+                }
+            }
+            assert!(
+                Instant::now() < deadline,
+                "daemon's services did not appear"
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let state = node.open_state(4096).unwrap();
+    let mut last_cycle = None;
+    // settle into Running, then one quiet second as the baseline
+    let deadline = Instant::now() + Duration::from_secs(3);
+    while !follow(&state, Duration::from_millis(50), &mut last_cycle)
+        .iter()
+        .any(|s| s.machine_state() == Some(MachineState::Running))
+    {
+        assert!(Instant::now() < deadline, "not Running");
+    }
+    let quiet = follow(&state, Duration::from_secs(1), &mut last_cycle);
+    let overruns_at = |samples: &[StateSample]| samples.last().map_or(0, |s| s.overruns);
+    let baseline = overruns_at(&quiet) - quiet.first().map_or(0, |s| s.overruns);
+
+    let logger = workspace_binary("pneuma-logger");
+    let supervisor = workspace_binary("pneuma-supervisor");
+    let mcap1 = dir.path().join("first.mcap");
+    let mut first_logger = Command::new(&logger)
+        .args(["record", "--axis", axis.as_str(), "--out"])
+        .arg(&mcap1)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    // the TUI needs a terminal: `script` gives it one
+    let mut first_tui = Command::new("script")
+        .args(["-qfec"])
+        .arg(format!(
+            "{} --axis {} watch",
+            supervisor.display(),
+            axis.as_str()
+        ))
+        .arg("/dev/null")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .process_group(0)
+        .spawn()
+        .unwrap();
+    let attached = follow(&state, Duration::from_millis(1500), &mut last_cycle);
+    kill9_group(&mut first_logger);
+    kill9_group(&mut first_tui);
+    let after_kill = follow(&state, Duration::from_millis(1500), &mut last_cycle);
+
+    // both attach again
+    let mcap2 = dir.path().join("second.mcap");
+    let mut second_logger = Command::new(&logger)
+        .args([
+            "record",
+            "--axis",
+            axis.as_str(),
+            "--duration",
+            "1",
+            "--out",
+        ])
+        .arg(&mcap2)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let reattached = follow(&state, Duration::from_millis(1300), &mut last_cycle);
+    let logger_status = second_logger.wait().unwrap();
+    let status = Command::new(&supervisor)
+        .args(["--axis", axis.as_str(), "status", "--json"])
+        .output()
+        .unwrap();
+    let daemon_out = daemon.wait_with_output().unwrap();
+    let report = responder.stop();
+
+    let stats: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&stats_path).unwrap()).unwrap();
+    let during = overruns_at(&reattached) - overruns_at(&quiet);
+    eprintln!(
+        "overruns: {baseline} in the quiet second, {during} in the 4.3 s with clients coming and \
+         going; samples seen {} / {} / {}; daemon faults {}; RPDOs applied {}",
+        attached.len(),
+        after_kill.len(),
+        reattached.len(),
+        stats["faults"],
+        report.rpdo_applied
+    );
+    assert!(
+        daemon_out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&daemon_out.stderr)
+    );
+    assert_eq!(stats["faults"].as_array().map(Vec::len), Some(0), "{stats}");
+    for phase in [&attached, &after_kill, &reattached] {
+        assert!(
+            phase.len() > 1000,
+            "the loop slowed down: {} samples",
+            phase.len()
+        );
+        assert!(phase
+            .iter()
+            .all(|s| s.machine_state() == Some(MachineState::Running)));
+    }
+    // no overruns beyond the baseline: at most the quiet second's rate over 4.3 s, plus a
+    // small allowance for this shared VM's tail (its cyclictest max is several ms)
+    assert!(
+        during as f64 <= 4.3 * baseline as f64 + 10.0,
+        "{during} overruns with clients vs {baseline} per quiet second"
+    );
+    assert!(logger_status.success());
+    assert!(std::fs::metadata(&mcap2)
+        .map(|m| m.len() > 1000)
+        .unwrap_or(false));
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let text = String::from_utf8_lossy(&status.stdout);
+    assert!(text.contains("Running"), "{text}");
+}
