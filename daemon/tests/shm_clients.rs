@@ -78,7 +78,7 @@ fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     let config_path = dir.path().join("pneumad.toml");
     std::fs::write(&config_path, toml::to_string(&config).unwrap()).unwrap();
     let stats_path = dir.path().join("stats.json");
-    let mut daemon = Command::new(env!("CARGO_BIN_EXE_pneumad"))
+    let daemon = Command::new(env!("CARGO_BIN_EXE_pneumad"))
         .args(["run", "--arm", "--duration", "9", "--config"])
         .arg(&config_path)
         .arg("--stats-json")
