@@ -35,7 +35,8 @@ enum Action {
         /// Output file; rotated files get .1, .2, ... before the extension.
         #[arg(long)]
         out: PathBuf,
-        /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+        /// Stop after this many seconds of recording, counted from attaching (default: until
+        /// SIGINT/SIGTERM).
         #[arg(long, value_parser = positive_seconds)]
         duration: Option<f64>,
         /// Start a new file when the current one reaches this many MiB.
