@@ -29,9 +29,9 @@ pub mod serve_config;
 pub mod valve;
 
 pub use command::{CommandProfile, CommandSampler, CommandSpecError};
+pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
 pub use daq_faults::{FaultControl, FaultKind, FaultSpec, FaultSpecError};
 pub use daq_node::{Actions, ClockMode, DaqNode, NodeSettings, NodeSummary, TraceRow};
-pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
 pub use friction::{FrictionConfig, LuGre};
 pub use offline::{run_offline, OfflineSummary, CSV_HEADER};
 pub use plant::{EndStop, Plant, PlantSignals, PlantState};
