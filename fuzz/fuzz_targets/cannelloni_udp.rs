@@ -37,7 +37,10 @@ fuzz_target!(|packet: &[u8]| {
     }
     let header_again = validate_udp_packet(again).expect("a re-encoded packet is valid");
     assert_eq!(header_again, header);
-    assert_eq!(UdpFrames::new(again, header_again).collect::<Vec<_>>(), frames);
+    assert_eq!(
+        UdpFrames::new(again, header_again).collect::<Vec<_>>(),
+        frames
+    );
 
     if header.count > 0 && packet.len() <= PREFIX_CHECK_MAX_LEN {
         for cut in 0..packet.len() {

@@ -34,7 +34,10 @@ fuzz_target!(|input: &[u8]| {
     if let Ok(config) = &daemon {
         assert!(config.problems().is_empty());
         let (run_config, problems) = run_file.expect("a valid config is a valid run file");
-        assert!(problems.is_empty(), "run-file problems of a valid config: {problems:?}");
+        assert!(
+            problems.is_empty(),
+            "run-file problems of a valid config: {problems:?}"
+        );
         assert_eq!(&run_config, config);
         let file = simulation
             .as_ref()
@@ -47,7 +50,11 @@ fuzz_target!(|input: &[u8]| {
     let written = file.to_toml_string();
     let reread = SimulationFile::from_toml_str(&written)
         .unwrap_or_else(|e| panic!("the TOML of a valid file does not parse: {e}\n{written}"));
-    assert_eq!(reread.to_toml_string(), written, "round trip changed the file");
+    assert_eq!(
+        reread.to_toml_string(),
+        written,
+        "round trip changed the file"
+    );
 
     let mut control_loop = build_loop(&file).expect("a valid file builds its loop");
     let steps_per_cycle = file.daemon.loop_.period_s() / file.plant.integrator.step_s;

@@ -32,7 +32,10 @@ struct E2eModel {
 }
 
 impl E2eModel {
-    fn expect(&mut self, decoded: Result<DaqMessage, CheckError>) -> Result<DaqMessage, CheckError> {
+    fn expect(
+        &mut self,
+        decoded: Result<DaqMessage, CheckError>,
+    ) -> Result<DaqMessage, CheckError> {
         let message = decoded?;
         let slot = match message.kind() {
             MessageKind::Sync => {
@@ -95,7 +98,9 @@ fuzz_target!(|input: &[u8]| {
             match message {
                 DaqMessage::Tpdo1(tpdo1) => {
                     let si = scaling.tpdo1_to_si(&tpdo1);
-                    assert!(si.position_m.is_finite() && si.p1_pa.is_finite() && si.p2_pa.is_finite());
+                    assert!(
+                        si.position_m.is_finite() && si.p1_pa.is_finite() && si.p2_pa.is_finite()
+                    );
                 }
                 DaqMessage::Tpdo2(tpdo2) => {
                     let si = scaling.tpdo2_to_si(&tpdo2);

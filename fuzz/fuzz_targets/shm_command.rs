@@ -31,7 +31,11 @@ fuzz_target!(|bytes: &[u8]| {
         }
     };
     assert_eq!(bytes.len(), COMMAND_REQUEST_SIZE);
-    assert_eq!(&request.to_bytes()[..], bytes, "to_bytes(from_bytes(b)) == b");
+    assert_eq!(
+        &request.to_bytes()[..],
+        bytes,
+        "to_bytes(from_bytes(b)) == b"
+    );
 
     let command = match request.decode() {
         Ok(command) => command,

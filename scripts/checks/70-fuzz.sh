@@ -63,8 +63,10 @@ for target in $targets; do
   printf '%-24s %6s %12s %9s %7s %7s %8s %s\n' "$target" "$seconds" "${executions:--}" \
     "${rate:--}" "${cov:--}" "${ft:--}" "${corpus:--}" "$result"
   if [ "$rc" -ne 0 ]; then
+    echo "----- $target: the failure"
+    grep -A3 -E "panicked at|ERROR: libFuzzer|==ERROR" "$log" | head -20 || true
     echo "----- $target: the end of libFuzzer's output"
-    grep -v -E '^#[0-9]+' "$log" | tail -40
+    grep -v -E '^#[0-9]+|^ +(at |[0-9]+: )' "$log" | tail -25
     echo "----- reproduce: RUSTC_BOOTSTRAP=1 cargo fuzz run -s $sanitizer $target fuzz/artifacts/$target/<crash file>"
   fi
 done

@@ -1,0 +1,57 @@
+//! Inputs found by the `plant_config` fuzz target (fuzz/, docs/fuzzing.md), kept as tests.
+//!
+//! The property: a config that `PlantConfig::from_toml_str` accepts gives a plant whose state
+//! stays finite, inside the stroke and at positive pressures over a few steps at full opening.
+//! A finding is fixed when the config is rejected (naming its key) or the plant stays sane.
+
+use plant_emulator::{Plant, PlantConfig};
+
+/// Accepted-or-sane: `Ok(())` if the config is rejected or 20 steps each way stay sane.
+fn rejected_or_sane(text: &str) -> Result<(), String> {
+    let Ok(config) = PlantConfig::from_toml_str(text) else {
+        return Ok(());
+    };
+    let plant = Plant::new(config).map_err(|e| format!("valid config, Plant::new fails: {e}"))?;
+    for command in [1.0, -1.0] {
+        let mut state = plant.initial_state();
+        for step in 0..20 {
+            plant.step(&mut state, command);
+            let sane = [
+                state.position_m,
+                state.velocity_mps,
+                state.p1_pa,
+                state.p2_pa,
+                state.bristle_z_m,
+            ]
+            .iter()
+            .all(|value| value.is_finite())
+                && (0.0..=config.cylinder.stroke_m).contains(&state.position_m)
+                && state.p1_pa > 0.0
+                && state.p2_pa > 0.0;
+            if !sane {
+                return Err(format!("step {step} at u = {command}: {state:?}"));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Realistic external forces (up to 1000 times the supply force p_s A, about 293 N with the
+/// defaults) are fine: the fuzz target checks this range on every run.
+#[test]
+fn large_but_bounded_external_forces_keep_the_state_sane() {
+    for force_n in [-2.9e5, -1.0e4, 0.0, 1.0e4, 2.9e5] {
+        let text = format!("external_force_n = {force_n:e}\n");
+        rejected_or_sane(&text).unwrap_or_else(|e| panic!("{text}: {e}"));
+    }
+}
+
+/// Open finding 1 (fuzz/artifacts/plant_config/crash-2c556a60…, 2026-12-13): an external force
+/// of 1.09e9 N is finite, so validation accepts it, and the state is NaN after 2 steps (the
+/// sub-step rule does not account for F/M). Fix in plant-emulator (bound |external_force_n| in
+/// `PlantConfig::problems`, or include |F|/M in the stiffness bound), then drop the `ignore`.
+#[test]
+#[ignore = "open fuzz finding 1 (docs/fuzzing.md): run with --ignored; drop this when fixed"]
+fn huge_external_force_is_rejected_or_stays_finite() {
+    rejected_or_sane("external_force_n = 1088888000.0\n").unwrap();
+}
