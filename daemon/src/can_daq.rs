@@ -195,6 +195,7 @@ impl DaqPort for CanDaq {
                 }
                 Ok(DaqMessage::Emcy(e)) => {
                     self.counters.emergencies += 1;
+                    self.counters.last_emergency_code = e.error_code;
                     self.last_emergency_code = e.error_code;
                     if e.error_code != io_drivers::protocol::EMCY_NO_ERROR {
                         self.pending_emergency = Some(e.error_code);

@@ -106,6 +106,8 @@ pub struct DaqCounters {
     pub bus_off_events: u64,
     /// EMCY frames received.
     pub emergencies: u64,
+    /// Error code of the last EMCY received (0: none or "no error").
+    pub last_emergency_code: u16,
     /// Heartbeats received.
     pub heartbeats: u64,
     /// Time from sending SYNC to sending the valve command in the last cycle, ns (0: none).

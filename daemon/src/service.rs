@@ -257,7 +257,10 @@ impl Service {
                 self.notifier.notify(&status);
             }
             if !s.new_faults.is_empty() {
-                let text = format!("fault: {}", s.new_faults.names().join(", "));
+                let mut text = format!("fault: {}", s.new_faults.names().join(", "));
+                if s.new_faults.contains(FaultFlags::DAQ_EMERGENCY) {
+                    text.push_str(&format!(" (EMCY 0x{:04X})", s.daq.last_emergency_code));
+                }
                 tracing::warn!(cycle = s.cycle, "{text}");
                 self.publish_event(EventKind::FaultRaised, s.new_faults.0, 0, &text);
             }
