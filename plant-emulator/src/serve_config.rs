@@ -44,11 +44,13 @@ pub struct DaqConfig {
     pub realtime: RtConfig,
 }
 
-/// The RT setup of the node unless configured: priority 70 (below pneumad's 80), memory
-/// locked, no /dev/cpu_dma_latency hold (the daemon holds it), refusal only a warning.
+/// The RT setup of the node unless configured: SCHED_FIFO priority 45, below pneumad's 80
+/// and below the kernel's threaded IRQ handlers (50 on PREEMPT_RT), which deliver the node's
+/// own frames (a busy emulator above them starved the network stack of an emulated VM);
+/// memory locked; no /dev/cpu_dma_latency hold (the daemon holds it); refusal only a warning.
 pub fn default_node_rt_config() -> RtConfig {
     RtConfig {
-        priority: 70,
+        priority: 45,
         hold_cpu_dma_latency: false,
         ..RtConfig::default()
     }

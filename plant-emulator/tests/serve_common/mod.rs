@@ -27,6 +27,11 @@ pub struct Transport {
     pub node_bus: String,
     /// The master's end.
     pub master: Box<dyn Bus>,
+    /// How long to wait for an answer that is meant to come (the vcan suite runs in an
+    /// emulated VM, much slower than loopback UDP).
+    pub answer_wait: Duration,
+    /// True on vcan.
+    pub is_vcan: bool,
 }
 
 /// Cannelloni UDP on loopback: the master binds an ephemeral port first (kept), the node gets
@@ -42,6 +47,8 @@ pub fn udp() -> Transport {
     Transport {
         node_bus: format!("cannelloni:127.0.0.1:{node_port}:127.0.0.1:{master_port}"),
         master: Box::new(master),
+        answer_wait: Duration::from_millis(100),
+        is_vcan: false,
     }
 }
 
@@ -61,6 +68,8 @@ pub fn vcan(test_name: &str) -> Option<Transport> {
     Some(Transport {
         node_bus: format!("socketcan:{iface}"),
         master: Box::new(master),
+        answer_wait: Duration::from_secs(1),
+        is_vcan: true,
     })
 }
 
