@@ -1,0 +1,30 @@
+#!/usr/bin/env bash
+# scripts/demo on this machine: completes, exits 0, prints the summary, writes its files, and
+# leaves no process and no shm file behind (iceoryx2's /dev/shm/iox2_* and /tmp/iceoryx2 entries
+# compared before and after; run it when no other pneuma process runs).
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+out=$(mktemp -d); trap 'rm -rf "$out"' EXIT
+shm_list() { { ls /dev/shm 2>/dev/null | grep '^iox2_' || true; find /tmp/iceoryx2 -mindepth 1 2>/dev/null || true; } | sort; }
+before=$(shm_list)
+scripts/demo --no-build --duration "${DEMO_SECONDS:-10}" --out "$out/run" | tee "$out/demo.log"
+for f in stats.json run.mcap run.png pneumad.log plant.log logger.log; do
+  [ -s "$out/run/$f" ] || { echo "demo check: $f missing or empty"; exit 1; }
+done
+grep -q 'pneuma demo summary' "$out/demo.log" || { echo "demo check: no summary printed"; exit 1; }
+grep -q 'tracking error after 2 s' "$out/demo.log" || { echo "demo check: summary lacks the tracking error"; exit 1; }
+python3 - "$out/run/stats.json" <<'PY'
+import json, sys
+s = json.load(open(sys.argv[1]))
+for key in ("cycles", "overruns", "missed_samples", "e2e_errors", "faults", "wake_latency_us", "exec_time_us", "tracking_error_mm", "realtime"):
+    assert key in s, f"stats.json lacks {key}"
+assert s["cycles"] > 1000, f"only {s['cycles']} cycles"
+print(f"demo check: {s['cycles']} cycles, faults {s['faults'] or 'none'}")
+PY
+sleep 0.5
+left=$(pgrep -af "$out/run" || true)
+[ -z "$left" ] || { echo "demo check: processes left behind:"; echo "$left"; exit 1; }
+after=$(shm_list)
+new=$(comm -13 <(echo "$before") <(echo "$after") | grep -v '^$' || true)
+[ -z "$new" ] || { echo "demo check: shm files left behind:"; echo "$new"; exit 1; }
+echo "demo check: ok (no process, no shm file left)"
