@@ -150,7 +150,9 @@ fn run(args: &Args) -> anyhow::Result<PollerSummary> {
             std::thread::sleep(next - now);
         }
         let lateness = Instant::now().saturating_duration_since(next);
-        summary.max_poll_lateness_us = summary.max_poll_lateness_us.max(lateness.as_secs_f64() * 1e6);
+        summary.max_poll_lateness_us = summary
+            .max_poll_lateness_us
+            .max(lateness.as_secs_f64() * 1e6);
         if lateness > period {
             summary.late_polls += 1;
             let behind = (lateness.as_nanos() / period.as_nanos()) as u32;
@@ -192,7 +194,12 @@ fn run(args: &Args) -> anyhow::Result<PollerSummary> {
             }
         }
         if let Some(sample) = &last_sample {
-            let report = StatusReport::new(&args.axis, sample, last_diagnostics.as_ref(), &recent_events);
+            let report = StatusReport::new(
+                &args.axis,
+                sample,
+                last_diagnostics.as_ref(),
+                &recent_events,
+            );
             let text = serde_json::to_string(&report).context("encoding the status")?;
             summary.last_report_bytes = text.len();
             summary.last_cycle = report.cycle;

@@ -8,7 +8,9 @@
 //! - [`raw_can`]: a minimal SocketCAN raw socket on libc (classic frames, filters, receive with
 //!   a deadline), independent of io-drivers, for the smoke tests and for checking others' frames.
 //! - [`binaries`]: paths of the workspace's built binaries for multi-process tests.
+//! - [`fault_matrix`]: the fault matrix suite's trace/MCAP measurements and its markdown table.
 
 pub mod binaries;
+pub mod fault_matrix;
 pub mod raw_can;
 pub mod vcan;
