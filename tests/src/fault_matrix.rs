@@ -166,9 +166,9 @@ pub fn first_following_error_cycle(
 /// not grow in it): the last good sample before a loss of the DAQ.
 pub fn last_valid_sample_before(rows: &[StateRow], fault_cycle: u64) -> Option<u64> {
     rows.windows(2)
-        .filter(|w| w[1].cycle < fault_cycle && w[1].missed_samples == w[0].missed_samples)
+        .rev()
+        .find(|w| w[1].cycle < fault_cycle && w[1].missed_samples == w[0].missed_samples)
         .map(|w| w[1].cycle)
-        .last()
 }
 
 /// One row of the matrix as printed.

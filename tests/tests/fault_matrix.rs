@@ -746,7 +746,7 @@ fn run_emulator_kill() -> MatrixRow {
         .fault_cycle
         .and_then(|fault| last_valid_sample_before(&run.rows, fault).map(|last| fault - last - 1));
     let bound = MAX_MISSED + 1;
-    if !cycles.is_some_and(|c| c <= bound) {
+    if cycles.is_none_or(|c| c > bound) {
         problems.push(format!("cycles to safe {cycles:?} vs bound {bound}"));
     }
     let (logs, logs_ok) = logs_cell(&run, Some("sensor_timeout"));
@@ -884,7 +884,7 @@ fn run_daemon_kill() -> MatrixRow {
             ));
         }
         let cycles = periods.map(|p| p.round() as u64);
-        if !cycles.is_some_and(|c| c <= bound + WALL_CLOCK_ALLOWANCE_PERIODS) {
+        if cycles.is_none_or(|c| c > bound + WALL_CLOCK_ALLOWANCE_PERIODS) {
             problems.push(format!("EMCY 0x8250 {periods:?} periods after the last RPDO (bound {bound} + {WALL_CLOCK_ALLOWANCE_PERIODS})"));
         }
         let check = check_recording(&rows);
