@@ -256,3 +256,309 @@ fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
     };
     realtime_20s(&bus, &bus, 50, 30.0);
 }
+
+/// The faults that each emulator `--fault SPEC` (switched on at node time 0.5 s, after the
+/// arm) must latch first in the daemon, and the reason.
+const FAULT_CASES: [(&str, &str); 11] = [
+    ("drop-tpdo:1@0.5s", "sensor_timeout"),
+    ("delay-tpdo:3ms@0.5s", "e2e_error"), // late TPDOs answer older SYNCs: stale counters
+    ("corrupt-crc@0.5s", "e2e_error"),
+    ("freeze-counter@0.5s", "e2e_error"),
+    ("silent@0.5s", "sensor_timeout"),
+    ("no-heartbeat@0.5s", "heartbeat_lost"),
+    ("stuck-sensor:position@0.5s", "following_error"),
+    ("offset-sensor:position:0.2@0.5s", "following_error"),
+    ("dropout-sensor:p1@0.5s", "daq_emergency"), // EMCY 0x7300 with the sensor-fault bit
+    ("stuck-valve:0.5@0.5s", "following_error"),
+    ("emcy:0x7300@0.5s", "daq_emergency"),
+];
+
+#[test]
+fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
+    let mut failures = Vec::new();
+    for (spec, expected) in FAULT_CASES {
+        let dir = tempfile::tempdir().unwrap();
+        let (daemon_bus, emulator_bus) = udp_pair();
+        let (mut config, daemon_path, plant_path) =
+            scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+        config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+        config.loop_.max_consecutive_overruns = 100_000;
+        write_config(&config, &daemon_path);
+        let summary = dir.path().join("plant.json");
+        let mut plant = emulator(
+            &emulator_bus,
+            &plant_path,
+            "sync-stepped",
+            &["--fault", spec],
+            &summary,
+        );
+        std::thread::sleep(Duration::from_millis(200));
+        let run = pneumad(&daemon_path, 1.5, dir.path());
+        stop(&mut plant);
+        let faults = fault_names(&run.stats);
+        eprintln!("--fault {spec}: daemon faults {faults:?} (expected first: {expected})");
+        if faults.first().map(String::as_str) != Some(expected) {
+            failures.push(format!("{spec}: {faults:?}, expected {expected} first"));
+        }
+    }
+    // a duplicated TPDO is an E2E error (repeated counter) but the sample itself is good
+    let dir = tempfile::tempdir().unwrap();
+    let (daemon_bus, emulator_bus) = udp_pair();
+    let (_, daemon_path, plant_path) =
+        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+    let summary = dir.path().join("plant.json");
+    let mut plant = emulator(
+        &emulator_bus,
+        &plant_path,
+        "sync-stepped",
+        &["--fault", "duplicate-tpdo@0.5s"],
+        &summary,
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    let run = pneumad(&daemon_path, 1.5, dir.path());
+    stop(&mut plant);
+    let e2e = run.stats["e2e_errors"].as_u64().unwrap_or(0);
+    eprintln!(
+        "--fault duplicate-tpdo: e2e_errors {e2e}, faults {:?}",
+        fault_names(&run.stats)
+    );
+    if e2e < 500 {
+        failures.push(format!("duplicate-tpdo: only {e2e} E2E errors counted"));
+    }
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// SIGKILL of the emulator while Running: the daemon's state stream (this test subscribes over
+/// shm) shows Fault with the valve command 0 at most `max_missed_samples + 1` cycles after
+/// the first cycle without a sample.
+#[test]
+fn emulator_killed_fault_and_safe_command_within_max_missed_plus_one_cycles() {
+    // a VM stall can fault the loop before the kill (not what is tested): try again then
+    for attempt in 1..=3 {
+        if emulator_killed_attempt(attempt) {
+            return;
+        }
+    }
+    panic!("the loop faulted before the emulator was killed in all 3 attempts");
+}
+
+/// One attempt; `false` when the loop faulted before the kill.
+fn emulator_killed_attempt(attempt: u32) -> bool {
+    use shm_schema::{AxisName, ClientNode, MachineState};
+    let dir = tempfile::tempdir().unwrap();
+    let (daemon_bus, emulator_bus) = udp_pair();
+    let (mut config, daemon_path, plant_path) =
+        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+    config.shm.enabled = true;
+    config.shm.axis = format!("emukill{}a{attempt}", std::process::id());
+    write_config(&config, &daemon_path);
+    let axis = AxisName::new(&config.shm.axis).unwrap();
+    let summary = dir.path().join("plant.json");
+    let mut plant = emulator(&emulator_bus, &plant_path, "realtime", &[], &summary);
+    std::thread::sleep(Duration::from_millis(200));
+    let mut daemon = Command::new(binary("pneumad"))
+        .args(["run", "--arm", "--duration", "4", "--config"])
+        .arg(&daemon_path)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let (_node, state) = loop {
+        if let Ok(node) = ClientNode::new(&axis, "emukill") {
+            if let Ok(state) = node.open_state(4096) {
+                break (node, state);
+            }
+        }
+        assert!(Instant::now() < deadline, "no daemon services");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut samples = Vec::new();
+    let mut killed = false;
+    let end = Instant::now() + Duration::from_secs(6);
+    while Instant::now() < end {
+        while let Some(sample) = state.receive().unwrap() {
+            samples.push(sample);
+        }
+        let running = samples
+            .iter()
+            .filter(|s| s.machine_state() == Some(MachineState::Running))
+            .count();
+        if !killed
+            && samples
+                .iter()
+                .any(|s| s.machine_state() == Some(MachineState::Fault))
+        {
+            let _ = plant.kill();
+            let _ = plant.wait();
+            let _ = daemon.wait_with_output();
+            eprintln!("attempt {attempt}: the loop faulted before the kill (a stall); again");
+            return false;
+        }
+        if !killed && running > 1000 {
+            let _ = plant.kill();
+            let _ = plant.wait();
+            killed = true;
+        }
+        if samples
+            .last()
+            .is_some_and(|s| s.machine_state() == Some(MachineState::Fault))
+        {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let out = daemon.wait_with_output().unwrap();
+    assert!(killed, "never Running");
+    let fault = samples
+        .iter()
+        .position(|s| s.machine_state() == Some(MachineState::Fault))
+        .expect("no Fault after the emulator was killed");
+    // the last cycle with a sample before the fault (missed_samples is cumulative)
+    let mut last_good = fault;
+    while last_good > 0 && samples[last_good - 1].missed_samples < samples[last_good].missed_samples
+    {
+        last_good -= 1;
+    }
+    let cycles = samples[fault].cycle - samples[last_good].cycle;
+    eprintln!(
+        "emulator killed: last sample at cycle {}, Fault ({:?}) at cycle {}: {cycles} cycles later",
+        samples[last_good].cycle,
+        samples[fault].faults().names(),
+        samples[fault].cycle
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(samples[fault]
+        .faults()
+        .contains(shm_schema::FaultFlags::SENSOR_TIMEOUT));
+    assert_eq!(
+        samples[fault].u, 0.0,
+        "the fault cycle's command is the safe one"
+    );
+    let max_missed = u64::from(config.loop_.max_missed_samples);
+    assert!(cycles <= max_missed + 1, "{cycles} cycles > max_missed + 1");
+    true
+}
+
+/// A proxy between the daemon and the emulator changes the valve command of every 50th RPDO1
+/// (keeping its CRC, so the frame no longer matches it): the emulator's E2E check rejects
+/// every changed frame (`rpdo_rejected.wrong_crc` = the number changed) and applies only the
+/// valid ones; the daemon is undisturbed (one missing RPDO is within the DAQ's deadline).
+#[test]
+fn a_corrupted_rpdo_never_reaches_the_valve() {
+    use io_drivers::cannelloni::{encode_udp_packet, validate_udp_packet, UdpFrames};
+    use io_drivers::CanFrame;
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+    use std::sync::Arc;
+
+    let dir = tempfile::tempdir().unwrap();
+    let (daemon_port, proxy_daemon_side, proxy_emulator_side, emulator_port) =
+        (free_port(), free_port(), free_port(), free_port());
+    let daemon_bus = format!("cannelloni:127.0.0.1:{daemon_port}:127.0.0.1:{proxy_daemon_side}");
+    let emulator_bus =
+        format!("cannelloni:127.0.0.1:{emulator_port}:127.0.0.1:{proxy_emulator_side}");
+    let (mut config, daemon_path, plant_path) =
+        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+    config.loop_.max_missed_samples = 20;
+    config.loop_.max_consecutive_overruns = 100_000;
+    // the proxy adds two hops each way
+    config.bus.tpdo_deadline_fraction = 0.8;
+    write_config(&config, &daemon_path);
+
+    let from_daemon = UdpSocket::bind(("127.0.0.1", proxy_daemon_side)).unwrap();
+    let to_emulator = UdpSocket::bind(("127.0.0.1", proxy_emulator_side)).unwrap();
+    for socket in [&from_daemon, &to_emulator] {
+        socket
+            .set_read_timeout(Some(Duration::from_millis(20)))
+            .unwrap();
+    }
+    let stop_proxy = Arc::new(AtomicBool::new(false));
+    let corrupted = Arc::new(AtomicU64::new(0));
+    let forward = |from: UdpSocket, to: UdpSocket, target: u16, corrupt: bool| {
+        let stop_proxy = Arc::clone(&stop_proxy);
+        let corrupted = Arc::clone(&corrupted);
+        std::thread::spawn(move || {
+            // forward as fast as the DAQ answers (SCHED_FIFO when allowed)
+            let _ = pneuma_rt::apply(&pneuma_rt::RtConfig {
+                priority: 75,
+                lock_memory: false,
+                prefault_stack_bytes: 0,
+                hold_cpu_dma_latency: false,
+                ..Default::default()
+            });
+            let mut buffer = [0u8; 2048];
+            let mut out = [0u8; 2048];
+            let mut rpdos = 0u64;
+            let mut sequence = 0u8;
+            while !stop_proxy.load(Ordering::Relaxed) {
+                let Ok(n) = from.recv(&mut buffer) else {
+                    continue;
+                };
+                let packet = &buffer[..n];
+                let mut frames: Vec<CanFrame> = match validate_udp_packet(packet) {
+                    Ok(header) => UdpFrames::new(packet, header).collect(),
+                    Err(_) => continue,
+                };
+                if corrupt {
+                    for frame in frames.iter_mut() {
+                        if frame.id() == 0x210 && frame.len() == 6 {
+                            rpdos += 1;
+                            if rpdos % 50 == 0 {
+                                let mut data = [0u8; 6];
+                                data.copy_from_slice(frame.data());
+                                // valve command +0.9 full scale, CRC left as it was
+                                data[0..2].copy_from_slice(&29490i16.to_le_bytes());
+                                if data[..2] == frame.data()[..2] {
+                                    data[0] ^= 1;
+                                }
+                                *frame = CanFrame::new_standard(0x210, &data).unwrap();
+                                corrupted.fetch_add(1, Ordering::Relaxed);
+                            }
+                        }
+                    }
+                }
+                sequence = sequence.wrapping_add(1);
+                if let Some(len) = encode_udp_packet(sequence, &frames, &mut out) {
+                    let _ = to.send_to(&out[..len], ("127.0.0.1", target));
+                }
+            }
+        })
+    };
+    let daemon_to_emulator = forward(
+        from_daemon.try_clone().unwrap(),
+        to_emulator.try_clone().unwrap(),
+        emulator_port,
+        true,
+    );
+    let emulator_to_daemon = forward(to_emulator, from_daemon, daemon_port, false);
+
+    let summary = dir.path().join("plant.json");
+    let mut plant = emulator(&emulator_bus, &plant_path, "sync-stepped", &[], &summary);
+    std::thread::sleep(Duration::from_millis(200));
+    let run = pneumad(&daemon_path, 3.0, dir.path());
+    stop(&mut plant);
+    stop_proxy.store(true, Ordering::Relaxed);
+    daemon_to_emulator.join().unwrap();
+    emulator_to_daemon.join().unwrap();
+    let plant_summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let changed = corrupted.load(Ordering::Relaxed);
+    let rejected = &plant_summary["rpdo_rejected"];
+    eprintln!(
+        "proxy changed {changed} RPDOs; emulator rejected {rejected}, applied {}, valid {}; \
+         daemon faults {:?}",
+        plant_summary["rpdo_applied"],
+        plant_summary["rpdo_valid"],
+        fault_names(&run.stats)
+    );
+    assert!(run.success, "{}", run.stderr);
+    assert!(changed >= 40, "only {changed} RPDOs changed");
+    assert_eq!(rejected["wrong_crc"].as_u64(), Some(changed));
+    assert_eq!(plant_summary["safe_state_events"].as_u64(), Some(0));
+    assert!(fault_names(&run.stats).is_empty(), "{}", run.stats);
+}
