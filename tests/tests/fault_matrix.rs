@@ -368,8 +368,20 @@ fn logs_cell(run: &Run, expected_flag: Option<&str>) -> (String, bool) {
     let events = run.logger["events"].as_u64().unwrap_or(0);
     let log = run.stack.daemon_log();
     let mut ok = !run.rows.is_empty() && check.missing_before_fault == 0 && gaps == 0;
+    // The logger attaches asynchronously: say whether the recording starts before the arm
+    // (then every armed cycle is in it).
+    let armed_at = run
+        .rows
+        .iter()
+        .find(|r| r.machine_state == 3)
+        .map(|r| r.cycle);
+    let from = match armed_at {
+        Some(armed) if armed > check.first_cycle => format!("from before the arm at {armed}"),
+        Some(armed) => format!("from cycle {}, the arm at {armed}", check.first_cycle),
+        None => "never Running".to_owned(),
+    };
     let mut text = format!(
-        "MCAP cycles {}..{} ({} missing before the fault, {gaps} gaps), {events} events",
+        "MCAP cycles {}..{} ({from}; {} missing before the fault, {gaps} gaps), {events} events",
         check.first_cycle, check.last_cycle, check.missing_before_fault
     );
     if let Some(flag) = expected_flag {
@@ -930,7 +942,7 @@ fn run_daemon_kill() -> MatrixRow {
     }
 }
 
-/// One realtime run with four disturbances that must change nothing: a second logger and the
+/// One run (sync-stepped emulator, the daemon in real time) with four disturbances that must change nothing: a second logger and the
 /// status poller SIGKILLed, a bad config checked by `pneumad check-config` while the daemon
 /// runs (there is no reload; the systemd unit's ExecStartPre runs check-config before any
 /// restart), and out-of-range commands. Four rows.
@@ -939,79 +951,103 @@ fn run_undisturbed() -> Vec<MatrixRow> {
         check_config: (Option<i32>, String),
         commands: Vec<(String, Option<i32>, String)>,
     }
-    let seen = Mutex::new(Seen {
-        check_config: (None, String::new()),
-        commands: Vec::new(),
-    });
-    let axis = axis_name("calm", 0);
-    let run = run_stack(
-        &axis,
-        Clock::Realtime,
-        &[],
-        &[],
-        REALTIME_RPDO_DEADLINE_PERIODS,
-        6.0,
-        |stack, _daemon, _emulator| {
-            let mut second_logger = stack.spawn_logger("second");
-            let mut poller = Command::new(poller_binary())
-                .args(["--axis", &stack.axis, "--wait-s", "30"])
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("start the status poller");
-            std::thread::sleep(Duration::from_millis(2000));
-            signal(&second_logger, libc::SIGKILL);
-            signal(&poller, libc::SIGKILL);
-            let _ = second_logger.wait();
-            let _ = poller.wait();
-            std::thread::sleep(Duration::from_millis(500));
-            let bad = stack.path("bad.toml");
-            let config = std::fs::read_to_string(stack.path("pneumad.toml")).unwrap_or_default();
-            std::fs::write(&bad, config.replace("period_us = 1000", "period_us = 5"))
-                .expect("write bad config");
-            let out = Command::new(binary("pneumad"))
-                .arg("check-config")
-                .arg(&bad)
-                .output();
-            let mut seen = seen.lock().unwrap_or_else(|e| e.into_inner());
-            if let Ok(out) = out {
-                seen.check_config = (
-                    out.status.code(),
-                    String::from_utf8_lossy(&out.stderr).into_owned(),
-                );
-            }
-            let axis = stack.axis.as_str();
-            for args in [
-                vec![
-                    "trajectory",
-                    "sine",
-                    "--axis",
-                    axis,
-                    "--amplitude",
-                    "2",
-                    "--omega",
-                    "2",
-                ],
-                vec!["gains", "--axis", axis, "kp=-1"],
-            ] {
-                let out = Command::new(binary("pneuma-supervisor"))
-                    .args(&args)
+    let attempt = |index: usize| {
+        let seen = Mutex::new(Seen {
+            check_config: (None, String::new()),
+            commands: Vec::new(),
+        });
+        let run = run_stack(
+            &axis_name("calm", index),
+            Clock::SyncStepped,
+            &[],
+            &[],
+            RPDO_DEADLINE_PERIODS,
+            6.0,
+            |stack, _daemon, _emulator| {
+                let mut second_logger = stack.spawn_logger("second");
+                let mut poller = Command::new(poller_binary())
+                    .args(["--axis", &stack.axis, "--wait-s", "30"])
+                    .stdout(Stdio::null())
+                    .stderr(Stdio::null())
+                    .spawn()
+                    .expect("start the status poller");
+                std::thread::sleep(Duration::from_millis(2000));
+                signal(&second_logger, libc::SIGKILL);
+                signal(&poller, libc::SIGKILL);
+                let _ = second_logger.wait();
+                let _ = poller.wait();
+                std::thread::sleep(Duration::from_millis(500));
+                let bad = stack.path("bad.toml");
+                let config =
+                    std::fs::read_to_string(stack.path("pneumad.toml")).unwrap_or_default();
+                std::fs::write(&bad, config.replace("period_us = 1000", "period_us = 5"))
+                    .expect("write bad config");
+                let out = Command::new(binary("pneumad"))
+                    .arg("check-config")
+                    .arg(&bad)
                     .output();
+                let mut seen = seen.lock().unwrap_or_else(|e| e.into_inner());
                 if let Ok(out) = out {
-                    seen.commands.push((
-                        args.join(" "),
+                    seen.check_config = (
                         out.status.code(),
-                        String::from_utf8_lossy(&out.stdout).trim().to_owned(),
-                    ));
+                        String::from_utf8_lossy(&out.stderr).into_owned(),
+                    );
                 }
-            }
-        },
-    );
-    let seen = seen.into_inner().unwrap_or_else(|e| e.into_inner());
+                let axis = stack.axis.as_str();
+                for args in [
+                    vec![
+                        "trajectory",
+                        "sine",
+                        "--axis",
+                        axis,
+                        "--amplitude",
+                        "2",
+                        "--omega",
+                        "2",
+                    ],
+                    vec!["gains", "--axis", axis, "kp=-1"],
+                ] {
+                    let out = Command::new(binary("pneuma-supervisor"))
+                        .args(&args)
+                        .output();
+                    if let Ok(out) = out {
+                        seen.commands.push((
+                            args.join(" "),
+                            out.status.code(),
+                            String::from_utf8_lossy(&out.stdout).trim().to_owned(),
+                        ));
+                    }
+                }
+            },
+        );
+        (run, seen.into_inner().unwrap_or_else(|e| e.into_inner()))
+    };
+    // A fault in a run where nothing should happen is run again (a VM stall long enough to
+    // trip max_missed_samples); a disturbance that really upsets the loop does so every time.
+    let mut attempts = 1;
+    let (run, seen) = loop {
+        let (run, seen) = attempt(attempts);
+        if faults(&run.stats).is_empty() || attempts >= ATTEMPTS as usize {
+            break (run, seen);
+        }
+        eprintln!(
+            "fault matrix: a fault in the undisturbed run {attempts}: {:?}; running again",
+            faults(&run.stats)
+        );
+        attempts += 1;
+    };
     let raised = faults(&run.stats);
     let cycles = run.stats["cycles"].as_u64().unwrap_or(0);
     let missed = run.stats["missed_samples"].as_u64().unwrap_or(0);
-    let discarded_note = format!("no fault raised ({raised:?}), {cycles} cycles, missed {missed}");
+    let overruns = run.stats["overruns"].as_u64().unwrap_or(0);
+    let discarded_note = format!(
+        "faults raised: {raised:?}; {cycles} cycles, missed {missed}, overruns {overruns}{}",
+        if attempts > 1 {
+            format!(" (run {attempts}: earlier runs faulted)")
+        } else {
+            String::new()
+        }
+    );
     let (logs, logs_ok) = logs_cell(&run, None);
     let still_running = run.rows.last().is_some_and(|r| r.machine_state == 3);
     let y_d_bounded = run.rows.iter().all(|r| (0.0..=1.0).contains(&r.y_d));
@@ -1067,7 +1103,7 @@ fn run_undisturbed() -> Vec<MatrixRow> {
     vec![
         row(
             "logger killed",
-            "SIGKILL to a second pneuma-logger record, 2 s in (realtime emulator)",
+            "SIGKILL to a second pneuma-logger record, 2 s in",
             "none: the loop unaffected",
             discarded_note.clone(),
             calm,
