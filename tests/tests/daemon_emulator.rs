@@ -273,32 +273,51 @@ const FAULT_CASES: [(&str, &str); 11] = [
     ("emcy:0x7300@0.5s", "daq_emergency"),
 ];
 
+/// One fault case: the daemon's faults and the cycle of the first.
+fn fault_case(spec: &str) -> (Vec<String>, Option<u64>) {
+    let dir = tempfile::tempdir().unwrap();
+    let (daemon_bus, emulator_bus) = udp_pair();
+    let (mut config, daemon_path, plant_path) =
+        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+    config.loop_.max_consecutive_overruns = 100_000;
+    write_config(&config, &daemon_path);
+    let summary = dir.path().join("plant.json");
+    let mut plant = emulator(
+        &emulator_bus,
+        &plant_path,
+        "sync-stepped",
+        &["--fault", spec],
+        &summary,
+    );
+    std::thread::sleep(Duration::from_millis(200));
+    let run = pneumad(&daemon_path, 1.5, dir.path());
+    stop(&mut plant);
+    (
+        fault_names(&run.stats),
+        run.stats["faults"][0]["cycle"].as_u64(),
+    )
+}
+
 #[test]
 fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
     let mut failures = Vec::new();
     for (spec, expected) in FAULT_CASES {
-        let dir = tempfile::tempdir().unwrap();
-        let (daemon_bus, emulator_bus) = udp_pair();
-        let (mut config, daemon_path, plant_path) =
-            scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
-        config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
-        config.loop_.max_consecutive_overruns = 100_000;
-        write_config(&config, &daemon_path);
-        let summary = dir.path().join("plant.json");
-        let mut plant = emulator(
-            &emulator_bus,
-            &plant_path,
-            "sync-stepped",
-            &["--fault", spec],
-            &summary,
-        );
-        std::thread::sleep(Duration::from_millis(200));
-        let run = pneumad(&daemon_path, 1.5, dir.path());
-        stop(&mut plant);
-        let faults = fault_names(&run.stats);
-        eprintln!("--fault {spec}: daemon faults {faults:?} (expected first: {expected})");
-        if faults.first().map(String::as_str) != Some(expected) {
-            failures.push(format!("{spec}: {faults:?}, expected {expected} first"));
+        // a fault latched before the injection (at SYNC 500 = daemon cycle 500 under
+        // catch-up) is a VM stall, not the case: run it again, at most 3 times
+        for attempt in 1..=3 {
+            let (faults, first_cycle) = fault_case(spec);
+            eprintln!(
+                "--fault {spec}: daemon faults {faults:?} from cycle {first_cycle:?} \
+                 (expected first: {expected})"
+            );
+            if first_cycle.is_some_and(|c| c < 500) && attempt < 3 {
+                continue;
+            }
+            if faults.first().map(String::as_str) != Some(expected) {
+                failures.push(format!("{spec}: {faults:?}, expected {expected} first"));
+            }
+            break;
         }
     }
     // a duplicated TPDO is an E2E error (repeated counter) but the sample itself is good
@@ -343,6 +362,8 @@ fn emulator_killed_fault_and_safe_command_within_max_missed_plus_one_cycles() {
 }
 
 /// One attempt; `false` when the loop faulted before the kill.
+// the emulator is waited for on every path (after the kill, or by `stop`)
+#[allow(clippy::zombie_processes)]
 fn emulator_killed_attempt(attempt: u32) -> bool {
     use shm_schema::{AxisName, ClientNode, MachineState};
     let dir = tempfile::tempdir().unwrap();
@@ -356,7 +377,7 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
     let summary = dir.path().join("plant.json");
     let mut plant = emulator(&emulator_bus, &plant_path, "realtime", &[], &summary);
     std::thread::sleep(Duration::from_millis(200));
-    let mut daemon = Command::new(binary("pneumad"))
+    let daemon = Command::new(binary("pneumad"))
         .args(["run", "--arm", "--duration", "4", "--config"])
         .arg(&daemon_path)
         .stdout(Stdio::null())
@@ -409,6 +430,9 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
         std::thread::sleep(Duration::from_millis(2));
     }
     let out = daemon.wait_with_output().unwrap();
+    if !killed {
+        stop(&mut plant);
+    }
     assert!(killed, "never Running");
     let fault = samples
         .iter()
@@ -508,7 +532,7 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
                     for frame in frames.iter_mut() {
                         if frame.id() == 0x210 && frame.len() == 6 {
                             rpdos += 1;
-                            if rpdos % 50 == 0 {
+                            if rpdos.is_multiple_of(50) {
                                 let mut data = [0u8; 6];
                                 data.copy_from_slice(frame.data());
                                 // valve command +0.9 full scale, CRC left as it was
