@@ -175,7 +175,10 @@ fn hold_zero_cpu_dma_latency() -> std::io::Result<()> {
 }
 
 /// `mlockall(MCL_CURRENT | MCL_FUTURE)`; on glibc also stops `malloc` from giving memory
-/// back to the OS or using fresh `mmap`s, so a freed and reused block never faults again.
+/// back to the OS or using fresh `mmap`s, so a freed and reused block never faults again, and
+/// from creating more arenas: each per-thread arena reserves 64 MiB of address space, which
+/// VmLck counts once memory is locked (arenas created before this call remain; set
+/// `MALLOC_ARENA_MAX=1` in the environment to have none, see docs/performance.md).
 fn lock_all_memory() -> std::io::Result<()> {
     // SAFETY: plain syscall wrappers without pointers.
     let locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
@@ -187,6 +190,7 @@ fn lock_all_memory() -> std::io::Result<()> {
     unsafe {
         libc::mallopt(libc::M_TRIM_THRESHOLD, -1);
         libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_ARENA_MAX, 1);
     }
     Ok(())
 }
