@@ -712,6 +712,86 @@ mod tests {
         assert_eq!(lp.apply_command(Command::Arm), Err(RejectReason::NotReady));
     }
 
+    /// A DAQ whose heartbeat and EMCY are scripted per cycle.
+    struct ScriptedDaq {
+        cycle: u64,
+        alive_from: u64,
+        emergency_at: Option<u64>,
+        commands: Vec<ValveCommand>,
+    }
+
+    impl DaqPort for ScriptedDaq {
+        fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault> {
+            self.cycle = cycle;
+            Ok(Measurement {
+                position_m: 0.5,
+                pressure_1_pa: 4e5,
+                pressure_2_pa: 4e5,
+                supply_pressure_pa: 7e5,
+                truth: None,
+            })
+        }
+        fn write(&mut self, _cycle: u64, command: ValveCommand) {
+            self.commands.push(command);
+        }
+        fn safe(&mut self) {
+            self.commands.push(ValveCommand::default());
+        }
+        fn health(&mut self) -> DaqHealth {
+            DaqHealth {
+                alive: self.cycle >= self.alive_from,
+                emergency_code: (self.emergency_at == Some(self.cycle)).then_some(0x7300),
+                ..DaqHealth::default()
+            }
+        }
+    }
+
+    #[test]
+    fn boot_waits_for_the_daq_arms_once_and_an_emcy_makes_the_valve_safe() {
+        let mut cfg = DaemonConfig::default();
+        cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+        let daq = ScriptedDaq {
+            cycle: 0,
+            alive_from: 3,
+            emergency_at: Some(10),
+            commands: Vec::new(),
+        };
+        let mut lp = ControlLoop::new(&cfg, daq, SimulatedClock::default()).unwrap();
+        lp.arm_when_ready(true);
+        let states: Vec<MachineState> = (0..12).map(|_| lp.run_cycle().state).collect();
+        // Boot until the DAQ is alive at cycle 3, then Ready and armed in the same cycle
+        assert_eq!(&states[..3], &[MachineState::Boot; 3]);
+        assert_eq!(states[3], MachineState::Running);
+        assert_eq!(states[10], MachineState::Fault);
+        let commands = &lp.daq().commands;
+        assert!(
+            commands[..3].iter().all(|c| !c.enable),
+            "safe before the arm"
+        );
+        assert!(commands[3..10].iter().all(|c| c.enable));
+        assert!(commands[10..].iter().all(|c| *c == ValveCommand::default()));
+        assert_eq!(lp.faults(), FaultFlags::DAQ_EMERGENCY);
+        // arm refused while faulted; reset -> Ready; arm -> Running; disarm -> Ready, safe
+        assert_eq!(
+            lp.apply_command(Command::Arm),
+            Err(RejectReason::ArmWhileFaulted)
+        );
+        assert_eq!(lp.apply_command(Command::Reset), Ok(()));
+        assert_eq!(lp.state(), MachineState::Ready);
+        assert_eq!(lp.apply_command(Command::Arm), Ok(()));
+        let s = lp.run_cycle();
+        assert_eq!((s.state, s.run_time_s), (MachineState::Running, 0.0));
+        assert!(s.command.enable);
+        assert_eq!(lp.apply_command(Command::Disarm), Ok(()));
+        let s = lp.run_cycle();
+        assert_eq!(s.state, MachineState::Ready);
+        assert_eq!(s.command, ValveCommand::default());
+        assert_eq!(
+            lp.apply_command(Command::Reset),
+            Err(RejectReason::NotFaulted)
+        );
+    }
+
     /// A clock that advances 2.5 periods per cycle: overruns are skipped and counted.
     struct SlowClock {
         now: u64,
