@@ -1122,7 +1122,8 @@ fn run_undisturbed() -> Vec<MatrixRow> {
             "no reload in pneumad: `pneumad check-config` (the unit's ExecStartPre, which refuses a restart) on a copy with loop.period_us = 5, while the daemon runs",
             "exit 2 naming loop.period_us; the running daemon undisturbed",
             format!(
-                "exit {code:?}, `{}`; systemd/pneumad.service has ExecStartPre=... check-config: {unit_checks}; {discarded_note}",
+                "exit {}, `{}`; systemd/pneumad.service has ExecStartPre=... check-config: {unit_checks}; {discarded_note}",
+                exit_text(*code),
                 check_config_line.trim()
             ),
             config_ok,
@@ -1140,7 +1141,10 @@ fn run_undisturbed() -> Vec<MatrixRow> {
                 "{}; y_d stayed in 0..1 m; {discarded_note}",
                 seen.commands
                     .iter()
-                    .map(|(args, code, out)| format!("`{args}`: exit {code:?} `{out}`"))
+                    .map(|(args, code, out)| {
+                        let args = args.replace(&run.stack.axis, "AXIS");
+                        format!("`{args}`: exit {} `{out}`", exit_text(*code))
+                    })
                     .collect::<Vec<_>>()
                     .join("; ")
             ),
@@ -1148,6 +1152,11 @@ fn run_undisturbed() -> Vec<MatrixRow> {
             if commands_ok { String::new() } else { format!("commands {:?}; {problem_calm}", seen.commands) },
         ),
     ]
+}
+
+/// An exit code as text ("killed" when a signal ended the process).
+fn exit_text(code: Option<i32>) -> String {
+    code.map_or("killed".to_owned(), |code| code.to_string())
 }
 
 /// Rows of the transport faults that this transport cannot show.
