@@ -104,10 +104,26 @@ impl PlantConfig {
     /// Every problem found, each naming its dotted key (`cylinder.mass_kg`, ...).
     pub fn problems(&self) -> Vec<InvalidParam> {
         let mut out = Vec::new();
+        // A bound on |F| keeps the fixed-step integration meaningful (fuzz finding 1: 1e9 N
+        // is finite but turns the state into NaN within two steps): ten times the cylinder's
+        // stall force A (p_s - p_atm) is far beyond any load the axis can hold.
+        let cyl = &self.cylinder;
+        let force_bound_n = 10.0 * cyl.area_m2 * (cyl.supply_pressure_pa - cyl.atm_pressure_pa);
         if !self.external_force_n.is_finite() {
             out.push(InvalidParam::new(
                 "external_force_n",
                 format!("must be finite, got {}", self.external_force_n),
+            ));
+        } else if force_bound_n.is_finite()
+            && force_bound_n > 0.0
+            && self.external_force_n.abs() > force_bound_n
+        {
+            out.push(InvalidParam::new(
+                "external_force_n",
+                format!(
+                    "|{}| N exceeds 10x the stall force A (p_s - p_atm) = {force_bound_n:.0} N",
+                    self.external_force_n
+                ),
             ));
         }
         out.extend(prefixed("cylinder", self.cylinder.problems()));

@@ -46,12 +46,25 @@ fn large_but_bounded_external_forces_keep_the_state_sane() {
     }
 }
 
-/// Open finding 1 (fuzz/artifacts/plant_config/crash-2c556a60…, 2026-12-13): an external force
-/// of 1.09e9 N is finite, so validation accepts it, and the state is NaN after 2 steps (the
-/// sub-step rule does not account for F/M). Fix in plant-emulator (bound |external_force_n| in
-/// `PlantConfig::problems`, or include |F|/M in the stiffness bound), then drop the `ignore`.
+/// Finding 1 (fuzz/artifacts/plant_config/crash-2c556a60…, 2026-12-13): an external force of
+/// 1.09e9 N was finite, so validation accepted it, and the state was NaN after 2 steps. Fixed:
+/// `PlantConfig::problems` bounds |external_force_n| by 10x the stall force A (p_s - p_atm).
 #[test]
-#[ignore = "open fuzz finding 1 (docs/fuzzing.md): run with --ignored; drop this when fixed"]
 fn huge_external_force_is_rejected_or_stays_finite() {
     rejected_or_sane("external_force_n = 1088888000.0\n").unwrap();
+}
+
+/// Just inside the external-force bound (10x the stall force, about 2.5 kN by default), the
+/// integration stays finite and inside the stroke.
+#[test]
+fn external_force_at_the_bound_stays_finite() {
+    let config = PlantConfig::default();
+    let bound = 10.0
+        * config.cylinder.area_m2
+        * (config.cylinder.supply_pressure_pa - config.cylinder.atm_pressure_pa);
+    rejected_or_sane(&format!("external_force_n = {:.1}\n", 0.999 * bound)).unwrap();
+    rejected_or_sane(&format!("external_force_n = {:.1}\n", -0.999 * bound)).unwrap();
+    assert!(
+        PlantConfig::from_toml_str(&format!("external_force_n = {:.1}\n", 1.01 * bound)).is_err()
+    );
 }
