@@ -27,7 +27,7 @@ use shm_schema::{AxisName, ClientNode, EventRecord, ShmError};
 /// Poll the daemon's status at a fixed rate (as `pneuma-supervisor status --json` reads it) and
 /// report polls, late polls, cycle gaps and faults as JSON.
 #[derive(Parser, Debug)]
-#[command(version, about)]
+#[command(version)]
 struct Args {
     /// Axis whose services are read (pneuma/<axis>/v1/...).
     #[arg(long, default_value = "axis0")]
@@ -111,15 +111,30 @@ fn attach(axis: &AxisName, wait: Duration) -> anyhow::Result<ClientNode> {
     }
 }
 
-fn run(args: &Args) -> anyhow::Result<PollerSummary> {
+/// Bad arguments, named: exit code 2.
+fn check_args(args: &Args) -> Result<AxisName, String> {
     if !(args.rate_hz.is_finite() && args.rate_hz > 0.0 && args.rate_hz <= 100_000.0) {
-        anyhow::bail!("--rate-hz: must be in (0, 100000], got {}", args.rate_hz);
+        return Err(format!(
+            "--rate-hz: must be in (0, 100000], got {}",
+            args.rate_hz
+        ));
     }
-    let axis: AxisName = args
-        .axis
+    if !(args.wait_s.is_finite() && args.wait_s >= 0.0) {
+        return Err(format!("--wait-s: must be >= 0, got {}", args.wait_s));
+    }
+    if !(args.daemon_gone_s.is_finite() && args.daemon_gone_s > 0.0) {
+        return Err(format!(
+            "--daemon-gone-s: must be > 0, got {}",
+            args.daemon_gone_s
+        ));
+    }
+    args.axis
         .parse()
-        .map_err(|error| anyhow::anyhow!("--axis: {error}"))?;
-    let client = attach(&axis, Duration::from_secs_f64(args.wait_s.max(0.0)))?;
+        .map_err(|error| format!("--axis: {error}"))
+}
+
+fn run(args: &Args, axis: AxisName) -> anyhow::Result<PollerSummary> {
+    let client = attach(&axis, Duration::from_secs_f64(args.wait_s))?;
     let state = client.open_state(4096).context("opening state")?;
     let diagnostics = client.open_diagnostics().context("opening diagnostics")?;
     let events = client.open_events().context("opening events")?;
@@ -233,7 +248,14 @@ fn main() -> ExitCode {
         libc::signal(libc::SIGINT, on_signal as *const () as libc::sighandler_t);
         libc::signal(libc::SIGTERM, on_signal as *const () as libc::sighandler_t);
     }
-    let summary = match run(&args) {
+    let axis = match check_args(&args) {
+        Ok(axis) => axis,
+        Err(problem) => {
+            eprintln!("soak_status_poller: {problem}");
+            return ExitCode::from(2);
+        }
+    };
+    let summary = match run(&args, axis) {
         Ok(summary) => summary,
         Err(error) => {
             eprintln!("soak_status_poller: {error:#}");
