@@ -220,8 +220,9 @@ def make_plant_config():
     write("plant_config", "initial.toml",
           "external_force_n = 10.0\n[initial]\nposition_m = 0.2\np1_pa = 300000.0\n")
     write("plant_config", "bad-step.toml", "[integrator]\nstep_s = 0.5\n")
-    # Open finding 1 (docs/fuzzing.md), kept as a seed.
+    # Open findings 1 and 2 (docs/fuzzing.md), kept as seeds.
     write("plant_config", "finding-1-huge-external-force.toml", "external_force_n = 1088888000.0\n")
+    write("plant_config", "finding-2-huge-bristle-deflection.toml", "[initial]\nbristle_z_m = 5.4\n")
 
 
 def schema_version():

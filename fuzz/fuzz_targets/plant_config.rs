@@ -9,11 +9,12 @@
 //!   text;
 //! - `Plant::new` accepts every valid config;
 //! - a few steps at full valve opening, both ways, keep the state finite, the position inside
-//!   [0, stroke] and the pressures positive; except for an external force far beyond anything
-//!   the cylinder can push (open finding 1 of docs/fuzzing.md: `external_force_n = 1.09e9`
-//!   passes validation and the state is NaN after 2 steps; this target skips the steps above
-//!   [`FORCE_LIMIT_FACTOR`] times the supply force until plant-emulator decides, so that the
-//!   CI runs do not trip over a known, reported finding).
+//!   [0, stroke] and the pressures positive. One known, reported case is skipped so that the
+//!   CI runs do not trip over it until plant-emulator decides: finding 2 of docs/fuzzing.md,
+//!   an initial LuGre bristle deflection far beyond its steady-state bound F_s / sigma0
+//!   (`initial.bristle_z_m = 5.4` passes validation and gives a NaN state after 2 steps),
+//!   skipped above [`LIMIT_FACTOR`] times that bound. (Finding 1, a huge external force, is
+//!   fixed: validation bounds it.)
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -21,9 +22,9 @@ use plant_emulator::{Plant, PlantConfig};
 
 /// Integrator steps run (each way) of a valid config.
 const STEPS: usize = 20;
-/// The steps are skipped when |external_force_n| exceeds this many times the largest
-/// pneumatic force `supply_pressure_pa * area_m2` (open finding 1, see the module docs).
-const FORCE_LIMIT_FACTOR: f64 = 1000.0;
+/// The steps are skipped when |initial.bristle_z_m| exceeds this many times
+/// `static_n / sigma0_n_per_m` (open finding 2, see the module docs).
+const LIMIT_FACTOR: f64 = 1000.0;
 
 fuzz_target!(|input: &[u8]| {
     let Ok(text) = std::str::from_utf8(input) else {
@@ -42,9 +43,10 @@ fuzz_target!(|input: &[u8]| {
     );
 
     let plant = Plant::new(config).expect("Plant::new accepts a valid config");
-    let supply_force_n = config.cylinder.supply_pressure_pa * config.cylinder.area_m2;
-    if config.external_force_n.abs() > FORCE_LIMIT_FACTOR * supply_force_n {
-        return;
+    let friction = &config.friction;
+    let bristle_bound_m = friction.static_n / friction.sigma0_n_per_m;
+    if friction.enabled && config.initial.bristle_z_m.abs() > LIMIT_FACTOR * bristle_bound_m {
+        return; // open finding 2
     }
     let stroke_m = config.cylinder.stroke_m;
     for command in [1.0, -1.0] {

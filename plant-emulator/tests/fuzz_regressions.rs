@@ -68,3 +68,24 @@ fn external_force_at_the_bound_stays_finite() {
         PlantConfig::from_toml_str(&format!("external_force_n = {:.1}\n", 1.01 * bound)).is_err()
     );
 }
+
+/// Initial bristle deflections up to 1000 times the LuGre steady-state bound F_s / sigma0
+/// (1.5e-4 m with the defaults) are fine: the fuzz target checks this range on every run.
+#[test]
+fn bristle_deflections_within_1000_times_the_steady_state_bound_keep_the_state_sane() {
+    for z_m in [-0.15, -1.5e-4, 0.0, 1.5e-4, 0.15] {
+        let text = format!("[initial]\nbristle_z_m = {z_m:e}\n");
+        rejected_or_sane(&text).unwrap_or_else(|e| panic!("{text}: {e}"));
+    }
+}
+
+/// Open finding 2 (fuzz/artifacts/plant_config/crash-99f5375c…, 2026-12-14): an initial bristle
+/// deflection of 5.4 m (36 000 times F_s / sigma0) is finite, so validation accepts it, and the
+/// state is NaN after 2 steps (the bristle rate sigma0 |v| z / g(v) is far stiffer than the
+/// sub-step bound assumes). Fix in plant-emulator (e.g. require |initial.bristle_z_m| <=
+/// friction.static_n / friction.sigma0_n_per_m in `PlantConfig::problems`), then drop the `ignore`.
+#[test]
+#[ignore = "open fuzz finding 2 (docs/fuzzing.md): run with --ignored; drop this when fixed"]
+fn huge_initial_bristle_deflection_is_rejected_or_stays_finite() {
+    rejected_or_sane("[initial]\nbristle_z_m = 5.4\n").unwrap();
+}
