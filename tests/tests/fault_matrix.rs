@@ -733,11 +733,10 @@ fn run_emulator_kill() -> MatrixRow {
             &[],
             RPDO_DEADLINE_PERIODS,
             3.0,
-            |stack, _daemon, emulator| {
+            |_stack, _daemon, emulator| {
                 std::thread::sleep(Duration::from_millis(1800));
                 signal(emulator, libc::SIGKILL);
                 let _ = emulator.wait();
-                let _ = stack;
             },
         );
         let raised = faults(&run.stats);
