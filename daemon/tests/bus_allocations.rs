@@ -61,6 +61,10 @@ fn ten_thousand_cycles_over_the_bus_allocate_nothing() {
     config.loop_.period_us = 500;
     config.loop_.max_missed_samples = 1000;
     config.loop_.max_consecutive_overruns = 1000;
+    // a stalled (loaded, virtual) machine must not fault the loop out of Running: this test is
+    // about allocations in the running cycle, the fault paths are tested elsewhere
+    config.bus.heartbeat_timeout_ms = 60_000;
+    config.limits.max_following_error_m = 10.0;
     let responder = Responder::start(plant, config.loop_.period_s(), 11, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
 
