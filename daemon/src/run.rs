@@ -29,7 +29,7 @@ use shm_schema::{AxisName, CommandLimits, RejectReason, ShmNode, ShmNodeOptions}
 
 use crate::can_daq::{CanDaq, RtClock};
 use crate::config::DaemonConfig;
-use crate::control_loop::ControlLoop;
+use crate::control_loop::{ControlLoop, CycleClock, DaqPort};
 use crate::notify::Notifier;
 use crate::service::{
     CommandAck, QueuedCommand, RingSample, Service, SharedStatus, COMMAND_RING_CAPACITY,
@@ -91,6 +91,77 @@ pub fn transport_name(address: &BusAddress) -> &'static str {
         BusAddress::CannelloniTcpServer { .. } => "cannelloni-tcp-server",
         BusAddress::CannelloniTcpClient { .. } => "cannelloni-tcp",
     }
+}
+
+/// When the RT loop ends by itself, in cycles of the loop (`None`: never).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RtLoopLimits {
+    /// End once the next cycle number reaches this (`--duration`).
+    pub duration_cycles: Option<u64>,
+    /// Stall (stop cycling, valve safe, wait for the stop request) once the next cycle number
+    /// reaches this (`--debug-stall-after`).
+    pub stall_cycles: Option<u64>,
+}
+
+/// The RT thread's loop: cycles until `status.stop` or the limits, each cycle recorded, its
+/// sample pushed into the ring (never blocking; a full ring drops and counts), the executed
+/// cycle counter bumped, and the queued commands applied (or refused as `busy` when expired).
+/// The body runs under `catch_unwind`; on every way out the valve gets the safe command
+/// ([`ControlLoop::make_safe`]). Returns the panic's message, if the body panicked.
+pub fn rt_loop<D: DaqPort, C: CycleClock>(
+    control: &mut ControlLoop<D, C>,
+    accumulator: &mut RunAccumulator,
+    samples: &mut rtrb::Producer<RingSample>,
+    commands: &mut rtrb::Consumer<QueuedCommand>,
+    acks: &mut rtrb::Producer<CommandAck>,
+    status: &SharedStatus,
+    limits: RtLoopLimits,
+) -> Option<String> {
+    let mut sequence = 0u64;
+    let body = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        while !status.stop.load(Ordering::Relaxed) {
+            if limits
+                .duration_cycles
+                .is_some_and(|n| control.next_cycle() >= n)
+            {
+                break;
+            }
+            if limits
+                .stall_cycles
+                .is_some_and(|n| control.next_cycle() >= n)
+            {
+                // injected stall: no more cycles (the DAQ's RPDO deadline makes the valve safe
+                // on its side); wait for the stop request
+                control.make_safe();
+                while !status.stop.load(Ordering::Relaxed) {
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+                break;
+            }
+            let sample = control.run_cycle();
+            accumulator.record(&sample);
+            if samples.push(RingSample { sequence, sample }).is_err() {
+                status.samples_dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            sequence += 1;
+            status.cycles.store(sequence, Ordering::Release);
+            while let Ok(queued) = commands.pop() {
+                let outcome = if monotonic_now_ns() > queued.expires_ns {
+                    Err(RejectReason::Busy)
+                } else {
+                    control.apply_command(queued.command)
+                };
+                let _ = acks.push(CommandAck {
+                    id: queued.id,
+                    outcome,
+                    state: control.state(),
+                });
+            }
+        }
+    }));
+    // every way out: the valve safe before the bus is let go (dropped with the loop)
+    control.make_safe();
+    body.err().map(|payload| panic_text(payload.as_ref()))
 }
 
 struct RtThreadResult {
@@ -188,45 +259,19 @@ pub fn run(
             let mut accumulator = RunAccumulator::new();
             let _ = origin_tx.send(Ok(clock.origin_ns()));
 
-            let mut sequence = 0u64;
-            let body = std::panic::catch_unwind(AssertUnwindSafe(|| {
-                while !rt_status.stop.load(Ordering::Relaxed) {
-                    if duration_cycles.is_some_and(|n| control.next_cycle() >= n) {
-                        break;
-                    }
-                    if stall_cycles.is_some_and(|n| control.next_cycle() >= n) {
-                        // injected stall: no more cycles (the DAQ's RPDO deadline makes the
-                        // valve safe on its side); wait for the stop request
-                        control.make_safe();
-                        while !rt_status.stop.load(Ordering::Relaxed) {
-                            std::thread::sleep(Duration::from_millis(5));
-                        }
-                        break;
-                    }
-                    let sample = control.run_cycle();
-                    accumulator.record(&sample);
-                    if sample_tx.push(RingSample { sequence, sample }).is_err() {
-                        rt_status.samples_dropped.fetch_add(1, Ordering::Relaxed);
-                    }
-                    sequence += 1;
-                    rt_status.cycles.store(sequence, Ordering::Release);
-                    while let Ok(queued) = command_rx.pop() {
-                        let outcome = if monotonic_now_ns() > queued.expires_ns {
-                            Err(RejectReason::Busy)
-                        } else {
-                            control.apply_command(queued.command)
-                        };
-                        let _ = ack_tx.push(CommandAck {
-                            id: queued.id,
-                            outcome,
-                            state: control.state(),
-                        });
-                    }
-                }
-            }));
-            // every way out: the valve safe before the bus is let go (dropped with `control`)
-            control.make_safe();
-            let panic = body.err().map(|payload| panic_text(payload.as_ref()));
+            let limits = RtLoopLimits {
+                duration_cycles,
+                stall_cycles,
+            };
+            let panic = rt_loop(
+                &mut control,
+                &mut accumulator,
+                &mut sample_tx,
+                &mut command_rx,
+                &mut ack_tx,
+                &rt_status,
+                limits,
+            );
             Ok(RtThreadResult {
                 accumulator,
                 rt_report,

@@ -194,3 +194,65 @@ fn check_config_accepts_the_example_and_lists_every_problem_by_key() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--duration"));
     assert!(pneumad(&["run", "--help"]).status.success());
 }
+
+/// The RT setup refused (run as `nobody` through setpriv: no CAP_SYS_NICE, RLIMIT_RTPRIO 0):
+/// with `require_realtime = false` the loop runs on with a loud warning and `realtime: false`;
+/// with `require_realtime = true` pneumad refuses to start. Needs root to drop to nobody.
+#[test]
+fn refused_realtime_setup_warns_or_refuses_as_configured() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 || !std::path::Path::new("/usr/bin/setpriv").exists() {
+        eprintln!("SKIPPED: needs root and setpriv to run as nobody");
+        return;
+    }
+    use std::os::unix::fs::PermissionsExt;
+    let tmp = tempfile::tempdir().unwrap();
+    std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
+    let port = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let run_as_nobody = |require: bool| {
+        let mut config = pneuma_daemon::DaemonConfig::default();
+        config.shm.enabled = false;
+        config.bus.address = format!("cannelloni:127.0.0.1:{port}:127.0.0.1:9")
+            .parse()
+            .unwrap();
+        config.realtime.require_realtime = require;
+        let path = tmp.path().join(format!("rt-{require}.toml"));
+        std::fs::write(&path, toml::to_string(&config).unwrap()).unwrap();
+        std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+        let stats = tmp.path().join(format!("stats-{require}.json"));
+        let out = Command::new("/usr/bin/setpriv")
+            .args([
+                "--reuid",
+                "nobody",
+                "--regid",
+                "nogroup",
+                "--clear-groups",
+                "--",
+            ])
+            .arg(env!("CARGO_BIN_EXE_pneumad"))
+            .args(["run", "--duration", "0.3", "--config"])
+            .arg(&path)
+            .arg("--stats-json")
+            .arg(&stats)
+            .output()
+            .unwrap();
+        (out, std::fs::read_to_string(&stats).ok())
+    };
+    let (out, stats) = run_as_nobody(false);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("REAL-TIME SETUP REFUSED"), "{stderr}");
+    let stats: serde_json::Value = serde_json::from_str(&stats.expect("stats written")).unwrap();
+    assert_eq!(stats["realtime"], false);
+    assert!(stats["cycles"].as_u64().unwrap() > 0, "{stats}");
+
+    let (out, stats) = run_as_nobody(true);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("require_realtime"), "{stderr}");
+    assert!(stats.is_none(), "no run, no stats");
+}

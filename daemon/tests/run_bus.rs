@@ -66,6 +66,9 @@ fn closed_loop_over_udp_tracks_like_simulate() {
     assert!(bus.faults.is_empty(), "{:?}", bus.faults);
     assert!(report.rpdo_applied > 3500, "{report:?}");
     assert_eq!(report.rpdo_rejected, 0);
+    // at the end of the run the valve got the safe command before the bus was let go
+    assert_eq!(report.safe_after_enabled, 1, "{report:?}");
+    assert_eq!(report.applied_command, 0.0);
     assert!(
         (bus.tracking_error_mm.max_after_2s - sim.max_abs_err_mm_after_2s).abs() <= 1.0,
         "bus {} mm vs simulate {} mm",
