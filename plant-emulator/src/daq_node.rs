@@ -508,6 +508,14 @@ impl DaqNode {
         delayed.min(self.next_heartbeat_ns)
     }
 
+    /// Node time (ns) at which the RPDO deadline expires if no valid RPDO comes, while enabled.
+    pub fn rpdo_deadline_node_ns(&self) -> Option<u64> {
+        self.enabled.then(|| {
+            self.last_valid_rpdo_sync_ns
+                + u64::from(self.settings.rpdo_deadline_periods + 1) * self.period_ns
+        })
+    }
+
     /// Starts the node at wall time `now_ns`: boot-up message, pre-operational (or operational
     /// with `start_operational`), faults due at node time 0.
     pub fn boot(&mut self, now_ns: u64) -> Actions {

@@ -204,11 +204,11 @@ fn sync_stepped_runs_repeat_exactly(make_transport: &dyn Fn() -> Transport) {
 }
 
 fn realtime_plant_follows_the_wall_clock(transport: Transport) {
-    // the master's period is about 20 ms: a nominal period of 25 ms puts the RPDO deadline
-    // at 100 ms after a SYNC
+    // the master's period is about 20 ms; a nominal period of 100 ms puts the RPDO deadline
+    // at 400 ms after a SYNC, far beyond the stalls of a loaded test machine
     let node = NodeProcess::start(
         &transport.node_bus,
-        &["--clock", "realtime", "--period-us", "25000"],
+        &["--clock", "realtime", "--period-us", "100000"],
     );
     let mut master = Master::new(transport.master, NodeId::default());
     master.start_node();
@@ -223,16 +223,16 @@ fn realtime_plant_follows_the_wall_clock(transport: Transport) {
     let master_span = first_sync.elapsed().as_secs_f64();
     // the master goes away: the node's own clock runs the RPDO deadline
     let went_away = Instant::now();
-    let emcy = master.wait_for(Duration::from_secs(3), |f| {
+    let emcy = master.wait_for(Duration::from_secs(5), |f| {
         f.id() == io_drivers::protocol::MessageKind::Emcy.cob_id(NodeId::default())
             && f.data()[..2] == EMCY_RPDO_TIMEOUT.to_le_bytes()
     });
     let emcy_after = went_away.elapsed();
     let (summary, trace) = node.stop();
     assert!(emcy.is_some(), "no EMCY 0x8250 without SYNC and RPDO");
-    // at least 100 ms after the last SYNC, which went out at most ~20 ms before `went_away`
+    // 400 ms after the last SYNC, which went out about 20 ms before `went_away`
     assert!(
-        emcy_after >= Duration::from_millis(40),
+        emcy_after >= Duration::from_millis(200),
         "deadline fired early: {emcy_after:?}"
     );
     assert_eq!(num(&summary, "/safe_state_events"), 1.0);

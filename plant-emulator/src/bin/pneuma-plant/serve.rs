@@ -9,10 +9,12 @@
 //! - sync-stepped: the thread blocks on the bus until a frame arrives or the node's next timed
 //!   work (heartbeat, a delayed TPDO) is due; when that is under 2 ms away it polls with 20 us
 //!   sleeps (the transports' waits have millisecond resolution).
-//! - realtime: the thread wakes every `realtime_tick_s` at absolute deadlines
-//!   (`pneuma_rt::timer::sleep_until_ns`, skipping missed ticks), advances the plant to the
-//!   wall clock in whole ticks, then handles the frames that arrived: a SYNC samples the
-//!   plant as of the last tick (sampling jitter at most one tick plus the wake-up latency).
+//! - realtime: the plant follows the wall clock in whole ticks of `realtime_tick_s`
+//!   (CLOCK_MONOTONIC): whenever the thread wakes (a frame arrived, or timed work is due:
+//!   heartbeat, a delayed TPDO, the tick at which the RPDO deadline expires) it first
+//!   advances the plant to the last whole tick of now, then handles the frame, so a SYNC
+//!   samples the plant as of its arrival (within one tick). Between events the thread
+//!   sleeps (no busy ticking); short waits use absolute sleeps (`sleep_until_ns`).
 
 use std::io::{BufWriter, Write};
 use std::path::PathBuf;
@@ -180,9 +182,9 @@ struct ServeSummary {
     frames_per_s: f64,
     /// The RT setup achieved SCHED_FIFO (and memory locking, when asked).
     realtime_thread: bool,
-    /// Realtime clock: ticks run, ticks that woke late by more than one tick, worst lateness.
+    /// Realtime clock: plant ticks integrated (wall time / tick), and the largest distance
+    /// between a frame's arrival and the tick it was sampled at, us.
     ticks: u64,
-    late_ticks: u64,
     max_tick_lateness_us: f64,
 }
 
@@ -194,7 +196,6 @@ struct IoCounts {
     receive_errors: u64,
     trace_rows: u64,
     ticks: u64,
-    late_ticks: u64,
     max_tick_lateness_ns: u64,
     realtime_thread: bool,
 }
@@ -358,7 +359,6 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         },
         realtime_thread: counts.realtime_thread,
         ticks: counts.ticks,
-        late_ticks: counts.late_ticks,
         max_tick_lateness_us: counts.max_tick_lateness_ns as f64 / 1e3,
         node: node_summary,
     };
@@ -404,8 +404,6 @@ const POLL_BELOW: Duration = Duration::from_millis(2);
 const POLL_SLEEP: Duration = Duration::from_micros(20);
 /// Longest blocking receive (the stop flag is checked at least this often).
 const LONGEST_WAIT: Duration = Duration::from_millis(50);
-/// Frames handled per realtime tick at most (the rest waits for the next tick).
-const FRAMES_PER_TICK: usize = 64;
 
 impl IoLoop {
     fn now_ns(&self) -> u64 {
@@ -505,36 +503,56 @@ impl IoLoop {
         self.started = Instant::now();
         let boot = self.node.boot(0);
         self.carry_out(&boot)?;
-        let mut next_tick = 1u64;
-        while !self.should_stop() {
-            let deadline = origin_ns + next_tick * tick_ns;
-            if let Err(error) = sleep_until_ns(deadline) {
-                return Err(anyhow::anyhow!("realtime tick: {error}"));
-            }
+        let node_now = |tick_ns: u64| {
             let now = monotonic_now_ns().saturating_sub(origin_ns);
-            self.counts.ticks += 1;
-            let lateness = now.saturating_sub(next_tick * tick_ns);
-            self.counts.max_tick_lateness_ns = self.counts.max_tick_lateness_ns.max(lateness);
-            if lateness > tick_ns {
-                self.counts.late_ticks += 1;
-            }
-            // the plant follows the wall clock in whole ticks
-            let ticks_now = now / tick_ns;
-            let advanced = self.node.advance_wall_clock(ticks_now * tick_ns);
+            (now, now / tick_ns * tick_ns)
+        };
+        while !self.should_stop() {
+            // the plant follows the wall clock in whole ticks, up to now
+            let (now, ticks_now) = node_now(tick_ns);
+            self.counts.ticks = ticks_now / tick_ns;
+            let advanced = self.node.advance_wall_clock(ticks_now);
             self.carry_out(&advanced)?;
-            for _ in 0..FRAMES_PER_TICK {
+            self.tick()?;
+            // sleep until a frame arrives or the next timed work: heartbeat, a delayed frame,
+            // the tick at which the RPDO deadline expires
+            let deadline_wake = self
+                .node
+                .rpdo_deadline_node_ns()
+                .map_or(u64::MAX, |t| t.div_ceil(tick_ns) * tick_ns);
+            let wake = self.node.next_wakeup_ns().min(deadline_wake);
+            let until_wake = Duration::from_nanos(wake.saturating_sub(now));
+            let received = if until_wake > POLL_BELOW {
+                self.bus
+                    .recv_deadline(Instant::now() + until_wake.min(LONGEST_WAIT))
+            } else {
                 match self.bus.recv_deadline(Instant::now()) {
-                    Ok(Some(frame)) => self.handle_frame(&frame, now)?,
-                    Ok(None) => break,
-                    Err(error) => {
-                        self.receive_error(&error);
-                        break;
+                    Ok(None) => {
+                        let sleep_to = origin_ns + wake.min(now + POLL_SLEEP.as_nanos() as u64);
+                        sleep_until_ns(sleep_to)
+                            .map_err(|e| anyhow::anyhow!("realtime wait: {e}"))?;
+                        Ok(None)
                     }
+                    other => other,
+                }
+            };
+            match received {
+                Ok(Some(frame)) => {
+                    // sample at the frame's arrival: advance to its tick first
+                    let (now, ticks_now) = node_now(tick_ns);
+                    let lateness = now - ticks_now;
+                    self.counts.max_tick_lateness_ns =
+                        self.counts.max_tick_lateness_ns.max(lateness);
+                    let advanced = self.node.advance_wall_clock(ticks_now);
+                    self.carry_out(&advanced)?;
+                    self.handle_frame(&frame, self.now_ns())?;
+                }
+                Ok(None) => {}
+                Err(error) => {
+                    self.receive_error(&error);
+                    std::thread::sleep(Duration::from_millis(1));
                 }
             }
-            self.tick()?;
-            // skip missed ticks: the next deadline still ahead
-            next_tick = ticks_now + 1;
         }
         Ok(())
     }
