@@ -20,6 +20,12 @@ use std::time::{Duration, Instant};
 use pneuma_daemon::DaemonConfig;
 use pneuma_tests::binaries::workspace_binary;
 
+/// One test at a time: each runs real-time processes, and two cores cannot host two pairs.
+fn exclusive() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
 fn binary(name: &str) -> PathBuf {
     workspace_binary(name)
         .unwrap_or_else(|| panic!("{name} not built: run `cargo build --release --bins` first"))
@@ -189,6 +195,7 @@ fn sync_stepped_matches_simulate(daemon_bus: &str, emulator_bus: &str, tpdo_frac
 
 #[test]
 fn closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
+    let _serial = exclusive();
     let (daemon_bus, emulator_bus) = udp_pair();
     sync_stepped_matches_simulate(&daemon_bus, &emulator_bus, 0.4);
 }
@@ -197,6 +204,7 @@ fn closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
 /// deadline is 0.9 T; sync-stepped co-simulation makes the result independent of the speed.
 #[test]
 fn vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
+    let _serial = exclusive();
     let Some(bus) =
         vcan_or_skip("vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate")
     else {
@@ -243,6 +251,7 @@ fn realtime_20s(daemon_bus: &str, emulator_bus: &str, max_missed: u32, bound_mm:
 
 #[test]
 fn closed_loop_against_the_realtime_emulator_for_20s() {
+    let _serial = exclusive();
     let (daemon_bus, emulator_bus) = udp_pair();
     realtime_20s(&daemon_bus, &emulator_bus, 10, 15.0);
 }
@@ -251,6 +260,7 @@ fn closed_loop_against_the_realtime_emulator_for_20s() {
 /// samples and a 30 mm bound (documented in daemon/README.md).
 #[test]
 fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
+    let _serial = exclusive();
     let Some(bus) = vcan_or_skip("vcan_closed_loop_against_the_realtime_emulator_for_20s") else {
         return;
     };
@@ -301,6 +311,7 @@ fn fault_case(spec: &str) -> (Vec<String>, Option<u64>) {
 
 #[test]
 fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
+    let _serial = exclusive();
     let mut failures = Vec::new();
     for (spec, expected) in FAULT_CASES {
         // a fault latched before the injection (at SYNC 500 = daemon cycle 500 under
@@ -352,6 +363,7 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
 /// the first cycle without a sample.
 #[test]
 fn emulator_killed_fault_and_safe_command_within_max_missed_plus_one_cycles() {
+    let _serial = exclusive();
     // a VM stall can fault the loop before the kill (not what is tested): try again then
     for attempt in 1..=3 {
         if emulator_killed_attempt(attempt) {
@@ -474,6 +486,7 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
 /// valid ones; the daemon is undisturbed (one missing RPDO is within the DAQ's deadline).
 #[test]
 fn a_corrupted_rpdo_never_reaches_the_valve() {
+    let _serial = exclusive();
     use io_drivers::cannelloni::{encode_udp_packet, validate_udp_packet, UdpFrames};
     use io_drivers::CanFrame;
     use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -530,7 +543,8 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
                 };
                 if corrupt {
                     for frame in frames.iter_mut() {
-                        if frame.id() == 0x210 && frame.len() == 6 {
+                        // RPDOs with enable set: the node is operational and checks them
+                        if frame.id() == 0x210 && frame.len() == 6 && frame.data()[2] & 1 == 1 {
                             rpdos += 1;
                             if rpdos.is_multiple_of(50) {
                                 let mut data = [0u8; 6];
