@@ -219,3 +219,52 @@ fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     let text = String::from_utf8_lossy(&status.stdout);
     assert!(text.contains("Running"), "{text}");
 }
+
+/// A SIGKILLed daemon leaves its shm resources behind; the next start on the same axis
+/// cleans them up and serves the axis (it is not refused as "already served").
+#[test]
+fn a_restart_after_sigkill_serves_the_same_axis() {
+    let _serial = common::exclusive();
+    let mut config = pneuma_daemon::DaemonConfig::default();
+    config.shm.axis = format!("restart{}", std::process::id());
+    config.realtime.lock_memory = false;
+    config.realtime.hold_cpu_dma_latency = false;
+    let (local, remote) = common::free_ports();
+    config.bus.address = format!("cannelloni:127.0.0.1:{local}:127.0.0.1:{remote}")
+        .parse()
+        .unwrap();
+    let axis = AxisName::new(&config.shm.axis).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let config_path = dir.path().join("pneumad.toml");
+    std::fs::write(&config_path, toml::to_string(&config).unwrap()).unwrap();
+    let start = |duration: &str| {
+        Command::new(env!("CARGO_BIN_EXE_pneumad"))
+            .args(["run", "--duration", duration, "--config"])
+            .arg(&config_path)
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut first = start("30");
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let served = ClientNode::new(&axis, "restart")
+            .and_then(|node| node.open_state(16).map(|s| s.publisher_connected()))
+            .unwrap_or(false);
+        if served {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "first daemon never served the axis"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let second = start("0.5").wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(second.status.success(), "restart refused: {stderr}");
+    assert!(!stderr.contains("already served"), "{stderr}");
+}
