@@ -292,38 +292,36 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     });
     assert!(running.is_some());
 
-    // law switch while running: bumpless (no jump in u beyond the normal cycle-to-cycle change)
-    let mut before = Vec::new();
+    // law switch while running: bumpless (no jump in u beyond the normal cycle-to-cycle
+    // change). Steps next to a missed sample (the command held one cycle, then a step over two
+    // periods) are left out of both windows.
+    let mut before: Vec<(f64, u64)> = Vec::new();
     wait_for_state(&state, Duration::from_secs(3), |s| {
-        before.push(s.u);
+        before.push((s.u, s.missed_samples));
         before.len() >= 1500
     });
     let answer = commands
         .send(&Command::SetLaw(ControlLaw::VariableStructure), timeout)
         .unwrap();
     assert!(answer.is_accepted());
-    let mut after = Vec::new();
-    let mut missed = (0, 0);
+    let mut after: Vec<(f64, u64)> = Vec::new();
     wait_for_state(&state, timeout, |s| {
         if s.law() == Some(ControlLaw::VariableStructure) {
-            if after.is_empty() {
-                missed.0 = s.missed_samples;
-            }
-            missed.1 = s.missed_samples;
-            after.push(s.u);
+            after.push((s.u, s.missed_samples));
         }
         after.len() >= 100
     });
-    let max_step = |u: &[f64]| {
-        u.windows(2)
-            .map(|w| (w[1] - w[0]).abs())
+    let max_step = |u: &[(f64, u64)]| {
+        u.windows(3)
+            .filter(|w| w[0].1 == w[1].1 && w[1].1 == w[2].1)
+            .map(|w| (w[2].0 - w[1].0).abs())
             .fold(0.0, f64::max)
     };
     let (normal, switched) = (max_step(&before[before.len() - 300..]), max_step(&after));
     eprintln!(
         "max |du| per cycle: normal {normal:.4}, after the law switch {switched:.4} \
          (samples missed meanwhile: {})",
-        missed.1 - missed.0
+        after.last().unwrap().1 - after[0].1
     );
     assert!(switched <= 2.0 * normal.max(0.01), "{switched} vs {normal}");
 
