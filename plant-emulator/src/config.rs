@@ -161,6 +161,22 @@ impl PlantConfig {
                 ));
             }
         }
+        // The LuGre bristles never deflect beyond F_s / sigma0 in steady state; a start far
+        // beyond it is not a physical state and makes the z equation stiff (fuzz finding 2).
+        let friction = &self.friction;
+        let max_bristle_m = friction.static_n / friction.sigma0_n_per_m;
+        if init.bristle_z_m.is_finite()
+            && max_bristle_m.is_finite()
+            && init.bristle_z_m.abs() > max_bristle_m
+        {
+            out.push(InvalidParam::new(
+                "initial.bristle_z_m",
+                format!(
+                    "|{}| m exceeds friction.static_n / friction.sigma0_n_per_m = {max_bristle_m:e} m",
+                    init.bristle_z_m
+                ),
+            ));
+        }
         for (name, value) in [("initial.p1_pa", init.p1_pa), ("initial.p2_pa", init.p2_pa)] {
             if let Err(e) = require_positive(name, value) {
                 out.push(e);

@@ -79,13 +79,10 @@ fn bristle_deflections_within_1000_times_the_steady_state_bound_keep_the_state_s
     }
 }
 
-/// Open finding 2 (fuzz/artifacts/plant_config/crash-99f5375c…, 2026-12-14): an initial bristle
-/// deflection of 5.4 m (36 000 times F_s / sigma0) is finite, so validation accepts it, and the
-/// state is NaN after 2 steps (the bristle rate sigma0 |v| z / g(v) is far stiffer than the
-/// sub-step bound assumes). Fix in plant-emulator (e.g. require |initial.bristle_z_m| <=
-/// friction.static_n / friction.sigma0_n_per_m in `PlantConfig::problems`), then drop the `ignore`.
+/// Finding 2 (fuzz/artifacts/plant_config/crash-99f5375c…, 2026-12-14): an initial bristle
+/// deflection of 5.4 m (36 000 times F_s / sigma0) was accepted and the state was NaN after 2
+/// steps. Fixed: `PlantConfig::problems` bounds |initial.bristle_z_m| by F_s / sigma0.
 #[test]
-#[ignore = "open fuzz finding 2 (docs/fuzzing.md): run with --ignored; drop this when fixed"]
 fn huge_initial_bristle_deflection_is_rejected_or_stays_finite() {
     rejected_or_sane("[initial]\nbristle_z_m = 5.4\n").unwrap();
 }
