@@ -10,4 +10,6 @@ if [ "${QUICK:-0}" = 1 ]; then
   echo "SKIPPED (--quick): the vcan suite did not run; run scripts/vcan-suite for it"
   exit 0
 fi
+# emulated guest timing: allow for a slow CI machine (a typical run takes 2-4 min)
+export VCAN_SUITE_TIMEOUT=${VCAN_SUITE_TIMEOUT:-1200}
 exec scripts/vcan-suite --no-build
