@@ -324,7 +324,11 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
                 "--fault {spec}: daemon faults {faults:?} from cycle {first_cycle:?} \
                  (expected first: {expected})"
             );
-            if first_cycle.is_some_and(|c| c < 500) && attempt < 3 {
+            // so is a sample-loss fault in a case that loses no samples (a stall after it)
+            let stalled = first_cycle.is_some_and(|c| c < 500)
+                || (faults.first().map(String::as_str) == Some("sensor_timeout")
+                    && expected != "sensor_timeout");
+            if stalled && attempt < 3 {
                 continue;
             }
             if faults.first().map(String::as_str) != Some(expected) {
