@@ -1,5 +1,6 @@
-//! pneuma-logger-testpub: a synthetic daemon (shm_schema::testpub) for the logger's multi-process
-//! tests and benchmarks: state at --rate-hz, diagnostics at 1 Hz, events, command server.
+//! pneuma-logger-testpub / pneuma-supervisor-testpub (one source, built by both packages so each
+//! package's tests get it as `CARGO_BIN_EXE_*`): a synthetic daemon (shm_schema::testpub) for the
+//! multi-process tests and benchmarks: state at --rate-hz, diagnostics at 1 Hz, events, command server.
 //! Prints its run summary as JSON on stdout when it stops (duration over, SIGINT or SIGTERM).
 
 use std::process::ExitCode;
@@ -13,7 +14,7 @@ use shm_schema::AxisName;
 
 #[derive(Debug, Parser)]
 #[command(
-    name = "pneuma-logger-testpub",
+    name = env!("CARGO_BIN_NAME"),
     version,
     about = "Synthetic pneuma daemon publishing on shared memory (for tests)"
 )]
@@ -80,7 +81,7 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Err(error) => {
-            eprintln!("pneuma-logger-testpub: {error}");
+            eprintln!("{}: {error}", env!("CARGO_BIN_NAME"));
             ExitCode::FAILURE
         }
     }
