@@ -64,8 +64,14 @@ def main():
     except Exception:
         pass
     te = stats.get("tracking_error_mm", {})
-    print(f"  tracking error after 2 s: max {te.get('max_after_2s', float('nan')):.2f} mm, "
-          f"rms {te.get('rms', float('nan')):.2f} mm")
+    faults = stats.get("faults") or []
+    first_fault_s = faults[0].get("time_s") if faults else None
+    if first_fault_s is not None and first_fault_s < 2.0:
+        print(f"  tracking error after 2 s: none (the loop faulted at {first_fault_s:.2f} s; "
+              f"the figures cover Running only), rms {te.get('rms', float('nan')):.2f} mm")
+    else:
+        print(f"  tracking error after 2 s: max {te.get('max_after_2s', float('nan')):.2f} mm, "
+              f"rms {te.get('rms', float('nan')):.2f} mm")
     settle5, final = q_hat_convergence(os.path.join(run, "run.csv"), 0.05)
     settle1, _ = q_hat_convergence(os.path.join(run, "run.csv"), 0.01)
     if final is not None:

@@ -558,6 +558,17 @@ impl DaqNode {
     /// caller's fixed ticks); faults due switch on and the RPDO deadline is checked. Does
     /// nothing in sync-stepped mode (there the SYNCs move time).
     pub fn advance_wall_clock(&mut self, node_time_ns: u64) -> Actions {
+        let mut out = self.advance_wall_clock_deferring_deadline(node_time_ns);
+        if self.settings.clock == ClockMode::Realtime {
+            self.check_rpdo_deadline(&mut out);
+        }
+        out
+    }
+
+    /// [`advance_wall_clock`](Self::advance_wall_clock) without the RPDO deadline check: for
+    /// a node whose own process stalled past the deadline, which first handles the frames
+    /// that queued meanwhile and then calls [`check_rpdo_deadline_now`](Self::check_rpdo_deadline_now).
+    pub fn advance_wall_clock_deferring_deadline(&mut self, node_time_ns: u64) -> Actions {
         let mut out = Actions::default();
         if self.settings.clock != ClockMode::Realtime || node_time_ns <= self.node_time_ns {
             return out;
@@ -571,7 +582,16 @@ impl DaqNode {
         self.node_time_ns = node_time_ns;
         self.state.time_s = node_time_ns as f64 / NS_PER_S;
         self.apply_schedule(&mut out);
-        self.check_rpdo_deadline(&mut out);
+        out
+    }
+
+    /// The RPDO deadline check at the current node time (realtime mode; see
+    /// [`advance_wall_clock_deferring_deadline`](Self::advance_wall_clock_deferring_deadline)).
+    pub fn check_rpdo_deadline_now(&mut self) -> Actions {
+        let mut out = Actions::default();
+        if self.settings.clock == ClockMode::Realtime {
+            self.check_rpdo_deadline(&mut out);
+        }
         out
     }
 

@@ -6,7 +6,8 @@
 //!   runs with sensor noise and the same seed) are identical on the bus;
 //! - realtime: the plant follows the wall clock between SYNCs, and the RPDO deadline fires
 //!   from the wall clock alone when the master goes away (UDP only: timing in the vcan
-//!   suite's emulated VM means little).
+//!   suite's emulated VM means little); a stall of the node's own process (SIGSTOP) while
+//!   the master keeps its RPDOs coming does not trip it: the queued frames are handled first.
 
 mod serve_common;
 
@@ -259,6 +260,50 @@ fn realtime_plant_follows_the_wall_clock(transport: Transport) {
     );
 }
 
+/// The node's process stops for 150 ms (SIGSTOP: what a loaded host does to it now and then)
+/// while the master keeps sending SYNC + RPDO every 10 ms; the RPDO deadline (3 periods =
+/// 40 ms after the last valid RPDO's SYNC) is long past when it resumes, but its frames
+/// arrived in time: the node handles them before the deadline check and stays enabled.
+fn realtime_node_stall_is_not_a_lost_master(transport: Transport) {
+    let node = NodeProcess::start(
+        &transport.node_bus,
+        &["--clock", "realtime", "--period-us", "10000"],
+    );
+    let mut master = Master::new(transport.master, NodeId::default());
+    master.start_node();
+    let cycle = |master: &mut Master| {
+        let answer = master.sync_cycle(Duration::from_millis(5));
+        master.send_rpdo(0.1, true);
+        std::thread::sleep(Duration::from_millis(5));
+        answer
+    };
+    for _ in 0..20 {
+        cycle(&mut master);
+    }
+    node.signal(libc::SIGSTOP);
+    for _ in 0..15 {
+        master.send_sync();
+        master.send_rpdo(0.1, true);
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    node.signal(libc::SIGCONT);
+    let answered_after = (0..20)
+        .filter(|_| cycle(&mut master).tpdo1.is_some())
+        .count();
+    let (summary, _) = node.stop();
+    eprintln!(
+        "node stalled 150 ms: safe_state_events {}, stall_catch_ups {}, answered after {answered_after}/20",
+        num(&summary, "/safe_state_events"),
+        num(&summary, "/stall_catch_ups")
+    );
+    assert_eq!(num(&summary, "/safe_state_events"), 0.0, "{summary}");
+    assert!(num(&summary, "/stall_catch_ups") >= 1.0, "{summary}");
+    assert!(
+        answered_after >= 15,
+        "the node answers again after the stall"
+    );
+}
+
 #[test]
 fn udp_sync_stepped_trace_matches_offline() {
     sync_stepped_trace_matches_offline(udp());
@@ -272,6 +317,11 @@ fn udp_sync_stepped_runs_repeat_exactly() {
 #[test]
 fn udp_realtime_plant_follows_the_wall_clock() {
     realtime_plant_follows_the_wall_clock(udp());
+}
+
+#[test]
+fn udp_realtime_node_stall_is_not_a_lost_master() {
+    realtime_node_stall_is_not_a_lost_master(udp());
 }
 
 #[test]

@@ -26,6 +26,10 @@ fn exclusive() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
+/// `max_missed_samples` where a test is not about a few lost samples: the CI VM (2 shared
+/// vCPUs) stalls a process for 3-20 ms now and then, beyond the rig default of 3.
+const STALL_TOLERANT_MAX_MISSED: u32 = 10;
+
 fn binary(name: &str) -> PathBuf {
     workspace_binary(name)
         .unwrap_or_else(|| panic!("{name} not built: run `cargo build --release --bins` first"))
@@ -269,20 +273,23 @@ fn socketcan_closed_loop_against_the_realtime_emulator_for_20s() {
     realtime_20s(&bus, &bus, 50, 30.0);
 }
 
-/// The faults that each emulator `--fault SPEC` (switched on at node time 0.5 s, after the
-/// arm) must latch first in the daemon, and the reason.
+/// The faults that each emulator `--fault SPEC` (switched on at node time 1 s = SYNC 1000, after
+/// the arm and after the following-error grace of 0.5 s from Running, which starts at about
+/// 0.2 s with the first heartbeat) must latch first in the daemon, and the reason. (At 0.5 s an
+/// offset sensor fell inside the grace: the loop tracked the offset reading before the check
+/// began, and nothing latched - a fault the check cannot see, not a test of it.)
 const FAULT_CASES: [(&str, &str); 11] = [
-    ("drop-tpdo:1@0.5s", "sensor_timeout"),
-    ("delay-tpdo:3ms@0.5s", "e2e_error"), // late TPDOs answer older SYNCs: stale counters
-    ("corrupt-crc@0.5s", "e2e_error"),
-    ("freeze-counter@0.5s", "e2e_error"),
-    ("silent@0.5s", "sensor_timeout"),
-    ("no-heartbeat@0.5s", "heartbeat_lost"),
-    ("stuck-sensor:position@0.5s", "following_error"),
-    ("offset-sensor:position:0.2@0.5s", "following_error"),
-    ("dropout-sensor:p1@0.5s", "daq_emergency"), // EMCY 0x7300 with the sensor-fault bit
-    ("stuck-valve:0.5@0.5s", "following_error"),
-    ("emcy:0x7300@0.5s", "daq_emergency"),
+    ("drop-tpdo:1@1s", "sensor_timeout"),
+    ("delay-tpdo:3ms@1s", "e2e_error"), // late TPDOs answer older SYNCs: stale counters
+    ("corrupt-crc@1s", "e2e_error"),
+    ("freeze-counter@1s", "e2e_error"),
+    ("silent@1s", "sensor_timeout"),
+    ("no-heartbeat@1s", "heartbeat_lost"),
+    ("stuck-sensor:position@1s", "following_error"),
+    ("offset-sensor:position:-0.2@1s", "following_error"), // +0.2 saturates the 0..1 m sensor near the sine's top
+    ("dropout-sensor:p1@1s", "daq_emergency"),             // EMCY 0x7300 with the sensor-fault bit
+    ("stuck-valve:0.5@1s", "following_error"),
+    ("emcy:0x7300@1s", "daq_emergency"),
 ];
 
 /// One fault case: the daemon's faults and the cycle of the first.
@@ -293,6 +300,9 @@ fn fault_case(spec: &str) -> (Vec<String>, Option<u64>) {
         scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_consecutive_overruns = 100_000;
+    // a stall of the emulator process (the CI VM's run up to ~20 ms) is not the case: held
+    // through; every case that loses samples loses all of them
+    config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
     write_config(&config, &daemon_path);
     let summary = dir.path().join("plant.json");
     let mut plant = emulator(
@@ -303,7 +313,7 @@ fn fault_case(spec: &str) -> (Vec<String>, Option<u64>) {
         &summary,
     );
     std::thread::sleep(Duration::from_millis(200));
-    let run = pneumad(&daemon_path, 1.5, dir.path());
+    let run = pneumad(&daemon_path, 2.0, dir.path());
     stop(&mut plant);
     (
         fault_names(&run.stats),
@@ -316,7 +326,7 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
     let _serial = exclusive();
     let mut failures = Vec::new();
     for (spec, expected) in FAULT_CASES {
-        // a fault latched before the injection (at SYNC 500 = daemon cycle 500 under
+        // a fault latched before the injection (at SYNC 1000 = daemon cycle 1000 under
         // catch-up) is a VM stall, not the case: run it again, at most 3 times
         for attempt in 1..=3 {
             let (faults, first_cycle) = fault_case(spec);
@@ -325,7 +335,7 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
                  (expected first: {expected})"
             );
             // so is a sample-loss fault in a case that loses no samples (a stall after it)
-            let stalled = first_cycle.is_some_and(|c| c < 500)
+            let stalled = first_cycle.is_some_and(|c| c < 1000)
                 || (faults.first().map(String::as_str) == Some("sensor_timeout")
                     && expected != "sensor_timeout");
             if stalled && attempt < 3 {
@@ -340,18 +350,20 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
     // a duplicated TPDO is an E2E error (repeated counter) but the sample itself is good
     let dir = tempfile::tempdir().unwrap();
     let (daemon_bus, emulator_bus) = udp_pair();
-    let (_, daemon_path, plant_path) =
+    let (mut config, daemon_path, plant_path) =
         scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+    config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
+    write_config(&config, &daemon_path);
     let summary = dir.path().join("plant.json");
     let mut plant = emulator(
         &emulator_bus,
         &plant_path,
         "sync-stepped",
-        &["--fault", "duplicate-tpdo@0.5s"],
+        &["--fault", "duplicate-tpdo@1s"],
         &summary,
     );
     std::thread::sleep(Duration::from_millis(200));
-    let run = pneumad(&daemon_path, 1.5, dir.path());
+    let run = pneumad(&daemon_path, 2.0, dir.path());
     stop(&mut plant);
     let e2e = run.stats["e2e_errors"].as_u64().unwrap_or(0);
     eprintln!(
@@ -390,10 +402,20 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
         scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
     config.shm.enabled = true;
     config.shm.axis = format!("emukill{}a{attempt}", std::process::id());
+    // stalls of either process (up to ~10 ms on the CI VM) are held through; the bound under
+    // test scales with it (`max_missed_samples + 1`)
+    config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
+    config.loop_.max_consecutive_overruns = 50;
     write_config(&config, &daemon_path);
     let axis = AxisName::new(&config.shm.axis).unwrap();
     let summary = dir.path().join("plant.json");
-    let mut plant = emulator(&emulator_bus, &plant_path, "realtime", &[], &summary);
+    let mut plant = emulator(
+        &emulator_bus,
+        &plant_path,
+        "realtime",
+        &["--rpdo-deadline-periods", "20"],
+        &summary,
+    );
     std::thread::sleep(Duration::from_millis(200));
     let daemon = Command::new(binary("pneumad"))
         .args(["run", "--arm", "--duration", "4", "--config"])
@@ -487,7 +509,7 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
 }
 
 /// A proxy between the daemon and the emulator changes the valve command of every 50th RPDO1
-/// (keeping its CRC, so the frame no longer matches it): the emulator's E2E check rejects
+/// (its high byte, keeping the CRC, so the frame no longer matches it): the emulator's E2E check rejects
 /// every changed frame (`rpdo_rejected.wrong_crc` = the number changed) and applies only the
 /// valid ones; the daemon is undisturbed (one missing RPDO is within the DAQ's deadline).
 #[test]
@@ -555,11 +577,12 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
                             if rpdos.is_multiple_of(50) {
                                 let mut data = [0u8; 6];
                                 data.copy_from_slice(frame.data());
-                                // valve command +0.9 full scale, CRC left as it was
-                                data[0..2].copy_from_slice(&29490i16.to_le_bytes());
-                                if data[..2] == frame.data()[..2] {
-                                    data[0] ^= 1;
-                                }
+                                // valve command about +0.9 full scale (high byte 0x73), CRC
+                                // left as it was. One byte only: a CRC of degree 8 detects
+                                // every error burst of up to 8 bits, while a change spread
+                                // over two bytes passes CRC-8 with probability 1/256 (a CI
+                                // run hit that once in 56 frames changed by 0x7332)
+                                data[1] = if data[1] == 0x73 { 0x72 } else { 0x73 };
                                 *frame = CanFrame::new_standard(0x210, &data).unwrap();
                                 corrupted.fetch_add(1, Ordering::Relaxed);
                             }
@@ -585,6 +608,9 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
     let mut plant = emulator(&emulator_bus, &plant_path, "sync-stepped", &[], &summary);
     std::thread::sleep(Duration::from_millis(200));
     let run = pneumad(&daemon_path, 3.0, dir.path());
+    // the daemon's last RPDOs may still be in the proxy or the emulator's socket: let them
+    // drain before the emulator stops counting (a CI run once lost the last changed frame)
+    std::thread::sleep(Duration::from_millis(500));
     stop(&mut plant);
     stop_proxy.store(true, Ordering::Relaxed);
     daemon_to_emulator.join().unwrap();

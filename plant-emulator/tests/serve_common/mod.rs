@@ -109,6 +109,13 @@ impl NodeProcess {
         }
     }
 
+    /// Sends `signal` (e.g. SIGSTOP / SIGCONT to emulate a stall of the node's process).
+    pub fn signal(&self, signal: i32) {
+        let pid = self.child.as_ref().unwrap().id() as i32;
+        // SAFETY: kill(2) of our own child.
+        unsafe { libc::kill(pid, signal) };
+    }
+
     /// SIGTERM, wait, and read the summary and the trace.
     pub fn stop(mut self) -> (serde_json::Value, Vec<Vec<f64>>) {
         let mut child = self.child.take().unwrap();

@@ -186,6 +186,9 @@ struct ServeSummary {
     /// between a frame's arrival and the tick it was sampled at, us.
     ticks: u64,
     max_tick_lateness_us: f64,
+    /// Realtime clock: wake-ups at or past the RPDO deadline that found frames queued (this
+    /// process stalled, not the master) and handled them before the deadline check.
+    stall_catch_ups: u64,
 }
 
 /// What the I/O thread counted.
@@ -197,6 +200,7 @@ struct IoCounts {
     trace_rows: u64,
     ticks: u64,
     max_tick_lateness_ns: u64,
+    stall_catch_ups: u64,
     realtime_thread: bool,
 }
 
@@ -360,6 +364,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
         realtime_thread: counts.realtime_thread,
         ticks: counts.ticks,
         max_tick_lateness_us: counts.max_tick_lateness_ns as f64 / 1e3,
+        stall_catch_ups: counts.stall_catch_ups,
         node: node_summary,
     };
     let n = &summary.node;
@@ -404,6 +409,8 @@ const POLL_BELOW: Duration = Duration::from_millis(2);
 const POLL_SLEEP: Duration = Duration::from_micros(20);
 /// Longest blocking receive (the stop flag is checked at least this often).
 const LONGEST_WAIT: Duration = Duration::from_millis(50);
+/// Most frames handled in one stall catch-up (see `catch_up_before_rpdo_deadline`).
+const MAX_CATCH_UP_FRAMES: usize = 256;
 
 impl IoLoop {
     fn now_ns(&self) -> u64 {
@@ -498,6 +505,54 @@ impl IoLoop {
         Ok(())
     }
 
+    /// This process woke at or past the RPDO deadline (it was descheduled: a loaded or
+    /// virtualised host stalls a process for milliseconds now and then): the plant advances
+    /// to now, the frames that queued during the stall are handled (at now: their arrival
+    /// times are unknown), and only then is the deadline checked, so a master whose RPDOs
+    /// kept coming is not put to the safe state for the emulator's own stall. A master that
+    /// went quiet queued nothing, and the deadline expires as before. Wake-ups that found
+    /// frames are counted as `stall_catch_ups` in the summary. Returns whether it ran.
+    /// `first` is a frame already received (the wake-up's), handled before the queued ones.
+    fn catch_up_before_rpdo_deadline(
+        &mut self,
+        ticks_now: u64,
+        first: Option<&CanFrame>,
+    ) -> anyhow::Result<bool> {
+        let Some(expiry) = self.node.rpdo_deadline_node_ns() else {
+            return Ok(false);
+        };
+        if ticks_now < expiry {
+            return Ok(false);
+        }
+        let advanced = self.node.advance_wall_clock_deferring_deadline(ticks_now);
+        self.carry_out(&advanced)?;
+        let mut handled = 0;
+        if let Some(frame) = first {
+            self.handle_frame(frame, self.now_ns())?;
+            handled += 1;
+        }
+        // bounded: a 1 kHz master queues a few frames per period of stall
+        while handled < MAX_CATCH_UP_FRAMES {
+            match self.bus.recv_deadline(Instant::now()) {
+                Ok(Some(frame)) => {
+                    self.handle_frame(&frame, self.now_ns())?;
+                    handled += 1;
+                }
+                Ok(None) => break,
+                Err(error) => {
+                    self.receive_error(&error);
+                    break;
+                }
+            }
+        }
+        if handled > 0 {
+            self.counts.stall_catch_ups += 1;
+        }
+        let checked = self.node.check_rpdo_deadline_now();
+        self.carry_out(&checked)?;
+        Ok(true)
+    }
+
     fn run_realtime(&mut self, tick_ns: u64) -> anyhow::Result<()> {
         let origin_ns = monotonic_now_ns();
         self.started = Instant::now();
@@ -511,6 +566,7 @@ impl IoLoop {
             // the plant follows the wall clock in whole ticks, up to now
             let (now, ticks_now) = node_now(tick_ns);
             self.counts.ticks = ticks_now / tick_ns;
+            self.catch_up_before_rpdo_deadline(ticks_now, None)?;
             let advanced = self.node.advance_wall_clock(ticks_now);
             self.carry_out(&advanced)?;
             self.tick()?;
@@ -543,6 +599,11 @@ impl IoLoop {
                     let lateness = now - ticks_now;
                     self.counts.max_tick_lateness_ns =
                         self.counts.max_tick_lateness_ns.max(lateness);
+                    if self.catch_up_before_rpdo_deadline(ticks_now, Some(&frame))? {
+                        // handled with the queue, before the deadline; the loop's top
+                        // advances the plant to now
+                        continue;
+                    }
                     let advanced = self.node.advance_wall_clock(ticks_now);
                     self.carry_out(&advanced)?;
                     self.handle_frame(&frame, self.now_ns())?;
