@@ -307,8 +307,12 @@ fn run(args: RunArgs) -> Result<(), Failure> {
 }
 
 fn main() -> ExitCode {
+    // before any thread: one malloc arena, so VmLck holds no per-thread 64 MiB reserves
+    pneuma_rt::setup::limit_malloc_arenas();
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // colour on a terminal only: journald and log files get plain text
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),

@@ -293,36 +293,52 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     assert!(running.is_some());
 
     // law switch while running: bumpless (no jump in u beyond the normal cycle-to-cycle
-    // change). Steps next to a missed sample (the command held one cycle, then a step over two
-    // periods) are left out of both windows.
-    let mut before: Vec<(f64, u64)> = Vec::new();
+    // change). Only steps between consecutive cycles count, and none within
+    // `SETTLE_AFTER_MISS` cycles of a missed sample: the command is held for it, and the
+    // estimators take a few cycles to absorb the two-period step in the readings (a CI run
+    // saw du 0.075 two cycles after 3 missed samples, vs 0.015 normally).
+    const SETTLE_AFTER_MISS: u64 = 10;
+    let mut before: Vec<(u64, f64, u64)> = Vec::new();
     wait_for_state(&state, Duration::from_secs(3), |s| {
-        before.push((s.u, s.missed_samples));
+        before.push((s.cycle, s.u, s.missed_samples));
         before.len() >= 1500
     });
     let answer = commands
         .send(&Command::SetLaw(ControlLaw::VariableStructure), timeout)
         .unwrap();
     assert!(answer.is_accepted());
-    let mut after: Vec<(f64, u64)> = Vec::new();
+    let mut after: Vec<(u64, f64, u64)> = Vec::new();
     wait_for_state(&state, timeout, |s| {
         if s.law() == Some(ControlLaw::VariableStructure) {
-            after.push((s.u, s.missed_samples));
+            after.push((s.cycle, s.u, s.missed_samples));
         }
         after.len() >= 100
     });
-    let max_step = |u: &[(f64, u64)]| {
-        u.windows(3)
-            .filter(|w| w[0].1 == w[1].1 && w[1].1 == w[2].1)
-            .map(|w| (w[2].0 - w[1].0).abs())
-            .fold(0.0, f64::max)
+    let max_step = |samples: &[(u64, f64, u64)]| {
+        let mut last_miss_cycle: Option<u64> = None;
+        let mut max = 0.0f64;
+        let mut counted = 0;
+        for w in samples.windows(2) {
+            let ((c0, u0, m0), (c1, u1, m1)) = (w[0], w[1]);
+            if m1 != m0 {
+                last_miss_cycle = Some(c1);
+            }
+            let settled = last_miss_cycle.is_none_or(|m| c1 >= m + SETTLE_AFTER_MISS);
+            if c1 == c0 + 1 && settled {
+                max = max.max((u1 - u0).abs());
+                counted += 1;
+            }
+        }
+        (max, counted)
     };
-    let (normal, switched) = (max_step(&before[before.len() - 300..]), max_step(&after));
+    let ((normal, normal_n), (switched, switched_n)) =
+        (max_step(&before[before.len() - 300..]), max_step(&after));
     eprintln!(
-        "max |du| per cycle: normal {normal:.4}, after the law switch {switched:.4} \
-         (samples missed meanwhile: {})",
-        after.last().unwrap().1 - after[0].1
+        "max |du| per cycle: normal {normal:.4} ({normal_n} steps), after the law switch \
+         {switched:.4} ({switched_n} steps; samples missed meanwhile: {})",
+        after.last().unwrap().2 - after[0].2
     );
+    assert!(switched_n >= 20, "too few clean steps after the switch");
     assert!(switched <= 2.0 * normal.max(0.01), "{switched} vs {normal}");
 
     // a gain change is applied and a trajectory command accepted
@@ -383,19 +399,24 @@ fn vcan_iface_or_skip(name: &str) -> Option<String> {
     }
 }
 
-/// The closed loop on SocketCAN (vcan), the in-test DAQ on its own socket of the same bus.
-/// The vcan suite may run in a software-emulated VM (wake-up latency p50 about 250 us, p99
-/// beyond 4 ms): the TPDO deadline is 0.9 T there and up to 50 missed samples in a row are
-/// held. The co-simulation's result must still match `pneumad simulate` within 1 mm.
+/// The control period of the `vcan_` tests: the vcan suite may run in a software-emulated VM
+/// (wake-up latency p50 about 250 us, p99 beyond 4 ms) where every 1 ms cycle overran; at
+/// 5 ms the paper's setting tracks as at 1 ms (`pneumad simulate`: 7.07 vs 7.06 mm).
+const VCAN_PERIOD_US: u32 = 5000;
+
+/// The closed loop on SocketCAN (vcan), the in-test DAQ on its own socket of the same bus, at
+/// [`VCAN_PERIOD_US`]: the TPDO deadline is 0.9 T and up to 50 missed samples in a row are
+/// held. The co-simulation's result must still match `pneumad simulate` (same config, same
+/// period) within 1 mm.
 #[test]
-#[ignore = "1 kHz closed loop: too slow in the vcan suite's software-emulated VM; run with --ignored where vcan is native (PNEUMA_VCAN_IFACE=vcan0)"]
-fn socketcan_closed_loop_tracks_like_simulate() {
+fn vcan_closed_loop_tracks_like_simulate() {
     let Some(iface) = vcan_iface_or_skip("vcan_closed_loop_tracks_like_simulate") else {
         return;
     };
     let _serial = common::exclusive();
     let scenario = "paper-vsc-under50-estimated";
     let (mut config, plant) = scenario_config(scenario);
+    config.loop_.period_us = VCAN_PERIOD_US;
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_missed_samples = 50;
     config.loop_.max_consecutive_overruns = 100_000;
@@ -414,6 +435,7 @@ fn socketcan_closed_loop_tracks_like_simulate() {
     let outcome = run_against(&config, 4.2);
     let report = responder.stop();
     let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
+    file.daemon.loop_.period_us = VCAN_PERIOD_US;
     file.simulation.duration_s = 4.0;
     let sim = pneuma_daemon::sim::run(&file, scenario).unwrap().summary;
     let bus = &outcome.stats;
@@ -431,7 +453,8 @@ fn socketcan_closed_loop_tracks_like_simulate() {
         outcome.timing.sync_to_command_us.p99_us,
     );
     assert!(bus.faults.is_empty(), "{:?}", bus.faults);
-    assert!(report.rpdo_applied > 3000, "{report:?}");
+    // 4 s of trajectory at 200 Hz
+    assert!(report.rpdo_applied > 600, "{report:?}");
     assert!(
         (bus.tracking_error_mm.max_after_2s - sim.max_abs_err_mm_after_2s).abs() <= 1.0,
         "vcan {} mm vs simulate {} mm",
@@ -444,8 +467,7 @@ fn socketcan_closed_loop_tracks_like_simulate() {
 /// within `max_missed_samples + 1` SYNCs (counted by the DAQ, so emulated timing does not
 /// matter).
 #[test]
-#[ignore = "1 kHz closed loop: too slow in the vcan suite's software-emulated VM; run with --ignored where vcan is native (PNEUMA_VCAN_IFACE=vcan0)"]
-fn socketcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
+fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
     let Some(iface) =
         vcan_iface_or_skip("vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one")
     else {
@@ -454,12 +476,14 @@ fn socketcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
     let _serial = common::exclusive();
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    config.loop_.period_us = VCAN_PERIOD_US;
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_consecutive_overruns = 100_000;
     config.bus.tpdo_deadline_fraction = 0.9;
     let address = format!("socketcan:{iface}");
     let daq_bus = io_drivers::open_bus(&address.parse().unwrap()).unwrap();
-    let silent_after = 400;
+    // silent after 1 s of loop time (Running starts with the first heartbeat, ~0.2 s)
+    let silent_after = 200;
     let responder = Responder::start_on(
         daq_bus,
         address.clone(),
@@ -472,7 +496,7 @@ fn socketcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
         },
     );
     config.bus.address = address.parse().unwrap();
-    let outcome = run_against(&config, 1.5);
+    let outcome = run_against(&config, 1.8);
     let report = responder.stop();
     let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
     assert!(faults.contains(&"sensor_timeout"), "{faults:?}");

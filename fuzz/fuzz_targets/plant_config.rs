@@ -9,12 +9,9 @@
 //!   text;
 //! - `Plant::new` accepts every valid config;
 //! - a few steps at full valve opening, both ways, keep the state finite, the position inside
-//!   [0, stroke] and the pressures positive. One known, reported case is skipped so that the
-//!   CI runs do not trip over it until plant-emulator decides: finding 2 of docs/fuzzing.md,
-//!   an initial LuGre bristle deflection far beyond its steady-state bound F_s / sigma0
-//!   (`initial.bristle_z_m = 5.4` passes validation and gives a NaN state after 2 steps),
-//!   skipped above [`LIMIT_FACTOR`] times that bound. (Finding 1, a huge external force, is
-//!   fixed: validation bounds it.)
+//!   [0, stroke] and the pressures positive. Findings 1-3 of docs/fuzzing.md (a huge external
+//!   force, a bristle deflection far beyond F_s / sigma0, a plant too stiff for its integrator
+//!   step) are fixed by validation, which now rejects such configs naming the key.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
@@ -22,9 +19,6 @@ use plant_emulator::{Plant, PlantConfig};
 
 /// Integrator steps run (each way) of a valid config.
 const STEPS: usize = 20;
-/// The steps are skipped when |initial.bristle_z_m| exceeds this many times
-/// `static_n / sigma0_n_per_m` (open finding 2, see the module docs).
-const LIMIT_FACTOR: f64 = 1000.0;
 
 fuzz_target!(|input: &[u8]| {
     let Ok(text) = std::str::from_utf8(input) else {
@@ -43,11 +37,6 @@ fuzz_target!(|input: &[u8]| {
     );
 
     let plant = Plant::new(config).expect("Plant::new accepts a valid config");
-    let friction = &config.friction;
-    let bristle_bound_m = friction.static_n / friction.sigma0_n_per_m;
-    if friction.enabled && config.initial.bristle_z_m.abs() > LIMIT_FACTOR * bristle_bound_m {
-        return; // open finding 2
-    }
     let stroke_m = config.cylinder.stroke_m;
     for command in [1.0, -1.0] {
         let mut state = plant.initial_state();

@@ -182,6 +182,12 @@ impl PlantConfig {
                 out.push(e);
             }
         }
+        // every field in range: can the integrator step it? (fuzz finding 3)
+        if out.is_empty() {
+            if let Some(problem) = crate::plant::Plant::build(*self).stiffness_problem() {
+                out.push(problem);
+            }
+        }
         out
     }
 

@@ -29,7 +29,7 @@ use crate::config::{ConfigError, PlantConfig};
 use crate::friction::LuGre;
 use crate::sensors::SensorModel;
 use crate::valve::{OpeningGains, Valve};
-use pneumatics::model::{CylinderParams, FlowMaxima};
+use pneumatics::model::{CylinderParams, FlowMaxima, InvalidParam};
 use serde::{Deserialize, Serialize};
 
 /// The plant's state: plain data, `Copy`, everything SI.
@@ -149,6 +149,12 @@ impl Plant {
     /// A plant for a config; fails with every problem named when the config is invalid.
     pub fn new(config: PlantConfig) -> Result<Self, ConfigError> {
         config.validate()?;
+        Ok(Self::build(config))
+    }
+
+    /// The plant of a config whose field-by-field checks passed (no stiffness check: that is
+    /// [`Plant::stiffness_problem`], which `PlantConfig::validate` runs on this).
+    pub(crate) fn build(config: PlantConfig) -> Self {
         let cylinder = config.cylinder;
         let valve = Valve::new(&config.valve, &cylinder);
         let mut plant = Self {
@@ -183,7 +189,82 @@ impl Plant {
             .stiffness_bound_per_s(1.0)
             .max(cylinder.heat_ratio * cylinder.area_m2 / smallest);
         plant.rate_bound_pressure_ceiling_pa = ceiling;
-        Ok(plant)
+        plant
+    }
+
+    /// `Some` when the plant at rest is too stiff for its integrator step: more than
+    /// `MAX_SUBSTEPS` sub-steps per step (beyond the cap RK4 goes unstable and the state turns
+    /// to NaN: fuzz finding 3, `friction.sigma1_ns_per_m = 8.9e56`). Names the parameter
+    /// behind the fastest rate.
+    pub(crate) fn stiffness_problem(&self) -> Option<InvalidParam> {
+        let h = self.config.integrator.step_s;
+        let needed = self.rate_bound_at_rest_per_s * h / STIFFNESS_STEP_LIMIT;
+        if needed.is_finite() && needed <= f64::from(MAX_SUBSTEPS) {
+            return None;
+        }
+        let c = &self.cylinder;
+        let f = self.friction.config();
+        let smallest = c.dead_volume_1_m3.min(c.dead_volume_2_m3);
+        let pneumatic = self.pneumatic_gain_bound / smallest;
+        let (stiffness, damping) = if f.enabled {
+            (
+                (f.sigma0_n_per_m * self.inverse_mass).sqrt(),
+                (f.sigma1_ns_per_m + f.sigma2_ns_per_m) * self.inverse_mass,
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let spool = if self.config.spool.enabled {
+            self.spool_omega
+        } else {
+            0.0
+        };
+        let candidates = [
+            (
+                pneumatic,
+                "valve",
+                "the valve's flow gain over the smallest dead volume",
+            ),
+            (
+                damping,
+                if f.sigma1_ns_per_m >= f.sigma2_ns_per_m {
+                    "friction.sigma1_ns_per_m"
+                } else {
+                    "friction.sigma2_ns_per_m"
+                },
+                "LuGre damping (sigma1 + sigma2) / cylinder.mass_kg",
+            ),
+            (
+                stiffness,
+                "friction.sigma0_n_per_m",
+                "sqrt(sigma0 / cylinder.mass_kg)",
+            ),
+            (
+                spool,
+                "spool.natural_frequency_hz",
+                "the spool's natural frequency",
+            ),
+        ];
+        let (rate, field, what) = candidates
+            .into_iter()
+            .map(|(rate, field, what)| {
+                (if rate.is_finite() { rate } else { f64::MAX }, field, what)
+            })
+            .fold((f64::MIN, "integrator.step_s", "the plant"), |best, c| {
+                if c.0 > best.0 {
+                    c
+                } else {
+                    best
+                }
+            });
+        Some(InvalidParam::new(
+            field,
+            format!(
+                "makes the plant too stiff for integrator.step_s = {h:e} s: {what} is {rate:e} \
+                 1/s, which needs {needed:e} RK4 sub-steps per step (at most {MAX_SUBSTEPS}); \
+                 lower it or the step"
+            ),
+        ))
     }
 
     /// The config the plant was built from.

@@ -86,3 +86,32 @@ fn bristle_deflections_within_1000_times_the_steady_state_bound_keep_the_state_s
 fn huge_initial_bristle_deflection_is_rejected_or_stays_finite() {
     rejected_or_sane("[initial]\nbristle_z_m = 5.4\n").unwrap();
 }
+
+/// Finding 3 (the CI run of 2026-12-14, fuzz/artifacts/plant_config/crash-d38e8af9…): a LuGre
+/// bristle damping `friction.sigma1_ns_per_m = 8.9e56` was finite and positive, so accepted;
+/// the plant's damping rate needed 1.2e52 sub-steps of the 10 us step (capped at 1000) and the
+/// state was NaN at the first step. Fixed: `PlantConfig::problems` rejects a plant that needs
+/// more than the cap at rest, naming the parameter behind the fastest rate.
+#[test]
+fn a_plant_too_stiff_for_the_integrator_is_rejected_naming_the_parameter() {
+    let text = "[friction]\nsigma1_ns_per_m = 888888888888888888888888888888888888888888888888888888300.0\n";
+    rejected_or_sane(text).unwrap();
+    let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
+    assert!(error.contains("friction.sigma1_ns_per_m"), "{error}");
+    assert!(error.contains("integrator.step_s"), "{error}");
+    for (text, field) in [
+        (
+            "[friction]\nsigma0_n_per_m = 1e40\n",
+            "friction.sigma0_n_per_m",
+        ),
+        (
+            "[spool]\nenabled = true\nnatural_frequency_hz = 1e12\n",
+            "spool.natural_frequency_hz",
+        ),
+    ] {
+        let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
+        assert!(error.contains(field), "{text}: {error}");
+    }
+    // the reference plant at the coarsest step allowed (1 ms) is still accepted
+    PlantConfig::from_toml_str("[integrator]\nstep_s = 1e-3\n").unwrap();
+}

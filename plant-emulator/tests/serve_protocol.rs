@@ -25,31 +25,35 @@ fn boot_heartbeat_and_nmt(transport: Transport) {
     let mut master = Master::new(transport.master, node);
     let hb = master.heartbeat_id();
     let start = std::time::Instant::now();
+    // the node's start-up (exec, mlockall) takes up to a second or so in the vcan suite's
+    // software-emulated VM: wait for its first frame, then watch 1.1 s of heartbeats
+    let boot_up = master
+        .wait_for(Duration::from_secs(10), |f| f.id() == hb)
+        .expect("no heartbeat within 10 s");
+    // the master's socket was open before the node started: the boot-up message comes first
+    assert_eq!(boot_up.frame.data(), [0x00], "boot-up message first");
     let frames = master.collect(Duration::from_millis(1100));
     let heartbeats: Vec<&Received> = frames.iter().filter(|r| r.frame.id() == hb).collect();
-    assert!(!heartbeats.is_empty(), "no heartbeat within 1.1 s");
-    // the master's socket was open before the node started: the boot-up message comes first
-    assert_eq!(heartbeats[0].frame.data(), [0x00], "boot-up message first");
     assert!(
-        heartbeats[1..]
+        heartbeats
             .iter()
             .all(|r| r.frame.data() == [NmtState::PreOperational.to_byte()]),
         "pre-operational after boot"
     );
-    let mut intervals_ms: Vec<f64> = heartbeats[1..]
+    let mut intervals_ms: Vec<f64> = heartbeats
         .windows(2)
         .map(|w| (w[1].at - w[0].at).as_secs_f64() * 1e3)
         .collect();
     intervals_ms.sort_by(f64::total_cmp);
     assert!(
         intervals_ms.len() >= 4,
-        "{} heartbeats in 1.1 s",
+        "{} heartbeats in the 1.1 s after the boot-up message",
         heartbeats.len()
     );
     let median = intervals_ms[intervals_ms.len() / 2];
     eprintln!(
-        "heartbeat intervals (ms, sorted): {intervals_ms:?}; median {median:.1} ms; first after {:?}",
-        heartbeats[0].at - start
+        "heartbeat intervals (ms, sorted): {intervals_ms:?}; median {median:.1} ms; boot-up after {:?}",
+        boot_up.at - start
     );
     assert!(
         (70.0..=150.0).contains(&median),

@@ -177,8 +177,8 @@ fn hold_zero_cpu_dma_latency() -> std::io::Result<()> {
 /// `mlockall(MCL_CURRENT | MCL_FUTURE)`; on glibc also stops `malloc` from giving memory
 /// back to the OS or using fresh `mmap`s, so a freed and reused block never faults again, and
 /// from creating more arenas: each per-thread arena reserves 64 MiB of address space, which
-/// VmLck counts once memory is locked (arenas created before this call remain; set
-/// `MALLOC_ARENA_MAX=1` in the environment to have none, see docs/performance.md).
+/// VmLck counts once memory is locked (arenas created before this call remain: binaries call
+/// [`limit_malloc_arenas`] first thing in `main`, see docs/performance.md).
 fn lock_all_memory() -> std::io::Result<()> {
     // SAFETY: plain syscall wrappers without pointers.
     let locked = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
@@ -193,6 +193,20 @@ fn lock_all_memory() -> std::io::Result<()> {
         libc::mallopt(libc::M_ARENA_MAX, 1);
     }
     Ok(())
+}
+
+/// One glibc malloc arena for the whole process: call first thing in `main`, before any
+/// thread exists. Every thread that allocates otherwise gets its own arena with a 64 MiB
+/// PROT_NONE reserve, which `mlockall` counts in VmLck (pneumad: 154.8 MiB VmLck with its
+/// default config, 26.8 MiB with one arena; docs/performance.md). The same as
+/// `MALLOC_ARENA_MAX=1` in the environment. The RT thread does not allocate after start-up,
+/// so it never takes the arena's lock. No effect outside glibc.
+pub fn limit_malloc_arenas() {
+    #[cfg(target_env = "gnu")]
+    // SAFETY: mallopt only changes allocator tunables.
+    unsafe {
+        libc::mallopt(libc::M_ARENA_MAX, 1);
+    }
 }
 
 /// Size of one stack frame's buffer in [`prefault_stack`].

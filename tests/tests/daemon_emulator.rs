@@ -1,5 +1,5 @@
 //! `pneumad run` against `pneuma-plant serve`, two processes on cannelloni UDP loopback (and on
-//! vcan in the vcan suite, tests named `vcan_*`):
+//! vcan in the vcan suite, tests named `vcan_*`, at a 5 ms period there):
 //! - sync-stepped emulator: `paper-vsc-under50-estimated` tracks with `max_after_2s` within
 //!   1 mm of `pneumad simulate` for the same config (the bus does not change the result);
 //! - realtime emulator, 1 kHz for 20 s: no fault, tracking within 15 mm, stats JSON written;
@@ -25,6 +25,12 @@ fn exclusive() -> std::sync::MutexGuard<'static, ()> {
     static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
+
+/// The control period of the `vcan_` closed loops: the vcan suite's VM may be software
+/// emulated (no KVM), where a 1 ms cycle overran every time (the SYNC -> TPDO round trip
+/// alone took up to a millisecond); at 5 ms (200 Hz) the paper's setting tracks as at 1 ms
+/// (`pneumad simulate`: 7.07 vs 7.06 mm after 2 s). On native vcan the same tests run as well.
+const VCAN_PERIOD_US: u32 = 5000;
 
 /// `max_missed_samples` where a test is not about a few lost samples: the CI VM (2 shared
 /// vCPUs) stalls a process for 3-20 ms now and then, beyond the rig default of 3.
@@ -163,10 +169,16 @@ fn fault_names(stats: &serde_json::Value) -> Vec<String> {
         .unwrap_or_default()
 }
 
-fn sync_stepped_matches_simulate(daemon_bus: &str, emulator_bus: &str, tpdo_fraction: f64) {
+fn sync_stepped_matches_simulate(
+    daemon_bus: &str,
+    emulator_bus: &str,
+    tpdo_fraction: f64,
+    period_us: u32,
+) {
     let dir = tempfile::tempdir().unwrap();
     let scenario = "paper-vsc-under50-estimated";
     let (mut config, daemon_path, plant_path) = scenario_files(scenario, dir.path(), daemon_bus);
+    config.loop_.period_us = period_us;
     // co-simulation: every deadline runs (catch-up), VM stalls are held through
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_missed_samples = 20;
@@ -174,11 +186,19 @@ fn sync_stepped_matches_simulate(daemon_bus: &str, emulator_bus: &str, tpdo_frac
     config.bus.tpdo_deadline_fraction = tpdo_fraction;
     write_config(&config, &daemon_path);
     let summary = dir.path().join("plant.json");
-    let mut plant = emulator(emulator_bus, &plant_path, "sync-stepped", &[], &summary);
+    let period = period_us.to_string();
+    let mut plant = emulator(
+        emulator_bus,
+        &plant_path,
+        "sync-stepped",
+        &["--period-us", &period],
+        &summary,
+    );
     std::thread::sleep(Duration::from_millis(200));
     let run = pneumad(&daemon_path, 6.2, dir.path());
     stop(&mut plant);
     let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
+    file.daemon.loop_.period_us = period_us;
     file.simulation.duration_s = 6.0;
     let sim = pneuma_daemon::sim::run(&file, scenario).unwrap().summary;
     let bus_max = run.stats["tracking_error_mm"]["max_after_2s"]
@@ -201,27 +221,35 @@ fn sync_stepped_matches_simulate(daemon_bus: &str, emulator_bus: &str, tpdo_frac
 fn closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
     let _serial = exclusive();
     let (daemon_bus, emulator_bus) = udp_pair();
-    sync_stepped_matches_simulate(&daemon_bus, &emulator_bus, 0.4);
+    sync_stepped_matches_simulate(&daemon_bus, &emulator_bus, 0.4, 1000);
 }
 
-/// In the vcan suite's VM (maybe software-emulated: wake-up p50 about 250 us) the TPDO
-/// deadline is 0.9 T; sync-stepped co-simulation makes the result independent of the speed.
+/// On vcan in the vcan suite's VM (software-emulated where KVM is missing: wake-up p50 about
+/// 250 us, a SYNC -> TPDO round trip of up to a millisecond) at [`VCAN_PERIOD_US`] with the
+/// TPDO deadline 0.9 T; simulate runs the same config at the same period, and sync-stepped
+/// co-simulation makes the result independent of the speed.
 #[test]
-#[ignore = "1 kHz closed loop: too slow in the vcan suite's software-emulated VM; run with --ignored where vcan is native (PNEUMA_VCAN_IFACE=vcan0)"]
-fn socketcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
+fn vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
     let _serial = exclusive();
     let Some(bus) =
         vcan_or_skip("vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate")
     else {
         return;
     };
-    sync_stepped_matches_simulate(&bus, &bus, 0.9);
+    sync_stepped_matches_simulate(&bus, &bus, 0.9, VCAN_PERIOD_US);
 }
 
-fn realtime_20s(daemon_bus: &str, emulator_bus: &str, max_missed: u32, bound_mm: f64) {
+fn realtime_20s(
+    daemon_bus: &str,
+    emulator_bus: &str,
+    max_missed: u32,
+    bound_mm: f64,
+    period_us: u32,
+) {
     let dir = tempfile::tempdir().unwrap();
     let (mut config, daemon_path, plant_path) =
         scenario_files("paper-vsc-under50-estimated", dir.path(), daemon_bus);
+    config.loop_.period_us = period_us;
     config.loop_.max_missed_samples = max_missed;
     config.loop_.max_consecutive_overruns = 50;
     write_config(&config, &daemon_path);
@@ -231,7 +259,12 @@ fn realtime_20s(daemon_bus: &str, emulator_bus: &str, max_missed: u32, bound_mm:
         emulator_bus,
         &plant_path,
         "realtime",
-        &["--rpdo-deadline-periods", "20"],
+        &[
+            "--rpdo-deadline-periods",
+            "20",
+            "--period-us",
+            &period_us.to_string(),
+        ],
         &summary,
     );
     std::thread::sleep(Duration::from_millis(200));
@@ -247,7 +280,11 @@ fn realtime_20s(daemon_bus: &str, emulator_bus: &str, max_missed: u32, bound_mm:
     assert!(run.stats.is_object(), "no stats JSON");
     assert!(fault_names(&run.stats).is_empty(), "{}", run.stats);
     let cycles = run.stats["cycles"].as_u64().unwrap();
-    assert!(cycles >= 19_000, "{cycles} cycles in 20 s at 1 kHz");
+    let expected = 20_000_000 / u64::from(period_us);
+    assert!(
+        cycles >= expected * 95 / 100,
+        "{cycles} cycles in 20 s at a {period_us} us period"
+    );
     let max = run.stats["tracking_error_mm"]["max_after_2s"]
         .as_f64()
         .unwrap();
@@ -258,19 +295,19 @@ fn realtime_20s(daemon_bus: &str, emulator_bus: &str, max_missed: u32, bound_mm:
 fn closed_loop_against_the_realtime_emulator_for_20s() {
     let _serial = exclusive();
     let (daemon_bus, emulator_bus) = udp_pair();
-    realtime_20s(&daemon_bus, &emulator_bus, 10, 15.0);
+    realtime_20s(&daemon_bus, &emulator_bus, 10, 15.0, 1000);
 }
 
-/// In the VM the plant runs in wall time while the loop's timing is emulated: up to 50 held
-/// samples and a 30 mm bound (documented in daemon/README.md).
+/// On vcan in the vcan suite's VM the plant runs in wall time while the VM's timing is
+/// emulated: [`VCAN_PERIOD_US`], up to 10 held samples (50 ms) and a 30 mm bound (documented
+/// in daemon/README.md).
 #[test]
-#[ignore = "1 kHz closed loop: too slow in the vcan suite's software-emulated VM; run with --ignored where vcan is native (PNEUMA_VCAN_IFACE=vcan0)"]
-fn socketcan_closed_loop_against_the_realtime_emulator_for_20s() {
+fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
     let _serial = exclusive();
     let Some(bus) = vcan_or_skip("vcan_closed_loop_against_the_realtime_emulator_for_20s") else {
         return;
     };
-    realtime_20s(&bus, &bus, 50, 30.0);
+    realtime_20s(&bus, &bus, 10, 30.0, VCAN_PERIOD_US);
 }
 
 /// The faults that each emulator `--fault SPEC` (switched on at node time 1 s = SYNC 1000, after

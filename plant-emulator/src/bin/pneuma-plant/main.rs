@@ -41,6 +41,8 @@ enum Command {
 pub struct BadInput(pub String);
 
 fn main() -> ExitCode {
+    // before any thread: one malloc arena (VmLck without per-thread 64 MiB reserves)
+    pneuma_rt::setup::limit_malloc_arenas();
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
