@@ -294,26 +294,40 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
 
     // law switch while running: bumpless (no jump in u beyond the normal cycle-to-cycle
     // change). Only steps between consecutive cycles count, and none within
-    // `SETTLE_AFTER_MISS` cycles of a missed sample: the command is held for it, and the
-    // estimators take a few cycles to absorb the two-period step in the readings (a CI run
-    // saw du 0.075 two cycles after 3 missed samples, vs 0.015 normally).
+    // `SETTLE_AFTER_MISS` cycles of a missed sample or an overrun: a missed sample holds the
+    // command and the estimators take a few cycles to absorb the two-period step in the
+    // readings (a CI run saw du 0.075 two cycles after 3 missed samples, vs 0.015 normally);
+    // an overrun skips a deadline, so the trajectory moves two periods while this
+    // sync-stepped plant moves one (du 0.33-0.55 seen here after a skipped deadline).
     const SETTLE_AFTER_MISS: u64 = 10;
     let mut before: Vec<(u64, f64, u64)> = Vec::new();
     wait_for_state(&state, Duration::from_secs(3), |s| {
-        before.push((s.cycle, s.u, s.missed_samples));
+        before.push((s.cycle, s.u, s.missed_samples + s.overruns));
         before.len() >= 1500
     });
     let answer = commands
         .send(&Command::SetLaw(ControlLaw::VariableStructure), timeout)
         .unwrap();
     assert!(answer.is_accepted());
-    let mut after: Vec<(u64, f64, u64)> = Vec::new();
+    // every sample after the command: the last ones of the old law, then 30 of the new one;
+    // the window starts at the last old-law cycle, so the step across the switch counts
+    let mut around: Vec<(u64, f64, u64, bool)> = Vec::new();
+    let mut switched_samples = 0;
     wait_for_state(&state, timeout, |s| {
-        if s.law() == Some(ControlLaw::VariableStructure) {
-            after.push((s.cycle, s.u, s.missed_samples));
-        }
-        after.len() >= 100
+        let new_law = s.law() == Some(ControlLaw::VariableStructure);
+        switched_samples += usize::from(new_law);
+        around.push((s.cycle, s.u, s.missed_samples + s.overruns, new_law));
+        switched_samples >= 30
     });
+    let first_new = around
+        .iter()
+        .position(|s| s.3)
+        .expect("the new law in the state stream");
+    assert!(first_new > 0, "no old-law sample after the command");
+    let after: Vec<(u64, f64, u64)> = around[first_new - 1..]
+        .iter()
+        .map(|&(cycle, u, count, _)| (cycle, u, count))
+        .collect();
     let max_step = |samples: &[(u64, f64, u64)]| {
         let mut last_miss_cycle: Option<u64> = None;
         let mut max = 0.0f64;
@@ -335,10 +349,10 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
         (max_step(&before[before.len() - 300..]), max_step(&after));
     eprintln!(
         "max |du| per cycle: normal {normal:.4} ({normal_n} steps), after the law switch \
-         {switched:.4} ({switched_n} steps; samples missed meanwhile: {})",
+         {switched:.4} ({switched_n} steps; missed samples + overruns meanwhile: {})",
         after.last().unwrap().2 - after[0].2
     );
-    assert!(switched_n >= 20, "too few clean steps after the switch");
+    assert!(switched_n >= 15, "too few clean steps across the switch");
     assert!(switched <= 2.0 * normal.max(0.01), "{switched} vs {normal}");
 
     // a gain change is applied and a trajectory command accepted

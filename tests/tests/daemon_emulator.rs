@@ -245,12 +245,14 @@ fn realtime_20s(
     max_missed: u32,
     bound_mm: f64,
     period_us: u32,
+    tpdo_fraction: f64,
 ) {
     let dir = tempfile::tempdir().unwrap();
     let (mut config, daemon_path, plant_path) =
         scenario_files("paper-vsc-under50-estimated", dir.path(), daemon_bus);
     config.loop_.period_us = period_us;
     config.loop_.max_missed_samples = max_missed;
+    config.bus.tpdo_deadline_fraction = tpdo_fraction;
     config.loop_.max_consecutive_overruns = 50;
     write_config(&config, &daemon_path);
     let summary = dir.path().join("plant.json");
@@ -295,19 +297,20 @@ fn realtime_20s(
 fn closed_loop_against_the_realtime_emulator_for_20s() {
     let _serial = exclusive();
     let (daemon_bus, emulator_bus) = udp_pair();
-    realtime_20s(&daemon_bus, &emulator_bus, 10, 15.0, 1000);
+    realtime_20s(&daemon_bus, &emulator_bus, 10, 15.0, 1000, 0.4);
 }
 
 /// On vcan in the vcan suite's VM the plant runs in wall time while the VM's timing is
-/// emulated: [`VCAN_PERIOD_US`], up to 10 held samples (50 ms) and a 30 mm bound (documented
-/// in daemon/README.md).
+/// emulated: [`VCAN_PERIOD_US`], a TPDO deadline of 0.9 T (the SYNC -> RPDO time there is
+/// 1.7 ms p50, 4.1 ms p99: at 0.4 T 12 % of the samples were missed and tracking reached
+/// 36 mm), up to 10 held samples (50 ms) and a 30 mm bound (documented in daemon/README.md).
 #[test]
 fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
     let _serial = exclusive();
     let Some(bus) = vcan_or_skip("vcan_closed_loop_against_the_realtime_emulator_for_20s") else {
         return;
     };
-    realtime_20s(&bus, &bus, 10, 30.0, VCAN_PERIOD_US);
+    realtime_20s(&bus, &bus, 10, 30.0, VCAN_PERIOD_US, 0.9);
 }
 
 /// The faults that each emulator `--fault SPEC` (switched on at node time 1 s = SYNC 1000, after
