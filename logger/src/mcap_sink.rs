@@ -3,7 +3,9 @@
 //!
 //! Files: the first segment is the path given; segment `n` (n >= 1) inserts `.n` before the
 //! extension (`run.mcap`, `run.1.mcap`, `run.2.mcap`, ...). Every segment is a complete MCAP file
-//! (own schemas, channels, summary and index) that tools open on its own.
+//! (own schemas, channels, summary and index) that tools open on its own. An existing file is
+//! never overwritten: the sink takes the next free index (a restarted logger with the same
+//! `--out` writes `run.1.mcap` next to the `run.mcap` of its first run).
 
 use std::cell::Cell;
 use std::collections::BTreeMap;
@@ -82,6 +84,9 @@ pub enum SinkError {
     #[error("cannot encode a message as JSON: {0}")]
     Json(#[from] serde_json::Error),
 }
+
+/// The highest file index tried before giving up on finding a free name.
+const MAX_SEGMENT_INDEX: u32 = 1_000_000;
 
 /// The path of segment `index` of a recording to `base`.
 pub fn segment_path(base: &Path, index: u32) -> PathBuf {
@@ -183,12 +188,27 @@ impl McapSink {
         Ok(sink)
     }
 
+    /// Opens the next file that does not exist yet: a recording never overwrites one (a
+    /// logger restarted by systemd with the same `--out` continues at `.1`, `.2`, ...; a
+    /// restart used to truncate the previous recording).
     fn open_segment(&mut self) -> Result<(), SinkError> {
-        let path = segment_path(&self.base, self.next_index);
-        let file = File::create(&path).map_err(|source| SinkError::Create {
-            path: path.clone(),
-            source,
-        })?;
+        let (path, file) = loop {
+            let path = segment_path(&self.base, self.next_index);
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&path)
+            {
+                Ok(file) => break (path, file),
+                Err(error)
+                    if error.kind() == std::io::ErrorKind::AlreadyExists
+                        && self.next_index < MAX_SEGMENT_INDEX =>
+                {
+                    self.next_index += 1;
+                }
+                Err(source) => return Err(SinkError::Create { path, source }),
+            }
+        };
         let size = Rc::new(Cell::new(0));
         let counting = CountingFile {
             inner: BufWriter::with_capacity(1 << 16, file),
@@ -405,6 +425,23 @@ mod tests {
             PathBuf::from("/d/run.3.mcap")
         );
         assert_eq!(segment_path(Path::new("run"), 1), PathBuf::from("run.1"));
+    }
+
+    #[test]
+    fn an_existing_recording_is_never_overwritten() {
+        let dir = tempfile::tempdir().unwrap();
+        let base = dir.path().join("run.mcap");
+        std::fs::write(&base, b"the first run").unwrap();
+        std::fs::write(segment_path(&base, 1), b"its rotated file").unwrap();
+        let sink = McapSink::create(&base, "ax", SinkOptions::default()).unwrap();
+        let files = sink.finish().unwrap();
+        assert_eq!(files.len(), 1);
+        assert_eq!(files[0].path, segment_path(&base, 2));
+        assert_eq!(std::fs::read(&base).unwrap(), b"the first run");
+        assert_eq!(
+            std::fs::read(segment_path(&base, 1)).unwrap(),
+            b"its rotated file"
+        );
     }
 
     #[test]
