@@ -115,3 +115,25 @@ fn a_plant_too_stiff_for_the_integrator_is_rejected_naming_the_parameter() {
     // the reference plant at the coarsest step allowed (1 ms) is still accepted
     PlantConfig::from_toml_str("[integrator]\nstep_s = 1e-3\n").unwrap();
 }
+
+/// Finding 4 (the CI run of 2026-12-14 03:30, crash-20bc2e23…): `initial.velocity_mps =
+/// 400650` was finite, so accepted, and the state was NaN at the first step (the stiffness
+/// check of finding 3 looked at the plant at rest). Fixed: the check also runs at the initial
+/// speed and names `initial.velocity_mps`.
+#[test]
+fn a_huge_initial_velocity_is_rejected_naming_the_key() {
+    let text = "[initial]\nposition_m = 0.5\nvelocity_mps = 400650.0\n";
+    rejected_or_sane(text).unwrap();
+    let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
+    assert!(error.contains("initial.velocity_mps"), "{error}");
+    rejected_or_sane(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fuzz/corpus/plant_config/finding-4-huge-initial-velocity.toml"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    // a fast but physical start is still accepted
+    PlantConfig::from_toml_str("[initial]\nvelocity_mps = 3.0\n").unwrap();
+}
