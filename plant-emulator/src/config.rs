@@ -75,6 +75,9 @@ pub struct PlantConfig {
     pub initial: InitialConfig,
 }
 
+/// Initial chamber pressures may be at most this many times the supply pressure.
+pub const INITIAL_PRESSURE_SUPPLY_FACTOR: f64 = 10.0;
+
 /// A config that cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
@@ -177,9 +180,20 @@ impl PlantConfig {
                 ),
             ));
         }
+        // a chamber starts at most at a few times the supply: far above it the gas spring is
+        // too stiff for the integrator (fuzz finding 5: p1 = 3.2e118 Pa gave NaN at once)
+        let max_initial_pa = INITIAL_PRESSURE_SUPPLY_FACTOR * self.cylinder.supply_pressure_pa;
         for (name, value) in [("initial.p1_pa", init.p1_pa), ("initial.p2_pa", init.p2_pa)] {
             if let Err(e) = require_positive(name, value) {
                 out.push(e);
+            } else if max_initial_pa.is_finite() && value > max_initial_pa {
+                out.push(InvalidParam::new(
+                    name,
+                    format!(
+                        "{value} Pa exceeds {INITIAL_PRESSURE_SUPPLY_FACTOR} x \
+                         cylinder.supply_pressure_pa = {max_initial_pa} Pa"
+                    ),
+                ));
             }
         }
         // every field in range: can the integrator step it? (fuzz finding 3)

@@ -137,3 +137,23 @@ fn a_huge_initial_velocity_is_rejected_naming_the_key() {
     // a fast but physical start is still accepted
     PlantConfig::from_toml_str("[initial]\nvelocity_mps = 3.0\n").unwrap();
 }
+
+/// Finding 5 (a 90 s local run of 2026-12-14, crash-5ff17f7f…): `initial.p1_pa = 3.2e118`
+/// was positive and finite, so accepted; NaN at the first step. Fixed: initial chamber
+/// pressures are at most 10 x `cylinder.supply_pressure_pa`, naming the key.
+#[test]
+fn a_huge_initial_pressure_is_rejected_naming_the_key() {
+    let text = "[initial]\np1_pa = 3.2e118\n";
+    let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
+    assert!(error.contains("initial.p1_pa"), "{error}");
+    rejected_or_sane(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fuzz/corpus/plant_config/finding-5-huge-initial-pressure.toml"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    // at the bound (10 x the supply) the integration stays sane
+    rejected_or_sane("[initial]\np1_pa = 6.0e6\np2_pa = 1.0e5\n").unwrap();
+}
