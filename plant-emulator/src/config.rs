@@ -75,6 +75,8 @@ pub struct PlantConfig {
     pub initial: InitialConfig,
 }
 
+/// Largest initial piston speed accepted, m/s.
+pub const MAX_INITIAL_SPEED_MPS: f64 = 20.0;
 /// Initial chamber pressures may be at most this many times the supply pressure.
 pub const INITIAL_PRESSURE_SUPPLY_FACTOR: f64 = 10.0;
 
@@ -150,6 +152,16 @@ impl PlantConfig {
                 format!(
                     "must be in [0, cylinder.stroke_m = {stroke}], got {}",
                     init.position_m
+                ),
+            ));
+        }
+        // a pneumatic piston moves a few m/s (fuzz findings 4 and 6: 1.6e3 and 4.0e5 m/s)
+        if init.velocity_mps.is_finite() && init.velocity_mps.abs() > MAX_INITIAL_SPEED_MPS {
+            out.push(InvalidParam::new(
+                "initial.velocity_mps",
+                format!(
+                    "|{}| m/s exceeds {MAX_INITIAL_SPEED_MPS} m/s",
+                    init.velocity_mps
                 ),
             ));
         }

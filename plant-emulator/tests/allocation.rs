@@ -1,6 +1,7 @@
 //! The plant's step is allocation-free (it runs inside the daemon's real-time loop in
 //! simulation, and in the emulator's sampling loop): counted with a wrapping global allocator.
-//! One test only, so no other test thread allocates while it counts.
+//! Only the test's own thread is counted: libtest's main thread may allocate meanwhile (a
+//! loaded run once counted 4 foreign allocations).
 
 use plant_emulator::{CommandProfile, Plant, PlantConfig, SensorChannel, SensorFault, ValveKind};
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -10,9 +11,16 @@ struct CountingAllocator;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Set on the thread under test (a const initialiser: reading it never allocates).
+    static COUNTED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for CountingAllocator {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        if COUNTED.try_with(|c| c.get()).unwrap_or(false) {
+            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        }
         // SAFETY: forwarded unchanged to the system allocator.
         unsafe { System.alloc(layout) }
     }
@@ -28,6 +36,7 @@ static GLOBAL: CountingAllocator = CountingAllocator;
 
 #[test]
 fn advance_signals_profiles_samplers_and_sensors_do_not_allocate() {
+    COUNTED.with(|c| c.set(true));
     for kind in [ValveKind::Polynomial, ValveKind::Iso6358] {
         let mut config = PlantConfig::default();
         config.valve.kind = kind;

@@ -157,3 +157,25 @@ fn a_huge_initial_pressure_is_rejected_naming_the_key() {
     // at the bound (10 x the supply) the integration stays sane
     rejected_or_sane("[initial]\np1_pa = 6.0e6\np2_pa = 1.0e5\n").unwrap();
 }
+
+/// Finding 6 (a 120 s local run of 2026-12-14, crash-1bfb15e8…): `cylinder.heat_ratio = 85.9`
+/// with `initial.velocity_mps = 1638`. Fixed: r in [1, 5/3] (pneumatics' `CylinderParams`),
+/// initial speed at most 20 m/s, each naming its key.
+#[test]
+fn an_unphysical_heat_ratio_or_initial_speed_is_rejected_naming_the_key() {
+    for (text, key) in [
+        ("[cylinder]\nheat_ratio = 85.9\n", "heat_ratio"),
+        ("[initial]\nvelocity_mps = 1638\n", "initial.velocity_mps"),
+    ] {
+        let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
+        assert!(error.contains(key), "{text}: {error}");
+    }
+    rejected_or_sane(
+        &std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../fuzz/corpus/plant_config/finding-6-heat-ratio-and-speed.toml"
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+}

@@ -132,10 +132,11 @@ impl CylinderParams {
                 out.push(e);
             }
         }
-        if !(self.heat_ratio.is_finite() && self.heat_ratio >= 1.0) {
+        // r of a real gas: 1 (isothermal) to 5/3 (monatomic); air 1.4 (fuzz finding 6: 85.9)
+        if !(self.heat_ratio.is_finite() && (1.0..=5.0 / 3.0).contains(&self.heat_ratio)) {
             out.push(InvalidParam::new(
                 "heat_ratio",
-                format!("must be >= 1, got {}", self.heat_ratio),
+                format!("must be in [1, 5/3] (air: 1.4), got {}", self.heat_ratio),
             ));
         }
         if self.supply_pressure_pa.is_finite()
