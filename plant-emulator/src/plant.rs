@@ -198,25 +198,6 @@ impl Plant {
     /// behind the fastest rate.
     pub(crate) fn stiffness_problem(&self) -> Option<InvalidParam> {
         let h = self.config.integrator.step_s;
-        // the initial speed too (fuzz finding 4: initial.velocity_mps = 4.0e5 gave NaN at once)
-        let initial_speed = self.config.initial.velocity_mps.abs();
-        let at_initial_speed =
-            (self.rate_bound_at_rest_per_s + self.rate_bound_per_speed * initial_speed) * h
-                / STIFFNESS_STEP_LIMIT;
-        if !(at_initial_speed.is_finite() && at_initial_speed <= f64::from(MAX_SUBSTEPS)) {
-            let at_rest = self.rate_bound_at_rest_per_s * h / STIFFNESS_STEP_LIMIT;
-            if at_rest.is_finite() && at_rest <= f64::from(MAX_SUBSTEPS) {
-                return Some(InvalidParam::new(
-                    "initial.velocity_mps",
-                    format!(
-                        "{} m/s makes the plant too stiff for integrator.step_s = {h:e} s: it \
-                         needs {at_initial_speed:e} RK4 sub-steps per step (at most \
-                         {MAX_SUBSTEPS}); a pneumatic piston moves a few m/s",
-                        self.config.initial.velocity_mps
-                    ),
-                ));
-            }
-        }
         let needed = self.rate_bound_at_rest_per_s * h / STIFFNESS_STEP_LIMIT;
         if needed.is_finite() && needed <= f64::from(MAX_SUBSTEPS) {
             return None;

@@ -118,8 +118,8 @@ fn a_plant_too_stiff_for_the_integrator_is_rejected_naming_the_parameter() {
 
 /// Finding 4 (the CI run of 2026-12-14 03:30, crash-20bc2e23…): `initial.velocity_mps =
 /// 400650` was finite, so accepted, and the state was NaN at the first step (the stiffness
-/// check of finding 3 looked at the plant at rest). Fixed: the check also runs at the initial
-/// speed and names `initial.velocity_mps`.
+/// check of finding 3 looked at the plant at rest). Fixed: |initial.velocity_mps| <= 20 m/s
+/// (since finding 6), naming the key.
 #[test]
 fn a_huge_initial_velocity_is_rejected_naming_the_key() {
     let text = "[initial]\nposition_m = 0.5\nvelocity_mps = 400650.0\n";
