@@ -8,6 +8,8 @@
 //!    [`E2eChecker`] (ID, length, CRC-8, counter = this SYNC's); a failed check is counted and
 //!    the sample is `Corrupt` unless valid TPDOs still arrive in time. Heartbeats and EMCYs
 //!    met on the way are recorded.
+//!    The sample's time (`sample_time_ns`, `bus.sample_time`) is when the SYNC went out, or
+//!    one period per SYNC for a DAQ that steps its time by SYNCs.
 //! 2. `write`: RPDO1 with the valve command, the enable bit and this SYNC's counter.
 //! 3. `safe`: RPDO1 with u = 0 and enable off (closed centre), this SYNC's counter.
 //! 4. `health`: heartbeat age (alive = a heartbeat within `bus.heartbeat_timeout_ms` saying
@@ -28,7 +30,7 @@ use pneuma_rt::monotonic_now_ns;
 use pneuma_rt::timer::sleep_until_ns;
 use pneumatics::Measurement;
 
-use crate::config::{BusConfig, DaemonConfig};
+use crate::config::{BusConfig, DaemonConfig, SampleTime};
 use crate::control_loop::{CycleClock, DaqCounters, DaqHealth, DaqPort, SampleFault, ValveCommand};
 
 /// Sleep between two receive polls while waiting for the TPDOs (the in-cycle deadline's
@@ -50,6 +52,11 @@ pub struct CanDaq {
     /// Counter of the last SYNC sent (0: none yet).
     sync_counter: u8,
     sync_sent_ns: u64,
+    /// SYNCs sent by `read` so far.
+    syncs_sent: u64,
+    /// `bus.sample_time`.
+    sample_time: SampleTime,
+    period_ns: u64,
     last_heartbeat_ns: Option<u64>,
     nmt_state: Option<NmtState>,
     last_nmt_start_ns: Option<u64>,
@@ -68,6 +75,7 @@ impl CanDaq {
             tpdo_deadline_fraction,
             heartbeat_timeout_ms,
             nmt_start,
+            sample_time,
             ..
         } = config.bus.clone();
         let ids = [
@@ -89,6 +97,9 @@ impl CanDaq {
             nmt_start,
             sync_counter: 0,
             sync_sent_ns: 0,
+            syncs_sent: 0,
+            sample_time,
+            period_ns,
             last_heartbeat_ns: None,
             nmt_state: None,
             last_nmt_start_ns: None,
@@ -159,6 +170,7 @@ impl DaqPort for CanDaq {
         self.sync_counter = counter;
         self.checker.expect_counter(counter);
         self.sync_sent_ns = monotonic_now_ns();
+        self.syncs_sent += 1;
         let deadline = Instant::now() + self.tpdo_wait;
         self.send(&Sync { counter }.encode());
 
@@ -237,6 +249,14 @@ impl DaqPort for CanDaq {
                 })
             }
         }
+    }
+
+    /// The DAQ samples on receiving the SYNC: `bus.sample_time` says which clock tells when.
+    fn sample_time_ns(&self) -> Option<u64> {
+        Some(match self.sample_time {
+            SampleTime::SyncSent => self.sync_sent_ns,
+            SampleTime::SyncCount => self.syncs_sent * self.period_ns,
+        })
     }
 
     fn write(&mut self, _cycle: u64, command: ValveCommand) {

@@ -94,6 +94,24 @@ pub struct BusConfig {
     pub heartbeat_timeout_ms: u32,
     /// Send NMT "start" to the DAQ while its heartbeat says pre-operational. Default true.
     pub nmt_start: bool,
+    /// When a sample was taken, for the interval the controller's estimators and adaptation
+    /// integrate over (eqs. 2-3, 19-20). "sync-sent" (default): the master's monotonic clock
+    /// as it sent the SYNC that triggered the sample - the true interval on a rig and against
+    /// an emulator on the wall clock, also across a late wake-up or skipped deadlines.
+    /// "sync-count": one period per SYNC - for a DAQ whose time advances one period per SYNC
+    /// whatever the wall clock does (`pneuma-plant serve --clock sync-stepped`).
+    pub sample_time: SampleTime,
+}
+
+/// How the DAQ's sample instants are known (`bus.sample_time`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SampleTime {
+    /// The master's monotonic clock when it sent the sample's SYNC.
+    #[default]
+    SyncSent,
+    /// One loop period per SYNC sent.
+    SyncCount,
 }
 
 impl Default for BusConfig {
@@ -107,6 +125,7 @@ impl Default for BusConfig {
             tpdo_deadline_fraction: 0.4,
             heartbeat_timeout_ms: 350,
             nmt_start: true,
+            sample_time: SampleTime::SyncSent,
         }
     }
 }

@@ -118,6 +118,12 @@ pub struct DaqCounters {
 pub trait DaqPort {
     /// The sample of cycle `cycle` (triggered and awaited within the cycle).
     fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault>;
+    /// When the sample of the last `read` was taken, ns, on any monotonic time base of the
+    /// DAQ's own (only differences count): the controller integrates over the interval between
+    /// two good samples. `None` (the default): at its cycle's nominal time k T.
+    fn sample_time_ns(&self) -> Option<u64> {
+        None
+    }
     /// Sends the valve command of cycle `cycle`.
     fn write(&mut self, cycle: u64, command: ValveCommand);
     /// Puts the valve to its safe state (closed centre, output disabled).
@@ -175,6 +181,10 @@ pub struct CycleSample {
     pub run_time_s: f64,
     /// Wake-up latency, ns.
     pub wake_latency_ns: u64,
+    /// The interval the controller integrated over this cycle, s: from the previous good
+    /// sample to this one, by the DAQ's sample times ([`DaqPort::sample_time_ns`]); 0 when
+    /// the controller did not step.
+    pub sample_interval_s: f64,
     /// Execution time of the cycle body, ns.
     pub execution_ns: u64,
     /// Deadlines skipped (skip-missed) or cycles run late (catch-up) so far.
@@ -251,7 +261,8 @@ pub struct ControlLoop<D: DaqPort, C: CycleClock> {
     last_inputs: SafetyInputs,
     last_measurement: Measurement,
     last_output: ControlOutput,
-    last_good_time_s: Option<f64>,
+    /// Sample time of the last good sample the controller stepped on, ns (the DAQ's base).
+    last_good_sample_ns: Option<u64>,
 }
 
 impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
@@ -305,7 +316,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             last_inputs: SafetyInputs::default(),
             last_measurement: Measurement::default(),
             last_output: ControlOutput::default(),
-            last_good_time_s: None,
+            last_good_sample_ns: None,
         })
     }
 
@@ -473,7 +484,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             // armed: the trajectory starts now, estimators from the next sample
             self.trajectory_origin_cycle = cycle;
             self.controller.reset_estimators();
-            self.last_good_time_s = None;
+            self.last_good_sample_ns = None;
             self.last_output = ControlOutput::default();
         }
     }
@@ -571,14 +582,20 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
         let run_time_s = self.run_time_s(cycle);
         let reference = self.trajectory.sample(run_time_s);
+        let mut sample_interval_s = 0.0;
         let command = if self.machine.control_active() {
             if let Ok(m) = read {
-                let dt_s = match self.last_good_time_s {
-                    Some(t) => time_s - t,
-                    None => self.period_s,
+                // The interval since the previous good sample by the DAQ's own sample times
+                // (eqs. 2-3 and 19-20 integrate over it): after a late wake-up or skipped
+                // deadlines it is not the nominal cycle difference.
+                let sample_ns = self.daq.sample_time_ns().unwrap_or(deadline_ns);
+                let dt_s = match self.last_good_sample_ns {
+                    Some(t) if sample_ns > t => (sample_ns - t) as f64 * 1e-9,
+                    _ => self.period_s,
                 };
                 self.last_output = self.controller.step(&m, &reference, dt_s);
-                self.last_good_time_s = Some(time_s);
+                self.last_good_sample_ns = Some(sample_ns);
+                sample_interval_s = dt_s;
             }
             // on a sample fault the previous command is held
             let c = ValveCommand {
@@ -615,6 +632,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             cycle,
             time_s,
             run_time_s,
+            sample_interval_s,
             wake_latency_ns,
             execution_ns,
             overruns: self.overruns,

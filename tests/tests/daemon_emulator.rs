@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+use pneuma_daemon::config::SampleTime;
 use pneuma_daemon::DaemonConfig;
 use pneuma_tests::binaries::workspace_binary;
 
@@ -81,6 +82,9 @@ fn scenario_files(
     config.bus.address = daemon_bus.parse().unwrap();
     config.shm.enabled = false;
     config.realtime.lock_memory = false;
+    // most cases run the sync-stepped emulator (one period per SYNC); the wall-clock ones
+    // switch back to "sync-sent"
+    config.bus.sample_time = SampleTime::SyncCount;
     let daemon_path = dir.join("pneumad.toml");
     std::fs::write(&daemon_path, toml::to_string(&config).unwrap()).unwrap();
     let plant_path = dir.join("plant.toml");
@@ -255,6 +259,7 @@ fn realtime_20s(
     config.loop_.max_missed_samples = max_missed;
     config.bus.tpdo_deadline_fraction = tpdo_fraction;
     config.loop_.max_consecutive_overruns = 50;
+    config.bus.sample_time = SampleTime::SyncSent;
     write_config(&config, &daemon_path);
     let summary = dir.path().join("plant.json");
     // the DAQ's RPDO deadline likewise: 3 periods is less than this VM's stalls
@@ -472,6 +477,7 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
     // test scales with it (`max_missed_samples + 1`)
     config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
     config.loop_.max_consecutive_overruns = 50;
+    config.bus.sample_time = SampleTime::SyncSent;
     write_config(&config, &daemon_path);
     let axis = AxisName::new(&config.shm.axis).unwrap();
     let summary = dir.path().join("plant.json");

@@ -206,6 +206,8 @@ impl Stack {
         set(&mut config, "loop", "max_consecutive_overruns", 50.into());
         if clock == Clock::SyncStepped {
             set(&mut config, "loop", "overrun_policy", "catch-up".into());
+            // the emulator's time advances one period per SYNC
+            set(&mut config, "bus", "sample_time", "sync-count".into());
         }
         for (key, value) in limits {
             set(&mut config, "limits", key, (*value).into());
