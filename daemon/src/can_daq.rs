@@ -52,7 +52,7 @@ pub struct CanDaq {
     /// Counter of the last SYNC sent (0: none yet).
     sync_counter: u8,
     sync_sent_ns: u64,
-    /// SYNCs sent by `read` so far.
+    /// SYNCs `read` sent successfully so far.
     syncs_sent: u64,
     /// `bus.sample_time`.
     sample_time: SampleTime,
@@ -170,9 +170,11 @@ impl DaqPort for CanDaq {
         self.sync_counter = counter;
         self.checker.expect_counter(counter);
         self.sync_sent_ns = monotonic_now_ns();
-        self.syncs_sent += 1;
         let deadline = Instant::now() + self.tpdo_wait;
-        self.send(&Sync { counter }.encode());
+        if self.send(&Sync { counter }.encode()) {
+            // a SYNC that never left did not step a SYNC-stepped DAQ either
+            self.syncs_sent += 1;
+        }
 
         let mut tpdo1 = None;
         let mut tpdo2 = None;
@@ -349,5 +351,77 @@ impl CycleClock for RtClock {
 
     fn now_ns(&mut self) -> u64 {
         monotonic_now_ns().saturating_sub(self.origin_ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use io_drivers::{BusCounters, CanFrame};
+
+    /// A bus that answers nothing and refuses sends while `refuse` is set.
+    struct QuietBus {
+        refuse: bool,
+    }
+
+    impl Bus for QuietBus {
+        fn send(&mut self, _frame: &CanFrame) -> Result<(), BusError> {
+            if self.refuse {
+                Err(BusError::NotConnected)
+            } else {
+                Ok(())
+            }
+        }
+        fn recv_deadline(&mut self, _deadline: Instant) -> Result<Option<CanFrame>, BusError> {
+            Ok(None)
+        }
+        fn set_filters(&mut self, _filters: &[CanFilter]) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn bus_state(&self) -> BusState {
+            BusState::Active
+        }
+        fn counters(&self) -> BusCounters {
+            BusCounters::default()
+        }
+        fn name(&self) -> &str {
+            "quiet"
+        }
+    }
+
+    fn daq(sample_time: SampleTime) -> CanDaq {
+        let mut config = DaemonConfig::default();
+        config.loop_.period_us = 2000;
+        config.bus.sample_time = sample_time;
+        config.bus.tpdo_deadline_fraction = 0.01; // 20 us of waiting per read
+        CanDaq::new(Box::new(QuietBus { refuse: false }), &config).unwrap()
+    }
+
+    #[test]
+    fn sync_sent_sample_time_is_the_monotonic_clock_at_the_sync() {
+        let mut daq = daq(SampleTime::SyncSent);
+        let before = monotonic_now_ns();
+        assert_eq!(daq.read(0), Err(SampleFault::Timeout));
+        let first = daq.sample_time_ns().unwrap();
+        std::thread::sleep(Duration::from_millis(3));
+        let _ = daq.read(1);
+        let second = daq.sample_time_ns().unwrap();
+        assert!(before <= first && first <= second);
+        // the interval is the wall clock's (the sleep), not one period
+        assert!(second - first >= 3_000_000, "{}", second - first);
+    }
+
+    #[test]
+    fn sync_count_sample_time_is_one_period_per_sync_that_left() {
+        let mut daq = daq(SampleTime::SyncCount);
+        let _ = daq.read(0);
+        assert_eq!(daq.sample_time_ns(), Some(2_000_000));
+        std::thread::sleep(Duration::from_millis(3));
+        let _ = daq.read(1);
+        assert_eq!(daq.sample_time_ns(), Some(4_000_000));
+        // a SYNC the bus refused stepped nothing
+        daq.bus = Box::new(QuietBus { refuse: true });
+        let _ = daq.read(2);
+        assert_eq!(daq.sample_time_ns(), Some(4_000_000));
     }
 }

@@ -171,9 +171,9 @@ fn the_controller_integrates_over_the_true_sample_interval_across_stalls() {
         "with sample times: {}",
         told.worst_q_hat_error
     );
-    // ... and more when it is not
+    // ... and much more when it is not (43.8 % when written)
     assert!(
-        nominal.worst_q_hat_error > told.worst_q_hat_error,
+        nominal.worst_q_hat_error > 0.2,
         "nominal {} vs told {}",
         nominal.worst_q_hat_error,
         told.worst_q_hat_error

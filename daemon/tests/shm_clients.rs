@@ -208,10 +208,13 @@ fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     // per-sample work growing with subscribers - shows as a stalled stream (the gap and
     // sample-count checks above), a latched overrun fault (none, above), or overruns in a
     // sizeable share of the cycles, which this bound catches.
-    let cycles_with_clients = (attached.len() + after_kill.len() + reattached.len()) as u64;
+    // (under skip-missed an overrun is a skipped deadline: the deadlines that passed are the
+    // cycles run plus those skipped)
+    let deadlines_with_clients =
+        (attached.len() + after_kill.len() + reattached.len()) as u64 + during;
     assert!(
-        during * 20 <= cycles_with_clients,
-        "{during} overruns in {cycles_with_clients} cycles with clients (more than 5 %; \
+        during * 20 <= deadlines_with_clients,
+        "{during} deadlines skipped of {deadlines_with_clients} with clients (more than 5 %; \
          {baseline} in the quiet second)"
     );
     assert!(logger_status.success());

@@ -243,15 +243,45 @@ fn vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
     sync_stepped_matches_simulate(&bus, &bus, 0.9, VCAN_PERIOD_US);
 }
 
-fn realtime_20s(
-    daemon_bus: &str,
-    emulator_bus: &str,
+/// A 20 s closed loop against the wall-clock emulator: the limits and the tracking bound.
+#[derive(Debug, Clone, Copy)]
+struct RealtimeCase {
     max_missed: u32,
     bound_mm: f64,
     period_us: u32,
     tpdo_fraction: f64,
+    /// The bound grows by this times the run's longest stall, mm/s.
     stall_allowance_mm_per_s: f64,
-) {
+}
+
+/// Runs [`realtime_20s_attempt`] up to 3 times: a run that lost its samples (a sample-loss
+/// fault: sensor_timeout or e2e_error) on this shared 2-vCPU VM was starved of CPU - a CI run
+/// once missed 128 samples with 2088 late TPDOs while another job scanned the disk - and runs
+/// again; any other failure fails at once, and a third sample loss fails too.
+fn realtime_20s(daemon_bus: &str, emulator_bus: &str, case: RealtimeCase) {
+    for attempt in 1..=3 {
+        match realtime_20s_attempt(daemon_bus, emulator_bus, case, attempt == 3) {
+            None => return,
+            Some(stats) => eprintln!("attempt {attempt}: samples lost under load ({stats}), again"),
+        }
+    }
+}
+
+/// One 20 s run; returns the stats of a run that latched a sample-loss fault unless
+/// `last_attempt` (then that fails the test like every other check).
+fn realtime_20s_attempt(
+    daemon_bus: &str,
+    emulator_bus: &str,
+    case: RealtimeCase,
+    last_attempt: bool,
+) -> Option<String> {
+    let RealtimeCase {
+        max_missed,
+        bound_mm,
+        period_us,
+        tpdo_fraction,
+        stall_allowance_mm_per_s,
+    } = case;
     let dir = tempfile::tempdir().unwrap();
     let (mut config, daemon_path, plant_path) =
         scenario_files("paper-vsc-under50-estimated", dir.path(), daemon_bus);
@@ -284,9 +314,16 @@ fn realtime_20s(
         run.stats,
         std::fs::read_to_string(&summary).unwrap_or_default()
     );
+    assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
+    let faults = fault_names(&run.stats);
+    let sample_loss = faults
+        .first()
+        .is_some_and(|f| f == "sensor_timeout" || f == "e2e_error");
+    if sample_loss && !last_attempt {
+        return Some(run.stats.to_string());
+    }
     assert!(run.success, "{}", run.stderr);
-    assert!(run.stats.is_object(), "no stats JSON");
-    assert!(fault_names(&run.stats).is_empty(), "{}", run.stats);
+    assert!(faults.is_empty(), "{}", run.stats);
     let cycles = run.stats["cycles"].as_u64().unwrap();
     let expected = 20_000_000 / u64::from(period_us);
     assert!(
@@ -310,13 +347,21 @@ fn realtime_20s(
         "tracking {max} mm, bound {bound:.1} mm (longest stall {:.1} ms)",
         longest_stall_s * 1e3
     );
+    None
 }
 
 #[test]
 fn closed_loop_against_the_realtime_emulator_for_20s() {
     let _serial = exclusive();
     let (daemon_bus, emulator_bus) = udp_pair();
-    realtime_20s(&daemon_bus, &emulator_bus, 10, 15.0, 1000, 0.4, 0.0);
+    let case = RealtimeCase {
+        max_missed: 10,
+        bound_mm: 15.0,
+        period_us: 1000,
+        tpdo_fraction: 0.4,
+        stall_allowance_mm_per_s: 0.0,
+    };
+    realtime_20s(&daemon_bus, &emulator_bus, case);
 }
 
 /// The peak speed of the paper's trajectory 0.5 + 0.45 sin(2t), mm/s.
@@ -333,15 +378,14 @@ fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
     let Some(bus) = vcan_or_skip("vcan_closed_loop_against_the_realtime_emulator_for_20s") else {
         return;
     };
-    realtime_20s(
-        &bus,
-        &bus,
-        10,
-        30.0,
-        VCAN_PERIOD_US,
-        0.9,
-        PEAK_SPEED_MM_PER_S,
-    );
+    let case = RealtimeCase {
+        max_missed: 10,
+        bound_mm: 30.0,
+        period_us: VCAN_PERIOD_US,
+        tpdo_fraction: 0.9,
+        stall_allowance_mm_per_s: PEAK_SPEED_MM_PER_S,
+    };
+    realtime_20s(&bus, &bus, case);
 }
 
 /// The faults that each emulator `--fault SPEC` (switched on at node time 1 s = SYNC 1000, after
