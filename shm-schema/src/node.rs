@@ -187,8 +187,9 @@ pub(crate) fn command_service_builder(
 pub struct PublishStats {
     /// State samples handed to iceoryx2.
     pub state_published: u64,
-    /// Deliveries skipped because a subscriber's buffer was full (one per subscriber per sample),
-    /// plus samples that could not be loaned or sent at all.
+    /// Deliveries short of the subscriber count at the send (one per subscriber per sample): a
+    /// subscriber whose buffer was full, or one that was leaving at that moment; plus samples
+    /// that could not be loaned or sent at all.
     pub state_discarded: u64,
     /// Diagnostics records published.
     pub diagnostics_published: u64,

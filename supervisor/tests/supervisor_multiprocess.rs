@@ -4,6 +4,7 @@
 //! TUI in tmux (axis, state, moving values, keys, SIGKILL and re-attach).
 
 use std::process::{Child, Command, Output, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
@@ -39,7 +40,11 @@ fn stop_daemon(child: Child) -> Value {
     serde_json::from_str(stdout.lines().last().unwrap_or_default()).unwrap()
 }
 
+/// `pneuma-supervisor` processes run so far by [`supervisor`] (each a short-lived subscriber).
+static SUPERVISOR_RUNS: AtomicU64 = AtomicU64::new(0);
+
 fn supervisor(axis: &str, args: &[&str]) -> Output {
+    SUPERVISOR_RUNS.fetch_add(1, Ordering::Relaxed);
     Command::new(SUPERVISOR)
         .args(["--axis", axis])
         .args(args)
@@ -84,6 +89,7 @@ fn command(axis: &str, args: &[&str], expected_code: i32) -> String {
 #[test]
 fn commands_change_the_published_state_and_invalid_ones_change_nothing() {
     let axis = unique_axis("cmd");
+    let runs_before = SUPERVISOR_RUNS.load(Ordering::Relaxed);
     let daemon = spawn_daemon(&axis, &[]);
     let initial = status(&axis);
     assert_eq!(initial["state"], "Ready");
@@ -141,7 +147,15 @@ fn commands_change_the_published_state_and_invalid_ones_change_nothing() {
     assert!(text.contains(&format!("axis {axis}: Ready")), "{text}");
     let summary = stop_daemon(daemon);
     assert_eq!(summary["commands_answered"], 12, "{summary}");
-    assert_eq!(summary["state_discarded"], 0, "{summary}");
+    // Each `pneuma-supervisor` run is a subscriber that attaches and leaves; a sample sent
+    // while one is leaving counts it as not delivered (a CI run: 1). A subscriber whose buffer
+    // filled would miss every sample from then on: thousands.
+    let clients = SUPERVISOR_RUNS.load(Ordering::Relaxed) - runs_before;
+    let discarded = summary["state_discarded"].as_u64().unwrap();
+    assert!(
+        discarded <= clients,
+        "{discarded} discarded, {clients} clients: {summary}"
+    );
 }
 
 #[test]

@@ -254,20 +254,21 @@ struct RealtimeCase {
     stall_allowance_mm_per_s: f64,
 }
 
-/// Runs [`realtime_20s_attempt`] up to 3 times: a run that lost its samples (a sample-loss
-/// fault: sensor_timeout or e2e_error) on this shared 2-vCPU VM was starved of CPU - a CI run
-/// once missed 128 samples with 2088 late TPDOs while another job scanned the disk - and runs
-/// again; any other failure fails at once, and a third sample loss fails too.
+/// Runs [`realtime_20s_attempt`] up to 3 times: a run that latched a fault of CPU starvation
+/// on this shared 2-vCPU VM - sample loss (sensor_timeout, e2e_error: a CI run once missed 128
+/// samples with 2088 late TPDOs while another job scanned the disk) or `overruns` (another
+/// ran 51 late cycles in a row, with one 33 ms cycle) - runs again; any other failure fails
+/// at once, and a third starved run fails too.
 fn realtime_20s(daemon_bus: &str, emulator_bus: &str, case: RealtimeCase) {
     for attempt in 1..=3 {
         match realtime_20s_attempt(daemon_bus, emulator_bus, case, attempt == 3) {
             None => return,
-            Some(stats) => eprintln!("attempt {attempt}: samples lost under load ({stats}), again"),
+            Some(stats) => eprintln!("attempt {attempt}: starved of CPU ({stats}), again"),
         }
     }
 }
 
-/// One 20 s run; returns the stats of a run that latched a sample-loss fault unless
+/// One 20 s run; returns the stats of a run that latched a starvation fault unless
 /// `last_attempt` (then that fails the test like every other check).
 fn realtime_20s_attempt(
     daemon_bus: &str,
@@ -316,10 +317,10 @@ fn realtime_20s_attempt(
     );
     assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
     let faults = fault_names(&run.stats);
-    let sample_loss = faults
+    let starved = faults
         .first()
-        .is_some_and(|f| f == "sensor_timeout" || f == "e2e_error");
-    if sample_loss && !last_attempt {
+        .is_some_and(|f| ["sensor_timeout", "e2e_error", "overruns"].contains(&f.as_str()));
+    if starved && !last_attempt {
         return Some(run.stats.to_string());
     }
     assert!(run.success, "{}", run.stderr);
