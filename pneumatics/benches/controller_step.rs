@@ -1,16 +1,24 @@
 //! One controller step (estimators + adaptation + mechanical and pneumatic laws + inversion),
 //! in exact and estimated mode: `cargo bench -p pneumatics --bench controller_step`
-//! (goal <= 1 us median).
+//! (goal <= 1 us median). `step_prop_estimated_jittered_dt` feeds a different interval every
+//! step (1 ms +- up to 50 us, as the measured SYNC times of `bus.sample_time = "sync-sent"`
+//! do), so the observer and the filters re-discretize on every step.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use pneumatics::{Controller, ControllerSettings, LawKind, Measurement, Trajectory, TrueSignals};
 
 fn bench_step(c: &mut Criterion) {
     let trajectory = Trajectory::paper_sine();
-    for (name, law, exact) in [
-        ("step_prop_exact", LawKind::Proportional, true),
-        ("step_vsc_exact", LawKind::VariableStructure, true),
-        ("step_prop_estimated", LawKind::Proportional, false),
+    for (name, law, exact, jitter) in [
+        ("step_prop_exact", LawKind::Proportional, true, false),
+        ("step_vsc_exact", LawKind::VariableStructure, true, false),
+        ("step_prop_estimated", LawKind::Proportional, false, false),
+        (
+            "step_prop_estimated_jittered_dt",
+            LawKind::Proportional,
+            false,
+            true,
+        ),
     ] {
         let mut settings = ControllerSettings::default();
         settings.controller.law = law;
@@ -34,7 +42,13 @@ fn bench_step(c: &mut Criterion) {
                         flow_2_kgps: -0.004 * co,
                     }),
                 };
-                let out = controller.step(&m, &trajectory.sample(t), 1e-3);
+                // a deterministic +-50 us pattern, never the same twice in a row
+                let dt_s = if jitter {
+                    1e-3 + 1e-6 * ((k.wrapping_mul(7919) % 101) as f64 - 50.0)
+                } else {
+                    1e-3
+                };
+                let out = controller.step(&m, &trajectory.sample(t), dt_s);
                 std::hint::black_box(out.command)
             })
         });
