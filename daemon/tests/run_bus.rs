@@ -188,15 +188,10 @@ fn wait_for_state(
 fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing() {
     let _serial = common::exclusive();
     let (mut config, plant) = scenario_config("paper-prop-under50-estimated");
-    let responder = Responder::start(
-        plant,
-        config.loop_.period_s(),
-        5,
-        Behaviour {
-            emergency_at: Some(4000),
-            ..Default::default()
-        },
-    );
+    // the EMCY comes when the test asks for it (`send_emergency` below), not at a fixed SYNC:
+    // a CI run once spent so long in the steps before that a fixed SYNC 4000 faulted the loop
+    // during the trajectory move
+    let responder = Responder::start(plant, config.loop_.period_s(), 5, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
     config.shm.enabled = true;
     config.shm.axis = format!("cmdtest{}", std::process::id());
@@ -381,7 +376,8 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     });
     assert!(moved.is_some(), "y_d did not reach the move's target");
 
-    // the responder's EMCY at SYNC 4000 faults the loop: arm refused until reset
+    // the responder's EMCY faults the loop: arm refused until reset
+    responder.send_emergency();
     let faulted = wait_for_state(&state, Duration::from_secs(6), |s| {
         s.machine_state() == Some(MachineState::Fault)
     })

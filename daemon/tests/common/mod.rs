@@ -82,6 +82,8 @@ pub fn free_ports() -> (u16, u16) {
 pub struct Responder {
     daemon_address: String,
     stop: Arc<AtomicBool>,
+    /// Set by [`Responder::send_emergency`]: an EMCY with the next SYNC's answer.
+    emergency_request: Arc<AtomicBool>,
     report: Arc<Mutex<Report>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -121,6 +123,8 @@ impl Responder {
         let stop = Arc::new(AtomicBool::new(false));
         let report = Arc::new(Mutex::new(Report::default()));
         let thread_stop = Arc::clone(&stop);
+        let emergency_request = Arc::new(AtomicBool::new(false));
+        let thread_emergency_request = Arc::clone(&emergency_request);
         let thread_report = Arc::clone(&report);
         let thread = std::thread::spawn(move || {
             // a DAQ answers within microseconds: SCHED_FIFO below the daemon's loop (when allowed)
@@ -231,7 +235,9 @@ impl Responder {
                         .encode(node);
                         let _ = bus.send(&tpdo1);
                         let _ = bus.send(&tpdo2);
-                        if behaviour.emergency_at == Some(syncs) {
+                        if behaviour.emergency_at == Some(syncs)
+                            || thread_emergency_request.swap(false, Ordering::Relaxed)
+                        {
                             let _ = bus.send(
                                 &Emcy {
                                     error_code: 0x7300,
@@ -286,9 +292,16 @@ impl Responder {
         Self {
             daemon_address,
             stop,
+            emergency_request,
             report,
             thread: Some(thread),
         }
+    }
+
+    /// Sends an EMCY (0x7300 sensor) with the answer to the next SYNC: a fault the test
+    /// injects when it is ready for it, whatever the wall clock did meanwhile.
+    pub fn send_emergency(&self) {
+        self.emergency_request.store(true, Ordering::Relaxed);
     }
 
     /// The daemon's bus address for this responder.
