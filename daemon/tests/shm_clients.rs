@@ -1,8 +1,8 @@
 //! Shared-memory clients come and go without disturbing the loop: `pneumad run` (a process)
 //! against the in-test DAQ, with `pneuma-logger record` and the `pneuma-supervisor watch` TUI
 //! attached and SIGKILLed mid-run, then both attached again. The loop keeps cycling (this
-//! test's own subscriber sees every cycle number), latches no fault, overruns in no sizeable share of
-//! its cycles, and the re-attached logger records and the supervisor reports.
+//! test's own subscriber sees every cycle number), latches no fault, skips no sizeable share
+//! of its deadlines, and the re-attached logger records and the supervisor reports.
 
 mod common;
 

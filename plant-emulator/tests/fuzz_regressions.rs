@@ -6,6 +6,15 @@
 
 use plant_emulator::{Plant, PlantConfig};
 
+/// A seed of the fuzz target's corpus (`fuzz/corpus/plant_config/NAME`), as text.
+fn corpus_seed(name: &str) -> String {
+    let path = format!(
+        "{}/../fuzz/corpus/plant_config/{name}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{path}: {e}"))
+}
+
 /// Accepted-or-sane: `Ok(())` if the config is rejected or 20 steps each way stay sane.
 fn rejected_or_sane(text: &str) -> Result<(), String> {
     let Ok(config) = PlantConfig::from_toml_str(text) else {
@@ -126,14 +135,7 @@ fn a_huge_initial_velocity_is_rejected_naming_the_key() {
     rejected_or_sane(text).unwrap();
     let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
     assert!(error.contains("initial.velocity_mps"), "{error}");
-    rejected_or_sane(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../fuzz/corpus/plant_config/finding-4-huge-initial-velocity.toml"
-        ))
-        .unwrap(),
-    )
-    .unwrap();
+    rejected_or_sane(&corpus_seed("finding-4-huge-initial-velocity.toml")).unwrap();
     // a fast but physical start is still accepted
     PlantConfig::from_toml_str("[initial]\nvelocity_mps = 3.0\n").unwrap();
 }
@@ -146,14 +148,7 @@ fn a_huge_initial_pressure_is_rejected_naming_the_key() {
     let text = "[initial]\np1_pa = 3.2e118\n";
     let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
     assert!(error.contains("initial.p1_pa"), "{error}");
-    rejected_or_sane(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../fuzz/corpus/plant_config/finding-5-huge-initial-pressure.toml"
-        ))
-        .unwrap(),
-    )
-    .unwrap();
+    rejected_or_sane(&corpus_seed("finding-5-huge-initial-pressure.toml")).unwrap();
     // at the bound (10 x the supply) the integration stays sane
     rejected_or_sane("[initial]\np1_pa = 6.0e6\np2_pa = 1.0e5\n").unwrap();
 }
@@ -170,12 +165,5 @@ fn an_unphysical_heat_ratio_or_initial_speed_is_rejected_naming_the_key() {
         let error = PlantConfig::from_toml_str(text).unwrap_err().to_string();
         assert!(error.contains(key), "{text}: {error}");
     }
-    rejected_or_sane(
-        &std::fs::read_to_string(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../fuzz/corpus/plant_config/finding-6-heat-ratio-and-speed.toml"
-        ))
-        .unwrap(),
-    )
-    .unwrap();
+    rejected_or_sane(&corpus_seed("finding-6-heat-ratio-and-speed.toml")).unwrap();
 }
