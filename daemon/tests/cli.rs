@@ -208,11 +208,7 @@ fn refused_realtime_setup_warns_or_refuses_as_configured() {
     use std::os::unix::fs::PermissionsExt;
     let tmp = tempfile::tempdir().unwrap();
     std::fs::set_permissions(tmp.path(), std::fs::Permissions::from_mode(0o777)).unwrap();
-    let port = std::net::UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = testkit::ports::free_udp_port();
     let run_as_nobody = |require: bool| {
         let mut config = pneuma_daemon::DaemonConfig::default();
         config.shm.enabled = false;

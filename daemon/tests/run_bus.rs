@@ -398,15 +398,9 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     drop(responder);
 }
 
-/// The vcan interface of the vcan suite, or `None` (printing the suite's skip line).
+/// The vcan interface of the vcan suite, or `None` (printing and noting the skip).
 fn vcan_iface_or_skip(name: &str) -> Option<String> {
-    match std::env::var("PNEUMA_VCAN_IFACE") {
-        Ok(iface) if !iface.is_empty() => Some(iface),
-        _ => {
-            eprintln!("SKIPPED (no vcan): {name}");
-            None
-        }
-    }
+    testkit::vcan::iface_or_skip(name)
 }
 
 /// The control period of the `vcan_` tests: the vcan suite may run in a software-emulated VM
@@ -474,13 +468,14 @@ fn vcan_closed_loop_tracks_like_simulate() {
 }
 
 /// On vcan: a silent DAQ faults the loop with `sensor_timeout` and the safe command follows
-/// within `max_missed_samples + 1` SYNCs (counted by the DAQ, so emulated timing does not
-/// matter).
+/// within `max_missed_samples + 1` SYNCs of the silence. Counted by the DAQ in SYNCs from the
+/// first SYNC it leaves unanswered, whatever the loop did before (in a software-emulated guest
+/// the loop may already have gone safe for a host stall; then the first RPDO after the silence
+/// is safe at once, which the bound accepts and the test notes), so guest speed cannot matter.
 #[test]
 fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
-    let Some(iface) =
-        vcan_iface_or_skip("vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one")
-    else {
+    const NAME: &str = "vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one";
+    let Some(iface) = vcan_iface_or_skip(NAME) else {
         return;
     };
     let _serial = common::exclusive();
@@ -489,7 +484,11 @@ fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
     config.loop_.period_us = VCAN_PERIOD_US;
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_consecutive_overruns = 100_000;
+    // held samples before the fault: a guest stall below 10 periods does not fault the loop
+    // before the silence; the bound below follows the setting
+    config.loop_.max_missed_samples = 10;
     config.bus.tpdo_deadline_fraction = 0.9;
+    let max_missed = u64::from(config.loop_.max_missed_samples);
     let address = format!("socketcan:{iface}");
     let daq_bus = io_drivers::open_bus(&address.parse().unwrap()).unwrap();
     // silent after 1 s of loop time (Running starts with the first heartbeat, ~0.2 s)
@@ -510,9 +509,22 @@ fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
     let report = responder.stop();
     let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
     assert!(faults.contains(&"sensor_timeout"), "{faults:?}");
-    let disabled_at = report.first_disable_at_sync.expect("a safe RPDO");
+    let safe_at = report
+        .first_safe_rpdo_after_silence
+        .expect("a safe RPDO after the silence");
+    let enabled_at_silence = report.enabled_at_silence.expect("the DAQ fell silent");
+    eprintln!(
+        "silent after SYNC {silent_after}: valve enabled at the silence {enabled_at_silence}, \
+         first safe RPDO at SYNC {safe_at}, faults {faults:?}"
+    );
+    if !enabled_at_silence {
+        testkit::report::measured(
+            NAME,
+            &format!("the loop had gone safe before the silence ({faults:?}): bound met trivially"),
+        );
+    }
     assert!(
-        disabled_at > silent_after && disabled_at <= silent_after + 3 + 1,
-        "safe command after SYNC {disabled_at}, DAQ silent after {silent_after}"
+        safe_at > silent_after && safe_at <= silent_after + max_missed + 1,
+        "safe command at SYNC {safe_at}, DAQ silent after {silent_after}, max_missed {max_missed}"
     );
 }

@@ -14,23 +14,10 @@ use std::time::{Duration, Instant};
 use common::{scenario_config, Behaviour, Responder};
 use shm_schema::{AxisName, ClientNode, MachineState, StateSample, StateSubscriber};
 
-/// A workspace binary of the same profile as this test (else the other one).
+/// A workspace binary (release when built, else debug).
 fn workspace_binary(name: &str) -> PathBuf {
-    let exe = std::env::current_exe().unwrap();
-    let profile_dir = exe
-        .parent()
-        .and_then(|deps| deps.parent())
-        .unwrap()
-        .to_path_buf();
-    let target = profile_dir.parent().unwrap().to_path_buf();
-    [
-        profile_dir.join(name),
-        target.join("release").join(name),
-        target.join("debug").join(name),
-    ]
-    .into_iter()
-    .find(|p| p.is_file())
-    .unwrap_or_else(|| panic!("{name} not built: run `cargo build --bins` first"))
+    testkit::binaries::workspace_binary(name)
+        .unwrap_or_else(|| panic!("{name} not built: run `cargo build --bins` first"))
 }
 
 fn kill9_group(child: &mut Child) {

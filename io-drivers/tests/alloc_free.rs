@@ -2,10 +2,7 @@
 //! this thread while frames go back and forth over cannelloni UDP and TCP on loopback, and the
 //! E2E check and codec of one cycle run.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::net::SocketAddr;
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
 use io_drivers::cannelloni_tcp::CannelloniTcpBus;
@@ -13,43 +10,10 @@ use io_drivers::cannelloni_udp::CannelloniUdpBus;
 use io_drivers::protocol::{next_counter, Rpdo1, Sync, Tpdo1, Tpdo2};
 use io_drivers::{Bus, CanFrame, E2eChecker, NodeId};
 
-struct CountingAllocator;
-
-static ALLOCATIONS: AtomicU64 = AtomicU64::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: CountingAllocator = CountingAllocator;
+static GLOBAL: testkit::alloc::CountingAllocator = testkit::alloc::CountingAllocator;
 
-/// Allocations made by `work` on this thread.
-fn allocations_during(work: impl FnOnce()) -> u64 {
-    let before = ALLOCATIONS.load(Ordering::Relaxed);
-    COUNTING.with(|c| c.set(true));
-    work();
-    COUNTING.with(|c| c.set(false));
-    ALLOCATIONS.load(Ordering::Relaxed) - before
-}
+use testkit::alloc::allocations_during;
 
 /// One control cycle's bus traffic between a "daemon" bus and a "DAQ" bus, checked.
 fn cycle(daemon: &mut dyn Bus, daq: &mut dyn Bus, checker: &mut E2eChecker, counter: u8) {

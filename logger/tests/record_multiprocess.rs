@@ -3,7 +3,7 @@
 //! unaffected and a new logger re-attaches, SIGINT/SIGTERM close the files cleanly.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use pneuma_logger::export::read_state_samples;
@@ -16,31 +16,7 @@ fn unique_axis(tag: &str) -> String {
     format!("lg{}-{tag}", std::process::id())
 }
 
-fn spawn(program: &str, args: &[&str]) -> Child {
-    Command::new(program)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap_or_else(|error| panic!("cannot start {program}: {error}"))
-}
-
-/// Waits for `child` with a generous timeout (kills it and fails the test when exceeded).
-fn finish(mut child: Child, timeout: Duration) -> Output {
-    let deadline = Instant::now() + timeout;
-    while child.try_wait().unwrap().is_none() {
-        if Instant::now() > deadline {
-            child.kill().ok();
-            let output = child.wait_with_output().unwrap();
-            panic!(
-                "process did not finish in {timeout:?}; stderr: {}",
-                String::from_utf8_lossy(&output.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.wait_with_output().unwrap()
-}
+use testkit::process::{finish, signal, spawn};
 
 fn json_of(output: &Output) -> Value {
     let stdout = String::from_utf8_lossy(&output.stdout);
@@ -53,13 +29,25 @@ fn json_of(output: &Output) -> Value {
     })
 }
 
-fn signal(child: &Child, signal: i32) {
-    // SAFETY: plain kill(2) on our own, not yet reaped child.
-    let result = unsafe { libc::kill(child.id() as libc::pid_t, signal) };
-    assert_eq!(result, 0, "kill failed");
-}
-
 use libc::{SIGINT, SIGKILL, SIGTERM};
+
+/// `pneuma-logger record`'s default state buffer (samples), `--state-buffer` unset.
+const LOGGER_STATE_BUFFER: u64 = 4096;
+
+/// The cycle of the axis's latest diagnostics record, waiting up to 10 s for one.
+fn latest_diagnostics_cycle(axis: &str) -> u64 {
+    let axis = shm_schema::AxisName::new(axis).unwrap();
+    let client = shm_schema::ClientNode::new(&axis, "test-probe").unwrap();
+    let diagnostics = client.open_diagnostics().unwrap();
+    let deadline = Instant::now() + Duration::from_secs(10);
+    loop {
+        if let Some(record) = diagnostics.receive().unwrap() {
+            return record.cycle;
+        }
+        assert!(Instant::now() < deadline, "no diagnostics record on {axis}");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
 
 fn read_summary(path: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
@@ -206,6 +194,9 @@ fn sigkill_of_the_logger_leaves_the_daemon_unaffected_and_a_new_logger_reattache
         ],
     );
     std::thread::sleep(Duration::from_millis(1500));
+    // The daemon's cycle just before the kill, from its latest diagnostics record (kept for late
+    // subscribers): the lower end of the window in which the dead logger can cost discards.
+    let cycle_before_kill = latest_diagnostics_cycle(&axis);
     signal(&first, SIGKILL);
     let killed = finish(first, Duration::from_secs(10));
     assert!(!killed.status.success());
@@ -241,12 +232,26 @@ fn sigkill_of_the_logger_leaves_the_daemon_unaffected_and_a_new_logger_reattache
         String::from_utf8_lossy(&daemon_output.stderr)
     );
     let published = json_of(&daemon_output);
-    // The dead logger's full buffer is cleaned up before it can cost a single discard.
-    assert_eq!(published["state_discarded"], 0, "{published}");
     let summary = read_summary(&summary_path);
     assert_eq!(summary["gaps"]["gaps"], 0, "{summary}");
     assert!(summary["samples"].as_u64().unwrap() > 500, "{summary}");
-    assert_consecutive(&state_cycles(&second_out));
+    let recorded = state_cycles(&second_out);
+    // Every cycle after the new logger attached is recorded.
+    assert_consecutive(&recorded);
+    // What the killed logger may cost (PublishStats::state_discarded): the samples in its buffer
+    // are lost with it, uncounted (they were delivered); a send while its port is being removed
+    // counts it once as not delivered; and only if its LOGGER_STATE_BUFFER-deep buffer filled
+    // before the new logger's start cleaned it up do the sends after that count, one each. The
+    // new logger attached at or before its first recorded cycle, so the window is bounded by it.
+    let discarded = published["state_discarded"].as_u64().unwrap();
+    let window = recorded[0].saturating_sub(cycle_before_kill);
+    let bound = 1 + window.saturating_sub(LOGGER_STATE_BUFFER);
+    assert!(
+        discarded <= bound,
+        "{discarded} discarded, bound {bound} (cycles {cycle_before_kill}..{} between the kill \
+         and the new logger): {published}",
+        recorded[0]
+    );
 }
 
 #[test]

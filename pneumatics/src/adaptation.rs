@@ -1,8 +1,17 @@
-//! Adaptation of the maximum mass flow rates Q_hat (Section 4, eqs. 18-20).
+//! Adaptation of the maximum mass flow rates Q_hat (Section 4 of the paper, eqs. (18)-(20);
+//! docs/model.md#adaptation).
 //!
 //! The paper's rule, with `f = diag(f1^1, f1^2, f2^1, f2^2)`, `e = q_hat - q`:
 //! `P = (integral f^2)^-1` (19), `Q_hat' = -P f e` (20), so `d/dt(P^-1) = f^2` (22) and
 //! `d/dt(P^-1 Q~) = 0` (23): least squares with the information `P^-1` growing with excitation.
+//! (The paper prints the left side of eq. (20) as `q_hat'`; the text and the proof of eq. (23)
+//! make it the rate of the estimates `Q_hat'`, which is what is implemented.)
+//!
+//! **P is kept as its inverse.** The state is the information matrix `R = P^-1`
+//! ([`FlowAdaptation::information`]), never P: eq. (19), `P = (integral_0^t f^2)^-1`, is the
+//! same as `R(t) = integral_0^t f^2`, i.e. `R' = f^2`, eq. (22), which a step adds to exactly;
+//! P itself is formed only as the 2x2 inverse `R_k^-1` that eq. (20) uses in the same step
+//! (and on demand by [`FlowAdaptation::covariance`]).
 //!
 //! **Per-chamber form.** Each chamber's signed flow is `q_i = Q_i^1 f_i^1 - Q_i^2 f_i^2`, a
 //! regression `q_i = phi_i . theta_i` with `theta_i = [Q_i^1, Q_i^2]`, `phi_i = [f_i^1, -f_i^2]`.
@@ -18,8 +27,8 @@
 //! projection this integrates (22)-(23) exactly: `R_k theta_k = R_{k-1} theta_{k-1} + phi q dt`,
 //! so `Q~_k = P_k P_0^-1 Q~_0` as the paper's eq. (24), at any dt.
 //!
-//! **P(0).** The paper's `P(0) = (integral over an empty interval)^-1` is infinite; it must be
-//! finite. `P(0)^-1 = r0 I` where `r0` (`initial_information_s`, in s since `f` is
+//! **P(0)** (eq. (P6)). The paper's `P(0) = (integral over an empty interval)^-1` is infinite;
+//! it must be finite. `P(0)^-1 = r0 I` where `r0` (`initial_information_s`, in s since `f` is
 //! dimensionless) is "the information of r0 seconds of full excitation (f = 1)". By (24) the
 //! relative error of an estimate falls to `r0 / (r0 + integral f^2)` of its initial value:
 //! the default r0 = 1e-9 s lets the prior fade within a sample or two of even modest
@@ -28,9 +37,9 @@
 //! amplified by a small r0: after the first samples the estimate is the least-squares fit of
 //! all data weighted by f^2, whatever r0 was.
 //!
-//! **What a rig needs besides.** (a) projection: each estimate is kept inside
-//! `[min_q_hat_kgps, max_q_hat_kgps]`; (b) optional forgetting at `forgetting_rate_per_s`
-//! (beta): the information above the prior decays as `exp(-beta t)`,
+//! **What a rig needs besides.** (a) projection (eq. (P7)): each estimate is kept inside
+//! `[min_q_hat_kgps, max_q_hat_kgps]`; (b) optional forgetting (eq. (P6)) at
+//! `forgetting_rate_per_s` (beta): the information above the prior decays as `exp(-beta t)`,
 //! `R_k = R_0 + e^{-beta dt} (R_{k-1} - R_0) + phi phi^T dt`, so a slowly changing valve stays
 //! trackable while P stays bounded by P(0) even without excitation; (c) a covariance reset
 //! ([`FlowAdaptation::reset_covariance`]) back to P(0), e.g. on an operator command.
@@ -49,7 +58,8 @@ use crate::model::{Q1_EXH, Q1_FILL, Q2_EXH, Q2_FILL};
 pub struct AdaptationConfig {
     /// Adapt Q_hat (true) or keep it at its initial value (false). Default true.
     pub enabled: bool,
-    /// Initial estimates `[Q1^1 Q1^2 Q2^1 Q2^2]`, kg/s. Default: the reference valve (MODEL.md).
+    /// Initial estimates `[Q1^1 Q1^2 Q2^1 Q2^2]`, kg/s. Default: the reference valve
+    /// (docs/model.md#reference-plant).
     pub initial_q_hat_kgps: FlowMaxima,
     /// P(0)^-1 = r0 I, s (information of r0 seconds of full excitation). Default 1e-9.
     pub initial_information_s: f64,
@@ -159,6 +169,7 @@ const CHAMBER_PARAMS: [(usize, usize); 2] = [(Q1_FILL, Q1_EXH), (Q2_FILL, Q2_EXH
 pub struct FlowAdaptation {
     config: AdaptationConfig,
     q_hat: FlowMaxima,
+    /// `R_i = P_i^-1` per chamber: P of eq. (19) is kept as its inverse (see the module docs).
     information: [Sym2; 2],
 }
 
@@ -192,12 +203,13 @@ impl FlowAdaptation {
         self.config.enabled = enabled;
     }
 
-    /// Information matrix `P_i^-1` of chamber `i` (0 or 1), s.
+    /// Information matrix `P_i^-1` of chamber `i` (0 or 1), s: the inverse of P of eq. (19),
+    /// which is what the adaptation stores.
     pub fn information(&self, chamber: usize) -> Sym2 {
         self.information[chamber]
     }
 
-    /// Covariance `P_i` of chamber `i` (0 or 1), 1/s.
+    /// Covariance `P_i` of chamber `i` (0 or 1), 1/s: P of eq. (19), formed on demand.
     pub fn covariance(&self, chamber: usize) -> Sym2 {
         self.information[chamber].inverse()
     }
@@ -235,19 +247,26 @@ impl FlowAdaptation {
                 flows_kgps.1
             };
             let r = &mut self.information[chamber];
-            // R_k = R_0 + decay (R_{k-1} - R_0) + phi phi^T dt   (eq. 22, discretized)
+            // eq. (19), kept as its inverse R = P^-1: P = (integral_0^t f^2)^-1 is
+            // R(t) = integral_0^t f^2, i.e. R' = f^2 (eq. (22)), added exactly over the step with
+            // f held: R_k = R_{k-1} + phi phi^T dt. With eq. (P6), the finite prior
+            // R_0 = P(0)^-1 = r0 I and the forgetting decay = exp(-beta dt) (beta = 0 is the
+            // paper's rule): R_k = R_0 + decay (R_{k-1} - R_0) + phi phi^T dt
             r.a = r0 + decay * (r.a - r0) + phi[0] * phi[0] * dt_s;
             r.b = decay * r.b + phi[0] * phi[1] * dt_s;
             r.c = r0 + decay * (r.c - r0) + phi[1] * phi[1] * dt_s;
+            // eq. (19): P_k = R_k^-1, the only place the update forms P itself
             let p = r.inverse();
-            // theta_k = theta_{k-1} + P_k phi (q - phi . theta_{k-1}) dt   (eq. 20, discretized)
+            // eq. (18): q_hat = phi . theta_{k-1} (Q_hat f); innovation = q - q_hat = -e
             let innovation = q - (phi[0] * self.q_hat[fill] + phi[1] * self.q_hat[exh]);
+            // eq. (20): Q_hat' = -P f e, discretized:
+            // theta_k = theta_{k-1} + P_k phi (q - phi . theta_{k-1}) dt
             let g0 = (p.a * phi[0] + p.b * phi[1]) * dt_s;
             let g1 = (p.b * phi[0] + p.c * phi[1]) * dt_s;
             self.q_hat[fill] += g0 * innovation;
             self.q_hat[exh] += g1 * innovation;
         }
-        // projection onto the bounds
+        // eq. (P7): projection onto the bounds
         for i in 0..4 {
             self.q_hat[i] =
                 self.q_hat[i].clamp(self.config.min_q_hat_kgps[i], self.config.max_q_hat_kgps[i]);

@@ -6,17 +6,19 @@
 //! 1. motion and flow estimators take the new samples (always run, so a switch of measurement
 //!    source is seamless);
 //! 2. velocity and acceleration: the plant's true ones when the measurement carries them
-//!    ("exact" mode, MODEL.md), else the estimates ("estimated" mode);
-//! 3. adaptation (eqs. 19-20) over the interval k-1..k: exact mode uses the regressors
+//!    ("exact" mode, docs/model.md#estimators), else the estimates ("estimated" mode);
+//! 3. adaptation (eqs. (19)-(20)) over the interval k-1..k: exact mode uses the regressors
 //!    `f(p_k, u_{k-1})` and the true flows, estimated mode the filtered pair of the
 //!    [`FlowEstimator`];
-//! 4. mechanical law (12)-(13) -> desired pressure difference and its rate;
-//! 5. pneumatic law (14) or (15)-(16), blended over `law_blend_s` after a switch;
-//! 6. inversion of eq. (6) with Q_hat (eq. 18) -> `u_k`, saturation reported.
+//! 4. mechanical law (eqs. (12)-(13)) -> desired pressure difference and its rate;
+//! 5. pneumatic law (eq. (14) or eqs. (15)-(16)), blended over `law_blend_s` after a switch;
+//! 6. inversion of eq. (6) with Q_hat (eq. (18)) -> `u_k`, saturation reported.
 //!
-//! **Bumpless law switch.** Both laws are evaluated every step; after [`Controller::set_law`] the
-//! law output is `(1 - w) u_hat_old + w u_hat_new` with `w` rising linearly from 0 to 1 over
-//! `law_blend_s`. The switch itself therefore adds at most
+//! The derivations are in docs/model.md#controller; the equation map is in the crate's README.
+//!
+//! **Bumpless law switch** (eq. (P10)). Both laws are evaluated every step; after
+//! [`Controller::set_law`] the law output is `(1 - w) u_hat_old + w u_hat_new` with `w` rising
+//! linearly from 0 to 1 over `law_blend_s`. The switch itself therefore adds at most
 //! `|u_hat_prop - u_hat_vs| * dt / law_blend_s` to the change of u_hat within one step (on top
 //! of its normal variation), instead of the full difference; a switch back during a blend
 //! reverses it from where it is, so `w` stays continuous.
@@ -37,7 +39,8 @@ use crate::trajectory::Reference;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ControllerConfig {
-    /// Pneumatic law at start: "proportional" (eq. 14) or "variable_structure" (eqs. 15-16).
+    /// Pneumatic law at start: "proportional" (eq. (14)) or "variable_structure"
+    /// (eqs. (15)-(16)).
     /// Default "proportional".
     pub law: LawKind,
     /// K_D of eq. (12), N s/m. Default 100.
@@ -127,7 +130,8 @@ impl ControllerSettings {
     }
 }
 
-/// What the plant's simulation knows and a rig does not ("exact" mode, MODEL.md).
+/// What the plant's simulation knows and a rig does not ("exact" mode,
+/// docs/model.md#estimators).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct TrueSignals {
     /// Velocity y', m/s.
@@ -176,7 +180,7 @@ pub struct ControlOutput {
     pub mechanical: MechanicalOutput,
     /// Measured pressure difference p_Delta = p1 - p2, Pa.
     pub p_delta_pa: f64,
-    /// p~_Delta = p_Delta - p_Delta_d, Pa (eq. 8).
+    /// p~_Delta = p_Delta - p_Delta_d, Pa (eq. (8)).
     pub p_delta_error_pa: f64,
     /// h_hat of eq. (7), Pa/s.
     pub h_hat_pa_per_s: f64,
@@ -331,15 +335,18 @@ impl Controller {
         }
         let gains = &settings.controller;
         let (y, p1, p2) = (m.position_m, m.pressure_1_pa, m.pressure_2_pa);
+        // p_Delta = p1 - p2, the pressure difference of eq. (4)
         let p_delta_pa = p1 - p2;
         let u_prev = self.previous_command;
 
         // 1. estimators
+        // eq. (4): the pressure part A p_Delta / M of y'' = (A p_Delta - F) / M (the observer
+        // learns -F/M)
         let pressure_accel = cylinder.area_m2 * p_delta_pa / cylinder.mass_kg;
         let motion_estimate = self.motion.update(y, pressure_accel, dt_s);
         let flow_estimate = self.flows.update(&cylinder, y, p1, p2, u_prev, dt_s);
 
-        // 2.-3. measurement source, adaptation
+        // 2.-3. measurement source, adaptation (eqs. (19)-(20))
         let (velocity_mps, acceleration_mps2, adaptation_input) = match m.truth {
             Some(truth) => (
                 truth.velocity_mps,
@@ -361,7 +368,7 @@ impl Controller {
         };
         let q_hat = *self.adaptation.q_hat();
 
-        // 4. mechanical law (12)-(13)
+        // 4. mechanical law, eqs. (12)-(13)
         let mechanical = mechanical_law(
             reference,
             y,
@@ -372,10 +379,12 @@ impl Controller {
             gains.k_d_n_s_per_m,
             gains.lambda_per_s,
         );
-        let p_delta_error_pa = p_delta_pa - mechanical.p_delta_desired_pa; // eq. (8)
+        // eq. (8). With it, eq. (11): the mechanical subsystem (9) sees the disturbance
+        // d(t) = A p~_Delta - F, which law (12) rejects; d(t) is not computed (F is unknown).
+        let p_delta_error_pa = p_delta_pa - mechanical.p_delta_desired_pa;
         let h_hat_pa_per_s = cylinder.h_hat(y, velocity_mps, p1, p2); // eq. (7)
 
-        // 5. pneumatic laws, blended
+        // 5. pneumatic laws (the u_hat of eq. (10)), blended
         let law_output = |law: LawKind| match law {
             LawKind::Proportional => proportional_law(
                 mechanical.p_delta_desired_rate_pa_per_s,
@@ -402,13 +411,14 @@ impl Controller {
             };
         }
         let w = self.law.weight;
+        // eq. (P10): u_hat = (1 - w) u_hat_old + w u_hat_new
         let u_hat_desired_pa_per_s = if w >= 1.0 {
             law_output(self.law.to)
         } else {
             (1.0 - w) * law_output(self.law.from) + w * law_output(self.law.to)
         };
 
-        // 6. diffeomorphism: invert eq. (6) with Q_hat (eq. 18)
+        // 6. diffeomorphism: invert eq. (6) with Q_hat (eq. (18))
         let inversion = invert_u_hat(
             &cylinder,
             y,

@@ -1,23 +1,25 @@
-//! Estimators a real rig needs ("estimated" measurement mode, MODEL.md): the DAQ delivers only
-//! quantized, noisy position and pressures at the sampling instants; velocity, acceleration and
-//! the mass flows the adaptation needs are estimated here. All allocation-free, fixed-size state.
+//! Estimators a real rig needs ("estimated" measurement mode, docs/model.md#estimators); none of
+//! them is in the paper, whose simulations know every state. The DAQ delivers only quantized,
+//! noisy position and pressures at the sampling instants; velocity, acceleration and the mass
+//! flows the adaptation needs are estimated here. All allocation-free, fixed-size state.
 //!
-//! - [`StateVariableFilter3`]: a 3rd-order state-variable filter `w^3/(s + w)^3` of the
-//!   position whose states are the filtered position, velocity and acceleration. Simple and
+//! - [`StateVariableFilter3`] (eq. (P12)): a 3rd-order state-variable filter `w^3/(s + w)^3` of
+//!   the position whose states are the filtered position, velocity and acceleration. Simple and
 //!   model-free, but all three lag by about 3/w and the acceleration is noisy (double
 //!   derivative of a quantized signal).
-//! - [`MotionObserver`] (the default): a Luenberger observer of `y' = v`, `v' = A p_Delta / M + d`,
-//!   `d' = 0`, driven by the measured pressure force and corrected by the measured position.
-//!   Its acceleration `A p_Delta / M + d_hat` follows the pressures without lag; the disturbance
-//!   `d_hat = -F/M` (friction, load, model error) is learnt at the observer bandwidth. This
-//!   avoids the pitfall MODEL.md warns about: the friction-free `A p_Delta / M` alone is off by
-//!   F/M (about 20 m/s^2 here), ten times the trajectory's acceleration.
-//! - [`FlowEstimator`]: the chamber mass flows from eqs. (2)-(3) written per sampling interval,
-//!   `r R T q1 = d(V1 p1)/dt + (r - 1) A y' p1` and `r R T q2 = d(V2 p2)/dt - (r - 1) A y' p2`,
-//!   evaluated with differences over the interval, and the regressors `f_i^j` at the interval's
-//!   mean pressures with the command that was applied over it. Both go through the same
-//!   low-pass filter ([`LowPass2`]), so the regression `q = Q f` holds between the filtered
-//!   signals (the standard "filtered regressor" trick) and the adaptation sees no lag bias.
+//! - [`MotionObserver`] (eq. (P11), the default): a Luenberger observer of eq. (4) as
+//!   `y' = v`, `v' = A p_Delta / M + d`, `d' = 0`, driven by the measured pressure force and
+//!   corrected by the measured position. Its acceleration `A p_Delta / M + d_hat` follows the
+//!   pressures without lag; the disturbance `d_hat = -F/M` (friction, load, model error) is
+//!   learnt at the observer bandwidth. This avoids a pitfall: the friction-free `A p_Delta / M`
+//!   alone is off by F/M (about 20 m/s^2 here), ten times the trajectory's acceleration.
+//! - [`FlowEstimator`] (eq. (P13)): the chamber mass flows from eqs. (2)-(3) written per
+//!   sampling interval, `r R T q1 = d(V1 p1)/dt + (r - 1) A y' p1` and
+//!   `r R T q2 = d(V2 p2)/dt - (r - 1) A y' p2`, evaluated with differences over the interval,
+//!   and the regressors `f_i^j` at the interval's mean pressures with the command that was
+//!   applied over it. Both go through the same low-pass filter ([`LowPass2`], eq. (P14)), so the
+//!   regression `q = Q f` holds between the filtered signals (the standard "filtered regressor"
+//!   trick) and the adaptation sees no lag bias.
 
 use serde::{Deserialize, Serialize};
 
@@ -220,6 +222,7 @@ impl StateVariableFilter3 {
     }
 
     fn discretize(&mut self, dt_s: f64) {
+        // eq. (P12): w^3 / (s + w)^3 in balanced states.
         // Balanced states [y, y'/w, y''/w^2] keep the matrix well scaled (the companion form
         // has entries up to w^3). First-order hold (the input is linear between samples):
         // expm([[A dt, B dt, 0], [0, 0, 1], [0, 0, 0]]) = [[Phi, Gamma0, Gamma1], [0, 1, 1], [0, 0, 1]]
@@ -314,6 +317,7 @@ impl MotionObserver {
     }
 
     fn discretize(&mut self, dt_s: f64) {
+        // eq. (P11): observer gains by Ackermann's formula
         let phi = Self::transition(dt_s);
         let rho = (-self.bandwidth_rad_s * dt_s).exp();
         // alpha(Phi) = (Phi - rho I)^3
@@ -364,6 +368,8 @@ impl MotionObserver {
         } else {
             let l = self.gains(dt_s);
             let [y, v, d] = self.state;
+            // eqs. (1), (4): y'' = A (p1 - p2) / M - F / M, with the disturbance d = -F/M
+            // learnt; eq. (P11): predict over the step, correct with the new position
             let a_mean = 0.5 * (self.last_pressure_accel_mps2 + pressure_accel_mps2) + d;
             let y_pred = y + v * dt_s + 0.5 * dt_s * dt_s * a_mean;
             let v_pred = v + dt_s * a_mean;
@@ -476,6 +482,7 @@ impl<const N: usize> LowPass2<N> {
             self.step_s = dt_s;
         }
         let (a, b) = (self.pole, 1.0 - self.pole);
+        // eq. (P14): two first-order stages (w / (s + w))^2, exact for a held input
         for i in 0..N {
             self.stage1[i] = a * self.stage1[i] + b * input[i];
             self.stage2[i] = a * self.stage2[i] + b * self.stage1[i];
@@ -502,7 +509,7 @@ pub struct FlowEstimate {
 }
 
 /// Mass flows from eqs. (2)-(3) per sampling interval, and the matching regressors, both
-/// low-passed by the same [`LowPass2`] (see the module docs).
+/// low-passed by the same [`LowPass2`] (eq. (P13); see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FlowEstimator {
     filter: LowPass2<8>,
@@ -548,6 +555,7 @@ impl FlowEstimator {
         // eq. (3): r R T q2 = d(V2 p2)/dt - (r - 1) A y' p2
         let q2 = ((v2 * p2_pa - v2_0 * p20) * inv_dt - r_minus_1 * cylinder.area_m2 * dy * p2_mean)
             * inv_rrt;
+        // eq. (P13): the regressors of eq. (17) over the interval, filtered like the flows
         let f = cylinder.flow_regressors(p1_mean, p2_mean, command_over_interval);
         let out = self.filter.update(
             &[

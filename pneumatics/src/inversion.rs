@@ -1,7 +1,9 @@
-//! The diffeomorphism (Section 3.1): invert eq. (6) for the valve command `u` that makes the
-//! estimated flows (eq. 18, `q_hat_i^j = Q_hat_i^j f_i^j`) give the desired `u_hat`.
+//! The diffeomorphism (Section 3.1, docs/model.md#controller): invert eq. (6) for the valve
+//! command `u` that makes the estimated flows (eq. (18), `q_hat_i^j = Q_hat_i^j f_i^j`) give the
+//! desired `u_hat`, in closed form (eq. (P4)).
 //!
-//! With the reference flow model (eq. 17, MODEL.md) the regressors factor as
+//! With the reference flow model (eq. (17), docs/model.md#valve-flow-model) the regressors
+//! factor as
 //! `f_i^j = f_p(x_i) f_u(|u|)`, so for `u >= 0`
 //! `u_hat(u) = r R T f_u(u) [Q_hat1^1 f_p_fill(x1)/V1 + Q_hat2^2 f_p_exh(x2)/V2] = f_u(u) U+`
 //! and for `u < 0` `u_hat(u) = -f_u(-u) [Q_hat1^2 f_p_exh(x1)/V1 + Q_hat2^1 f_p_fill(x2)/V2] r R T
@@ -31,7 +33,7 @@ pub struct Inversion {
 }
 
 /// The two branch gains `(U+, U-)` of eq. (6) at this state: u_hat = f_u(u) U+ for u >= 0 and
-/// u_hat = -f_u(-u) U- for u < 0, Pa/s. `x1, x2` are normalized pressures.
+/// u_hat = -f_u(-u) U- for u < 0, Pa/s (eq. (P4)). `x1, x2` are normalized pressures.
 #[inline]
 pub fn branch_gains(
     cylinder: &CylinderParams,
@@ -42,12 +44,14 @@ pub fn branch_gains(
 ) -> (f64, f64) {
     let (v1, v2) = cylinder.volumes(position_m);
     let rrt = cylinder.rrt();
+    // eq. (P4): eq. (6) with the estimated flows of eq. (18), q_hat_i^j = Q_hat_i^j f_i^j,
+    // and f_i^j = f_p(x_i) f_u(|u|) of eq. (17) with f_u factored out
     let plus = rrt * (q_hat[Q1_FILL] * f_p_fill(x1) / v1 + q_hat[Q2_EXH] * f_p_exh(x2) / v2);
     let minus = rrt * (q_hat[Q1_EXH] * f_p_exh(x1) / v1 + q_hat[Q2_FILL] * f_p_fill(x2) / v2);
     (plus.max(0.0), minus.max(0.0))
 }
 
-/// Inverts eq. (6) with the flow maxima `q_hat` (eq. 18): the command `u` in
+/// Inverts eq. (6) with the flow maxima `q_hat` (eq. (18)): the command `u` in
 /// [-`command_limit`, `command_limit`] whose modelled `u_hat` equals `u_hat_desired_pa_per_s`,
 /// or the limit in its direction (saturated) when that is out of reach.
 ///
@@ -92,13 +96,14 @@ pub fn invert_u_hat(
         out.u_hat_achieved_pa_per_s = sign * gain * fu_limit;
         return out;
     }
+    // eq. (P4): |u| = f_u^-1(|u_hat| / U±), the inversion of eq. (6)
     let magnitude = f_u_inverse(needed / gain).min(limit);
     out.command = sign * magnitude;
     out.u_hat_achieved_pa_per_s = sign * gain * f_u(magnitude);
     out
 }
 
-/// The forward model: eq. (6) with estimated flows (18) for command `u`, Pa/s.
+/// The forward model: eq. (6) with estimated flows, eq. (18), for command `u`, Pa/s.
 pub fn u_hat_of_command(
     cylinder: &CylinderParams,
     position_m: f64,
@@ -108,6 +113,7 @@ pub fn u_hat_of_command(
     command: f64,
 ) -> f64 {
     let f = cylinder.flow_regressors(p1_pa, p2_pa, command);
+    // eq. (18): q_hat = Q_hat f, then eq. (6)
     let (q1, q2) = crate::model::mass_flows(&f, q_hat);
     cylinder.u_hat_of_flows(position_m, q1, q2)
 }

@@ -1,7 +1,13 @@
-//! Pure math of the pneumatic servo axis, no I/O, no clock, no allocation in any `step`:
-//! the model of the paper (eqs. 1-7, 17), trajectories, the cascade laws (12)-(16), the
-//! diffeomorphism (inversion of eq. 6), flow-maxima adaptation (18)-(20) and the estimators a
-//! real rig needs. Equation numbers refer to the paper in `shared/seed/`; see MODEL.md.
+//! `pneumatics`: the pure math of the pneumatic servo axis (no I/O, no clock, no allocation in
+//! any `step`), after Sobczyk, Perondi and Cunha, "Cascade nonlinear control with parameter
+//! adaptation applied to a pneumatic servodrive": the model (eqs. (1)-(7), (17)), trajectories,
+//! the cascade laws (eqs. (12)-(16)), the diffeomorphism (inversion of eq. (6)), the adaptation
+//! of the valve's maximum mass flow rates (eqs. (18)-(20)) and the estimators a real rig needs.
+//! Equation numbers are the paper's; `P1`, `P2`, ... are the project's own additions.
+//!
+//! `pneumatics/README.md` maps every equation to the function and file that implement it
+//! (`tests/equation_labels.rs` keeps the labels and the table honest); the derivations are in
+//! `docs/model.md`.
 //!
 //! Where to start: [`controller::Controller::step`] ties everything together; its module docs
 //! list the order of one step. [`laws`] documents the units of the paper's gains.

@@ -1,10 +1,13 @@
-//! Desired trajectories `y_d(t)` with analytic derivatives up to 3rd order.
+//! Desired trajectories `y_d(t)` with analytic derivatives up to 3rd order (eq. (P9);
+//! docs/model.md#paper-scenarios for the paper's).
 //!
-//! The cascade controller needs `y_d`, `y_d'`, `y_d''` for the mechanical law (12)-(13) and
-//! `y_d'''` for the rate of the desired pressure difference in the proportional law (14); the
-//! paper (Section 6.1) requires `y_d` continuous up to its 3rd derivative. Three shapes:
+//! The cascade controller needs `y_d`, `y_d'`, `y_d''` for the mechanical law, eqs. (12)-(13),
+//! and `y_d'''` for the rate of the desired pressure difference in the proportional law,
+//! eq. (14); the paper (Section 6.1) requires `y_d` continuous up to its 3rd derivative. Three
+//! shapes:
 //! - [`Trajectory::Sine`]: `y_d = offset + amplitude sin(omega t + phase)` (the paper's Section 7
-//!   uses 0.5 + 0.45 sin(2 t));
+//!   uses 0.5 + 0.45 sin(2 t): it prints amplitude 0.45 m and 2 rad/s; the centre 0.5 m,
+//!   mid-stroke, is the project's reading);
 //! - [`Trajectory::PointToPoint`]: a 7th-order polynomial move (zero velocity, acceleration and
 //!   jerk at both ends, so derivatives up to 3rd order are continuous), optionally repeated back
 //!   and forth with dwell times;
@@ -143,6 +146,7 @@ pub enum Trajectory {
 /// vanish at both ends.
 #[inline]
 pub fn smoothstep7(tau: f64) -> [f64; 4] {
+    // eq. (P9): the 7th-order move and its derivatives
     let t = tau.clamp(0.0, 1.0);
     let t2 = t * t;
     let t3 = t2 * t;
@@ -238,6 +242,7 @@ impl Trajectory {
 
     /// `(y_d, y_d', y_d'', y_d''')` at time `t_s` (s since the trajectory started).
     pub fn sample(&self, t_s: f64) -> Reference {
+        // eq. (P9): y_d and its analytic derivatives up to 3rd order
         match *self {
             Self::Sine {
                 offset_m,

@@ -1,6 +1,8 @@
-//! Property tests of the controller's math: the inversion round trip (eq. 6 of the inverted u
+//! Property tests of the controller's math: the inversion round trip (eq. (6) of the inverted u
 //! gives u_hat back wherever not saturated), sat() of eq. (16), the adaptation's P staying
-//! symmetric positive definite and bounded by P(0), and Q_hat staying inside its projection.
+//! symmetric positive definite and bounded by P(0), Q_hat staying inside its projection, and
+//! eq. (5): the pressure-difference rate from eqs. (2)-(3) equals `h_hat` (eq. (7)) plus
+//! `u_hat` (eq. (6)).
 
 use pneumatics::adaptation::{AdaptationConfig, FlowAdaptation};
 use pneumatics::inversion::{invert_u_hat, u_hat_of_command};
@@ -34,6 +36,23 @@ proptest! {
                 "u_hat {} -> u {} -> {}", u_hat, inv.command, back);
             prop_assert!((inv.u_hat_achieved_pa_per_s - back).abs() <= 1e-9 * back.abs().max(1.0));
         }
+    }
+
+    #[test]
+    fn eq_5_is_eq_2_minus_eq_3(
+        position in 0.0f64..1.0,
+        velocity in -2.0f64..2.0,
+        p1 in 1.013e5f64..7.0e5,
+        p2 in 1.013e5f64..7.0e5,
+        q1 in -0.02f64..0.02,
+        q2 in -0.02f64..0.02,
+    ) {
+        let c = CylinderParams::default();
+        let (p1_dot, p2_dot) = c.pressure_rates(position, velocity, p1, p2, q1, q2);
+        let eq_5 = c.h_hat(position, velocity, p1, p2) + c.u_hat_of_flows(position, q1, q2);
+        let scale = p1_dot.abs().max(p2_dot.abs()).max(1.0);
+        prop_assert!((p1_dot - p2_dot - eq_5).abs() <= 1e-12 * scale,
+            "eqs. (2)-(3): {} vs eq. (5): {}", p1_dot - p2_dot, eq_5);
     }
 
     #[test]

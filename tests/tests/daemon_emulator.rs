@@ -42,32 +42,14 @@ fn binary(name: &str) -> PathBuf {
         .unwrap_or_else(|| panic!("{name} not built: run `cargo build --release --bins` first"))
 }
 
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 /// Two UDP endpoints: (daemon's bus address, emulator's bus address).
 fn udp_pair() -> (String, String) {
-    let (daemon, emulator) = (free_port(), free_port());
-    (
-        format!("cannelloni:127.0.0.1:{daemon}:127.0.0.1:{emulator}"),
-        format!("cannelloni:127.0.0.1:{emulator}:127.0.0.1:{daemon}"),
-    )
+    testkit::ports::cannelloni_udp_pair()
 }
 
-/// The vcan interface of the vcan suite, or `None` (printing the suite's skip line).
+/// The vcan interface of the vcan suite as a bus address, or `None` (printing the skip).
 fn vcan_or_skip(name: &str) -> Option<String> {
-    match std::env::var("PNEUMA_VCAN_IFACE") {
-        Ok(iface) if !iface.is_empty() => Some(format!("socketcan:{iface}")),
-        _ => {
-            eprintln!("SKIPPED (no vcan): {name}");
-            None
-        }
-    }
+    testkit::vcan::iface_or_skip(name).map(|iface| format!("socketcan:{iface}"))
 }
 
 /// A scenario's daemon config (no shm, no mlockall of the test machine) and its plant as an
@@ -259,36 +241,33 @@ struct RealtimeCase {
 /// samples with 2088 late TPDOs while another job scanned the disk) or `overruns` (another
 /// ran 51 late cycles in a row, with one 33 ms cycle) - runs again; any other failure fails
 /// at once, and a third starved run fails too.
-fn realtime_20s(daemon_bus: &str, emulator_bus: &str, case: RealtimeCase) {
+fn realtime_20s(test: &str, daemon_bus: &str, emulator_bus: &str, case: RealtimeCase) {
     for attempt in 1..=3 {
         match realtime_20s_attempt(daemon_bus, emulator_bus, case, attempt == 3) {
             None => return,
-            Some(stats) => eprintln!("attempt {attempt}: starved of CPU ({stats}), again"),
+            Some(stats) => testkit::report::rerun(
+                test,
+                attempt + 1,
+                3,
+                &format!("the loop was starved of CPU (a starvation fault first): {stats}"),
+            ),
         }
     }
 }
 
-/// One 20 s run; returns the stats of a run that latched a starvation fault unless
-/// `last_attempt` (then that fails the test like every other check).
-fn realtime_20s_attempt(
+/// The daemon against the wall-clock emulator for 20 s with `case`'s tolerances: the daemon's
+/// run and the emulator's summary JSON (text).
+fn realtime_20s_run(
     daemon_bus: &str,
     emulator_bus: &str,
     case: RealtimeCase,
-    last_attempt: bool,
-) -> Option<String> {
-    let RealtimeCase {
-        max_missed,
-        bound_mm,
-        period_us,
-        tpdo_fraction,
-        stall_allowance_mm_per_s,
-    } = case;
+) -> (DaemonRun, String) {
     let dir = tempfile::tempdir().unwrap();
     let (mut config, daemon_path, plant_path) =
         scenario_files("paper-vsc-under50-estimated", dir.path(), daemon_bus);
-    config.loop_.period_us = period_us;
-    config.loop_.max_missed_samples = max_missed;
-    config.bus.tpdo_deadline_fraction = tpdo_fraction;
+    config.loop_.period_us = case.period_us;
+    config.loop_.max_missed_samples = case.max_missed;
+    config.bus.tpdo_deadline_fraction = case.tpdo_fraction;
     config.loop_.max_consecutive_overruns = 50;
     config.bus.sample_time = SampleTime::SyncSent;
     write_config(&config, &daemon_path);
@@ -302,18 +281,36 @@ fn realtime_20s_attempt(
             "--rpdo-deadline-periods",
             "20",
             "--period-us",
-            &period_us.to_string(),
+            &case.period_us.to_string(),
         ],
         &summary,
     );
     std::thread::sleep(Duration::from_millis(200));
     let run = pneumad(&daemon_path, 20.0, dir.path());
     stop(&mut plant);
+    (run, std::fs::read_to_string(&summary).unwrap_or_default())
+}
+
+/// One 20 s run; returns the stats of a run that latched a starvation fault unless
+/// `last_attempt` (then that fails the test like every other check).
+fn realtime_20s_attempt(
+    daemon_bus: &str,
+    emulator_bus: &str,
+    case: RealtimeCase,
+    last_attempt: bool,
+) -> Option<String> {
+    let RealtimeCase {
+        max_missed: _,
+        bound_mm,
+        period_us,
+        tpdo_fraction: _,
+        stall_allowance_mm_per_s,
+    } = case;
+    let (run, plant_summary) = realtime_20s_run(daemon_bus, emulator_bus, case);
     let fault_lines: Vec<&str> = run.stderr.lines().filter(|l| l.contains("fault")).collect();
     eprintln!(
         "{daemon_bus} realtime 20 s: {}; emulator: {}; {fault_lines:?}",
-        run.stats,
-        std::fs::read_to_string(&summary).unwrap_or_default()
+        run.stats, plant_summary
     );
     assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
     let faults = fault_names(&run.stats);
@@ -366,7 +363,12 @@ fn closed_loop_against_the_realtime_emulator_for_20s() {
         tpdo_fraction: 0.4,
         stall_allowance_mm_per_s: 0.0,
     };
-    realtime_20s(&daemon_bus, &emulator_bus, case);
+    realtime_20s(
+        "closed_loop_against_the_realtime_emulator_for_20s",
+        &daemon_bus,
+        &emulator_bus,
+        case,
+    );
 }
 
 /// The peak speed of the paper's trajectory 0.5 + 0.45 sin(2t), mm/s.
@@ -390,7 +392,40 @@ fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
         tpdo_fraction: 0.9,
         stall_allowance_mm_per_s: PEAK_SPEED_MM_PER_S,
     };
-    realtime_20s(&bus, &bus, case);
+    let test = "vcan_closed_loop_against_the_realtime_emulator_for_20s";
+    if !testkit::vcan::timing_is_real() {
+        // a software-emulated guest: 5 ms cycles take 3 ms to execute there, so the wall-clock
+        // loop's tracking and faults measure the emulation; measured and printed, not asserted
+        // (the same loop is asserted on the host over UDP, and on native vcan or under KVM)
+        let summary = realtime_20s_measured(&bus, &bus, case);
+        testkit::report::measured(test, &summary);
+        return;
+    }
+    realtime_20s(test, &bus, &bus, case);
+}
+
+/// One 20 s run of `case` whose figures are printed and returned, not asserted; only that the
+/// loop ran and reported is checked.
+fn realtime_20s_measured(daemon_bus: &str, emulator_bus: &str, case: RealtimeCase) -> String {
+    let (run, _) = realtime_20s_run(daemon_bus, emulator_bus, case);
+    assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
+    assert!(
+        run.stats["cycles"].as_u64().unwrap_or(0) > 0,
+        "{}",
+        run.stats
+    );
+    let text = format!(
+        "emulated guest, {} us period: cycles {}, overruns {}, faults {:?}, max error after 2 s \
+         {} mm, exec time p50 {} us",
+        case.period_us,
+        run.stats["cycles"],
+        run.stats["overruns"],
+        fault_names(&run.stats),
+        run.stats["tracking_error_mm"]["max_after_2s"],
+        run.stats["exec_time_us"]["p50"],
+    );
+    eprintln!("{text}");
+    text
 }
 
 /// The faults that each emulator `--fault SPEC` (switched on at node time 1 s = SYNC 1000, after
@@ -459,6 +494,15 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
                 || (faults.first().map(String::as_str) == Some("sensor_timeout")
                     && expected != "sensor_timeout");
             if stalled && attempt < 3 {
+                testkit::report::rerun(
+                    "each_emulator_fault_spec_is_detected_with_the_right_fault",
+                    attempt + 1,
+                    3,
+                    &format!(
+                        "--fault {spec}: {faults:?} from cycle {first_cycle:?}, before the \
+                         injection at 1000 or a sample loss in a case that loses none (a stall)"
+                    ),
+                );
                 continue;
             }
             if faults.first().map(String::as_str) != Some(expected) {
@@ -574,7 +618,12 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
             let _ = plant.kill();
             let _ = plant.wait();
             let _ = daemon.wait_with_output();
-            eprintln!("attempt {attempt}: the loop faulted before the kill (a stall); again");
+            testkit::report::rerun(
+                "emulator_killed_fault_and_safe_command_within_max_missed_plus_one_cycles",
+                attempt + 1,
+                3,
+                "the loop faulted before the emulator was killed (a stall)",
+            );
             return false;
         }
         if !killed && running > 1000 {
@@ -642,8 +691,12 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
     use std::sync::Arc;
 
     let dir = tempfile::tempdir().unwrap();
-    let (daemon_port, proxy_daemon_side, proxy_emulator_side, emulator_port) =
-        (free_port(), free_port(), free_port(), free_port());
+    let (daemon_port, proxy_daemon_side, proxy_emulator_side, emulator_port) = (
+        testkit::ports::free_udp_port(),
+        testkit::ports::free_udp_port(),
+        testkit::ports::free_udp_port(),
+        testkit::ports::free_udp_port(),
+    );
     let daemon_bus = format!("cannelloni:127.0.0.1:{daemon_port}:127.0.0.1:{proxy_daemon_side}");
     let emulator_bus =
         format!("cannelloni:127.0.0.1:{emulator_port}:127.0.0.1:{proxy_emulator_side}");

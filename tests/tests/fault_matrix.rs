@@ -76,12 +76,7 @@ fn poller_binary() -> PathBuf {
         .expect("soak_status_poller example not built (cargo test builds it)")
 }
 
-fn free_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .and_then(|socket| socket.local_addr())
-        .map(|address| address.port())
-        .expect("a free UDP port")
-}
+use testkit::ports::free_udp_port as free_port;
 
 fn signal(child: &Child, signal: i32) {
     // SAFETY: kill(2) on our own child's pid.
@@ -586,7 +581,15 @@ fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
         if !early || attempts >= ATTEMPTS {
             break run;
         }
-        eprintln!("fault matrix: {spec}: a fault before the injection (VM stall); running again");
+        testkit::report::rerun(
+            "fault_matrix",
+            attempts + 1,
+            ATTEMPTS,
+            &format!(
+                "{spec}: a fault before the injection {:?} (a host stall)",
+                faults(&run.stats)
+            ),
+        );
     };
     let raised = faults(&run.stats);
     let mut problems = Vec::new();
@@ -746,6 +749,12 @@ fn run_emulator_kill() -> MatrixRow {
         if !early || attempts >= ATTEMPTS {
             break run;
         }
+        testkit::report::rerun(
+            "fault_matrix",
+            attempts + 1,
+            ATTEMPTS,
+            &format!("emulator kill: a fault before the kill {raised:?} (a host stall)"),
+        );
     };
     let raised = faults(&run.stats);
     let mut problems = Vec::new();
@@ -879,6 +888,14 @@ fn run_daemon_kill() -> MatrixRow {
         let safe = *tap.safe_emcy.lock().unwrap_or_else(|e| e.into_inner());
         if safe_before_kill {
             last_problem = "the DAQ went safe before the kill (VM stall)".into();
+            if attempt < ATTEMPTS {
+                testkit::report::rerun(
+                    "fault_matrix",
+                    attempt + 1,
+                    ATTEMPTS,
+                    &format!("daemon kill: {last_problem}"),
+                );
+            }
             continue;
         }
         let periods = match (last_rpdo, safe) {
@@ -1031,9 +1048,14 @@ fn run_undisturbed() -> Vec<MatrixRow> {
         if faults(&run.stats).is_empty() || attempts >= ATTEMPTS as usize {
             break (run, seen);
         }
-        eprintln!(
-            "fault matrix: a fault in the undisturbed run {attempts}: {:?}; running again",
-            faults(&run.stats)
+        testkit::report::rerun(
+            "fault_matrix",
+            attempts as u32 + 1,
+            ATTEMPTS,
+            &format!(
+                "a fault in the undisturbed run {attempts}: {:?} (a host stall)",
+                faults(&run.stats)
+            ),
         );
         attempts += 1;
     };

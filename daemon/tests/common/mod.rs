@@ -12,7 +12,7 @@
 
 #![allow(dead_code)]
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -53,6 +53,12 @@ pub struct Report {
     /// SYNC number (since operational) of the first valid RPDO with enable off after an
     /// enabled one.
     pub first_disable_at_sync: Option<u64>,
+    /// With [`Behaviour::silent_after`]: SYNC number of the first valid RPDO with enable off
+    /// for a SYNC the DAQ left unanswered, whatever the loop did before the silence.
+    pub first_safe_rpdo_after_silence: Option<u64>,
+    /// With [`Behaviour::silent_after`]: whether the valve was enabled (the loop Running) at
+    /// the first SYNC left unanswered.
+    pub enabled_at_silence: Option<bool>,
     pub valve_safe_events: u64,
     /// Position of the plant at the last SYNC, m.
     pub position_m: f64,
@@ -68,15 +74,7 @@ pub fn exclusive() -> std::sync::MutexGuard<'static, ()> {
     LOCK.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
-/// Two free UDP ports on loopback.
-pub fn free_ports() -> (u16, u16) {
-    let a = UdpSocket::bind("127.0.0.1:0").unwrap();
-    let b = UdpSocket::bind("127.0.0.1:0").unwrap();
-    (
-        a.local_addr().unwrap().port(),
-        b.local_addr().unwrap().port(),
-    )
-}
+pub use testkit::ports::free_udp_ports as free_ports;
 
 /// A running responder thread.
 pub struct Responder {
@@ -208,6 +206,9 @@ impl Responder {
                         advanced = false;
                         r.position_m = state.position_m;
                         if silent {
+                            if r.enabled_at_silence.is_none() {
+                                r.enabled_at_silence = Some(enabled);
+                            }
                             continue;
                         }
                         let counts = sensors.sample(&state, supply);
@@ -251,6 +252,12 @@ impl Responder {
                     Ok(DaqMessage::Rpdo1(rpdo)) => {
                         r.rpdo_valid += 1;
                         last_valid_rpdo_sync = syncs;
+                        if !rpdo.enable
+                            && behaviour.silent_after.is_some_and(|n| syncs > n)
+                            && r.first_safe_rpdo_after_silence.is_none()
+                        {
+                            r.first_safe_rpdo_after_silence = Some(syncs);
+                        }
                         if rpdo.enable {
                             // after a safe-state latch only a new enable edge (an enable off
                             // first) re-enables

@@ -3,7 +3,7 @@
 #![allow(dead_code)] // each test binary uses a different part
 
 use std::io::{BufRead, BufReader};
-use std::net::{TcpListener, UdpSocket};
+use std::net::TcpListener;
 use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -12,17 +12,7 @@ use io_drivers::{Bus, CanFrame};
 /// The identifier of the test's sequence frames.
 pub const SEQUENCE_ID: u32 = 0x190;
 
-/// Two free UDP ports on 127.0.0.1 (bound and released; the small race is acceptable in tests).
-pub fn free_udp_ports() -> (u16, u16) {
-    let a = UdpSocket::bind("127.0.0.1:0").expect("bind a probe socket");
-    let b = UdpSocket::bind("127.0.0.1:0").expect("bind a probe socket");
-    let ports = (
-        a.local_addr().unwrap().port(),
-        b.local_addr().unwrap().port(),
-    );
-    drop((a, b));
-    ports
-}
+pub use testkit::ports::free_udp_ports;
 
 /// A free TCP port on 127.0.0.1.
 pub fn free_tcp_port() -> u16 {

@@ -7,7 +7,7 @@
 
 #![allow(dead_code)]
 
-use std::net::{SocketAddr, UdpSocket};
+use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -37,10 +37,7 @@ pub struct Transport {
 /// Cannelloni UDP on loopback: the master binds an ephemeral port first (kept), the node gets
 /// another free one.
 pub fn udp() -> Transport {
-    let node_port = {
-        let probe = UdpSocket::bind("127.0.0.1:0").unwrap();
-        probe.local_addr().unwrap().port()
-    };
+    let node_port = testkit::ports::free_udp_port();
     let node_addr: SocketAddr = ([127, 0, 0, 1], node_port).into();
     let master = CannelloniUdpBus::open(([127, 0, 0, 1], 0).into(), node_addr).unwrap();
     let master_port = master.local_addr().unwrap().port();

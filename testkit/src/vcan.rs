@@ -10,7 +10,7 @@
 //! ```no_run
 //! #[test]
 //! fn vcan_my_round_trip() {
-//!     let Some(iface) = pneuma_tests::vcan::iface_or_skip("vcan_my_round_trip") else {
+//!     let Some(iface) = testkit::vcan::iface_or_skip("vcan_my_round_trip") else {
 //!         return;
 //!     };
 //!     // ... open a socket on `iface` ...
@@ -22,6 +22,22 @@ pub const VCAN_IFACE_ENV: &str = "PNEUMA_VCAN_IFACE";
 
 /// Environment variable naming a second vcan interface (`vcan1`), for tests that need two buses.
 pub const VCAN_SECOND_IFACE_ENV: &str = "PNEUMA_VCAN_IFACE2";
+
+/// Environment variable the vcan suite sets to `emulated` in a software-emulated guest (QEMU
+/// TCG), where wall-clock timing means little; natively and under KVM it is `real` (or unset).
+pub const VCAN_TIMING_ENV: &str = "PNEUMA_VCAN_TIMING";
+
+/// Whether wall-clock timing is real where the tests run: false only when [`VCAN_TIMING_ENV`]
+/// says `emulated`. Wall-clock closed loops assert their timing-dependent bounds only when this
+/// is true; in an emulated guest they measure, print and note it ([`crate::report::measured`]).
+pub fn timing_is_real() -> bool {
+    timing_is_real_from(std::env::var(VCAN_TIMING_ENV).ok().as_deref())
+}
+
+/// [`timing_is_real`] of the variable's content `value`.
+pub fn timing_is_real_from(value: Option<&str>) -> bool {
+    value.map(str::trim) != Some("emulated")
+}
 
 /// The marker a skipped vcan test prints (the suite and humans grep for it).
 pub const SKIP_MARKER: &str = "SKIPPED (no vcan)";
@@ -44,6 +60,7 @@ pub fn iface_or_skip(test_name: &str) -> Option<String> {
     let iface = iface_from(std::env::var(VCAN_IFACE_ENV).ok().as_deref());
     if iface.is_none() {
         announce_skip(&skip_line(test_name));
+        crate::report::skip(test_name, "no vcan here: runs in the vcan suite");
     }
     iface
 }
@@ -63,6 +80,7 @@ pub fn second_iface_or_skip(test_name: &str) -> Option<String> {
         announce_skip(&format!(
             "{SKIP_MARKER}: {test_name} (needs {VCAN_SECOND_IFACE_ENV} too)"
         ));
+        crate::report::skip(test_name, "no second vcan interface here");
     }
     iface
 }
@@ -77,6 +95,13 @@ mod tests {
         assert_eq!(iface_from(Some("")), None);
         assert_eq!(iface_from(Some("  ")), None);
         assert_eq!(iface_from(Some(" vcan0\n")), Some("vcan0".to_string()));
+    }
+
+    #[test]
+    fn only_emulated_timing_is_not_real() {
+        assert!(timing_is_real_from(None));
+        assert!(timing_is_real_from(Some("real")));
+        assert!(!timing_is_real_from(Some("emulated\n")));
     }
 
     #[test]
