@@ -8,7 +8,7 @@ import json
 import os
 import sys
 
-# The reference valve's true flow maxima (MODEL.md), kg/s: [Q1^1 Q1^2 Q2^1 Q2^2]
+# The reference valve's true flow maxima (docs/model.md#reference-plant), kg/s: [Q1^1 Q1^2 Q2^1 Q2^2]
 TRUE_Q = [0.0110, 0.0125, 0.0105, 0.0120]
 
 

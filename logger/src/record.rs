@@ -7,7 +7,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
 use serde::Serialize;
-use shm_schema::testpub::monotonic_now_ns;
+use shm_schema::monotonic_now_ns;
 use shm_schema::{
     AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, ShmError, StateSubscriber,
 };

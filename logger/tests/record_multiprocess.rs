@@ -1,4 +1,4 @@
-//! Multi-process tests of `pneuma-logger` against the synthetic daemon `pneuma-logger-testpub`:
+//! Multi-process tests of `pneuma-logger` against the synthetic daemon `pneuma-testpub`:
 //! every cycle recorded, python's `mcap` reader reads it back, SIGKILL leaves the daemon
 //! unaffected and a new logger re-attaches, SIGINT/SIGTERM close the files cleanly.
 
@@ -10,7 +10,12 @@ use pneuma_logger::export::read_state_samples;
 use serde_json::Value;
 
 const LOGGER: &str = env!("CARGO_BIN_EXE_pneuma-logger");
-const TESTPUB: &str = env!("CARGO_BIN_EXE_pneuma-logger-testpub");
+/// The synthetic daemon (crate pneuma-testpub; `cargo test --workspace` and
+/// `cargo build --bins` build it).
+fn testpub() -> std::path::PathBuf {
+    testkit::binaries::workspace_binary("pneuma-testpub")
+        .expect("pneuma-testpub not built: run `cargo build --workspace --bins` first")
+}
 
 fn unique_axis(tag: &str) -> String {
     format!("lg{}-{tag}", std::process::id())
@@ -96,7 +101,7 @@ fn ten_seconds_at_1khz_every_cycle_recorded_and_python_reads_it_back() {
         ],
     );
     let daemon = spawn(
-        TESTPUB,
+        testpub(),
         &[
             "--axis",
             &axis,
@@ -180,7 +185,7 @@ fn ten_seconds_at_1khz_every_cycle_recorded_and_python_reads_it_back() {
 fn sigkill_of_the_logger_leaves_the_daemon_unaffected_and_a_new_logger_reattaches() {
     let axis = unique_axis("kill");
     let dir = tempfile::tempdir().unwrap();
-    let daemon = spawn(TESTPUB, &["--axis", &axis, "--duration", "7", "--armed"]);
+    let daemon = spawn(testpub(), &["--axis", &axis, "--duration", "7", "--armed"]);
     let first = spawn(
         LOGGER,
         &[
@@ -260,7 +265,7 @@ fn sigint_and_sigterm_close_rotated_files_cleanly() {
         let axis = unique_axis(tag);
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("rot.mcap");
-        let daemon = spawn(TESTPUB, &["--axis", &axis, "--duration", "8", "--armed"]);
+        let daemon = spawn(testpub(), &["--axis", &axis, "--duration", "8", "--armed"]);
         let logger = spawn(
             LOGGER,
             &[
@@ -348,7 +353,7 @@ fn export_and_plot_a_recording() {
         ],
     );
     let daemon = spawn(
-        TESTPUB,
+        testpub(),
         &[
             "--axis",
             &axis,
@@ -429,7 +434,7 @@ fn a_daemon_restart_is_counted_and_recording_continues() {
         ],
     );
     let first = spawn(
-        TESTPUB,
+        testpub(),
         &[
             "--axis",
             &axis,
@@ -444,7 +449,7 @@ fn a_daemon_restart_is_counted_and_recording_continues() {
     assert!(first.status.success());
     // The second run opens the services the logger keeps alive and starts again at cycle 0.
     let second = spawn(
-        TESTPUB,
+        testpub(),
         &[
             "--axis",
             &axis,

@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 BIN=target/release
-for binary in pneuma-logger pneuma-logger-testpub pneuma-logger-bench pneuma-supervisor; do
+for binary in pneuma-logger pneuma-testpub pneuma-logger-bench pneuma-supervisor; do
   [ -x "$BIN/$binary" ] || { echo "missing $BIN/$binary (cargo build --release --bins)"; exit 1; }
 done
 work=$(mktemp -d)
@@ -17,7 +17,7 @@ trap cleanup EXIT
 "$BIN/pneuma-logger" record --axis "$axis" --out "$work/run.mcap" --duration 6.5 --wait 30 \
   --summary-json "$work/summary.json" > "$work/logger.out" &
 logger=$!
-"$BIN/pneuma-logger-testpub" --axis "$axis" --duration 5 --armed --wait-for-subscribers 1 > "$work/publisher.json"
+"$BIN/pneuma-testpub" --axis "$axis" --duration 5 --armed --wait-for-subscribers 1 > "$work/publisher.json"
 publisher=""
 wait "$logger"; logger=""
 cat "$work/logger.out"

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Fuzzing (issue 9): builds the cargo-fuzz targets of fuzz/ (libFuzzer) and runs each one for a
+# Fuzzing (docs/fuzzing.md): builds the cargo-fuzz targets of fuzz/ (libFuzzer) and runs each one for a
 # bounded time from its seed corpus (fuzz/corpus/<target>, read only: new inputs go to a scratch
 # directory). Fails on any crash: a panic, a failed property assertion, a timeout or running out
 # of memory. Prints one line of figures per target. See docs/fuzzing.md.

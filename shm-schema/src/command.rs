@@ -69,7 +69,7 @@ impl CommandKind {
 }
 
 /// The controller gains that can be set at run time (paper Table 2). Units as in the daemon's
-/// configuration (SI; see MODEL.md on the paper's units).
+/// configuration (SI; see docs/model.md#gains-and-their-units on the paper's units).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u32)]
 pub enum GainKey {

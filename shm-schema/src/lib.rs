@@ -18,7 +18,7 @@
 //!
 //! The iceoryx2 side: [`ShmNode`] is what the daemon's service thread owns (creates every
 //! service before the loop, publishes without ever blocking, serves commands); [`ClientNode`] is
-//! what the logger and the supervisor use. [`testpub`] is a synthetic daemon for tests and demos.
+//! what the logger and the supervisor use. The synthetic daemon of the tests is the `pneuma-testpub` crate (testpub/).
 //!
 //! Use iceoryx2 only through this crate (`shm_schema::iceoryx2`): it is built with the
 //! `tracing` logger, and a second copy with iceoryx2's default `console` logger would not link.
@@ -32,7 +32,6 @@ pub mod names;
 pub mod node;
 mod serde_arrays;
 pub mod state;
-pub mod testpub;
 pub mod text;
 
 pub use iceoryx2;
@@ -51,3 +50,14 @@ pub use names::{AxisName, ServiceNames, SCHEMA_VERSION};
 pub use node::{PublishStats, ShmNode, ShmNodeOptions};
 pub use state::{ControlLaw, FaultFlags, MachineState, StateSample};
 pub use text::FixedText;
+
+/// CLOCK_MONOTONIC now [ns]: the clock of `StateSample::monotonic_ns` and the diagnostics.
+pub fn monotonic_now_ns() -> u64 {
+    let mut now = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes into the valid timespec we pass.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut now) };
+    now.tv_sec as u64 * 1_000_000_000 + now.tv_nsec as u64
+}

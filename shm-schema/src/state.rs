@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::names::SCHEMA_VERSION;
 
-/// The daemon's safety state machine (DESIGN.md "Safety state machine").
+/// The daemon's safety state machine (docs/design.md#safety-state-machine).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u32)]
 pub enum MachineState {
@@ -52,7 +52,7 @@ impl MachineState {
     }
 }
 
-/// The pneumatic control law (MODEL.md "Controller").
+/// The pneumatic control law (docs/model.md#controller).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u32)]
 pub enum ControlLaw {

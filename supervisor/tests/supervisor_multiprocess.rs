@@ -1,5 +1,5 @@
 //! Multi-process tests of `pneuma-supervisor` against the synthetic daemon
-//! `pneuma-supervisor-testpub`: commands round trip (accepted ones change the published state,
+//! `pneuma-testpub`: commands round trip (accepted ones change the published state,
 //! invalid ones are rejected with a reason and change nothing), no-daemon exit codes, and the
 //! TUI in tmux (axis, state, moving values, keys, SIGKILL and re-attach).
 
@@ -10,14 +10,19 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 
 const SUPERVISOR: &str = env!("CARGO_BIN_EXE_pneuma-supervisor");
-const TESTPUB: &str = env!("CARGO_BIN_EXE_pneuma-supervisor-testpub");
+/// The synthetic daemon (crate pneuma-testpub; `cargo test --workspace` and
+/// `cargo build --bins` build it).
+fn testpub() -> std::path::PathBuf {
+    testkit::binaries::workspace_binary("pneuma-testpub")
+        .expect("pneuma-testpub not built: run `cargo build --workspace --bins` first")
+}
 
 fn unique_axis(tag: &str) -> String {
     format!("sv{}-{tag}", std::process::id())
 }
 
 fn spawn_daemon(axis: &str, extra: &[&str]) -> Child {
-    Command::new(TESTPUB)
+    Command::new(testpub())
         .args(["--axis", axis, "--duration", "60"])
         .args(extra)
         .stdout(Stdio::piped())

@@ -1,4 +1,4 @@
-//! The fault matrix (issue 9 item 1): the pure parts of `tests/fault_matrix.rs`.
+//! The fault matrix (docs/reliability.md): the pure parts of `tests/fault_matrix.rs`.
 //!
 //! A case runs `pneumad run` against `pneuma-plant serve` over cannelloni UDP loopback with
 //! `pneuma-logger record` attached, injects one fault, and is judged from what the processes

@@ -1,4 +1,4 @@
-//! The fault matrix (issue 9 item 1): every fault the project claims to survive, injected into
+//! The fault matrix (docs/reliability.md): every fault the project claims to survive, injected into
 //! the real processes (`pneumad run`, `pneuma-plant serve`, `pneuma-logger record`, the
 //! supervisor) on cannelloni UDP loopback with unique ports and shm axes per case; for each:
 //! the expected detection, the cycles from the injection until the valve is safe, the

@@ -1,4 +1,4 @@
-//! pneuma-logger-bench: the figures of issue 7's benchmark, measured on this machine.
+//! pneuma-logger-bench: the shm and MCAP figures of docs/performance.md, measured on this machine.
 //!
 //! - `latency`: state publish -> receive latency over iceoryx2 (publisher thread at --rate-hz
 //!   with its own node, a spinning subscriber with another node), p50/p99/max.
@@ -15,7 +15,7 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 use pneuma_logger::mcap_sink::{ChannelKind, ChunkCompression, McapSink, SinkOptions};
 use pneuma_logger::record::{record, LatencyHistogram, RecordOptions};
-use shm_schema::testpub::monotonic_now_ns;
+use shm_schema::monotonic_now_ns;
 use shm_schema::{AxisName, ClientNode, ShmNode, ShmNodeOptions, StateSample};
 
 #[derive(Debug, Parser)]

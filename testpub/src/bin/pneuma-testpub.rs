@@ -1,6 +1,6 @@
-//! pneuma-logger-testpub / pneuma-supervisor-testpub (one source, built by both packages so each
-//! package's tests get it as `CARGO_BIN_EXE_*`): a synthetic daemon (shm_schema::testpub) for the
-//! multi-process tests and benchmarks: state at --rate-hz, diagnostics at 1 Hz, events, command server.
+//! pneuma-testpub: a synthetic daemon (the pneuma-testpub library) for the logger's and the
+//! supervisor's multi-process tests, checks and benchmarks: state at --rate-hz, diagnostics at
+//! 1 Hz, events, command server.
 //! Prints its run summary as JSON on stdout when it stops (duration over, SIGINT or SIGTERM).
 
 use std::process::ExitCode;
@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use clap::Parser;
-use shm_schema::testpub::{run, RunOptions};
+use pneuma_testpub::{run, RunOptions};
 use shm_schema::AxisName;
 
 #[derive(Debug, Parser)]

@@ -11,19 +11,21 @@ use std::time::Duration;
 
 use serde::Serialize;
 
-use crate::command::{AdaptationMode, Command, CommandLimits, CommandResponse, GainKey, Rejection};
-use crate::diagnostics::Diagnostics;
-use crate::error::ShmError;
-use crate::events::EventKind;
-use crate::names::{AxisName, SCHEMA_VERSION};
-use crate::node::{ShmNode, ShmNodeOptions};
-use crate::state::{ControlLaw, FaultFlags, MachineState, StateSample};
+use shm_schema::command::{
+    AdaptationMode, Command, CommandLimits, CommandResponse, GainKey, Rejection,
+};
+use shm_schema::diagnostics::Diagnostics;
+use shm_schema::error::ShmError;
+use shm_schema::events::EventKind;
+use shm_schema::names::{AxisName, SCHEMA_VERSION};
+use shm_schema::node::{ShmNode, ShmNodeOptions};
+use shm_schema::state::{ControlLaw, FaultFlags, MachineState, StateSample};
 
-/// Supply pressure of the made-up plant, absolute [Pa] (MODEL.md's p_s).
+/// Supply pressure of the made-up plant, absolute [Pa] (docs/model.md#reference-plant's p_s).
 const SUPPLY_PA: f64 = 7.0e5;
 /// Atmospheric pressure [Pa].
 const ATMOSPHERE_PA: f64 = 1.013e5;
-/// True flow maxima the synthetic Q_hat converges to [kg/s] (MODEL.md).
+/// True flow maxima the synthetic Q_hat converges to [kg/s] (docs/model.md#reference-plant).
 const Q_TRUE: [f64; 4] = [0.0110, 0.0125, 0.0105, 0.0120];
 
 /// The reference trajectory of the synthetic daemon.
@@ -350,16 +352,7 @@ pub struct RunSummary {
     pub wake_latency_max_ns: u64,
 }
 
-/// CLOCK_MONOTONIC now [ns].
-pub fn monotonic_now_ns() -> u64 {
-    let mut now = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes into the valid timespec we pass.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut now) };
-    now.tv_sec as u64 * 1_000_000_000 + now.tv_nsec as u64
-}
+pub use shm_schema::monotonic_now_ns;
 
 fn sleep_until_ns(deadline_ns: u64) {
     let deadline = libc::timespec {
@@ -470,7 +463,7 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::command::RejectReason;
+    use shm_schema::command::RejectReason;
 
     #[test]
     fn commands_change_the_synthetic_state() {
