@@ -1,20 +1,27 @@
-//! The DAQ over a CAN bus ([`CanDaq`], a [`DaqPort`]) and the real-time clock ([`RtClock`], a
-//! [`CycleClock`]): what `pneumad run` plugs into the control loop.
+//! The DAQ over a CAN bus: [`CanDaq`], the [`DaqPort`] that `pneumad run` plugs into the
+//! control loop (its clock, [`RtClock`], is in [`crate::clock`] and re-exported here).
 //!
-//! One cycle on the bus (DESIGN.md "One control cycle", pneuma-daq.dbc):
-//! 1. `read`: send SYNC with the next counter (1..=240), then receive until TPDO1 and TPDO2
-//!    answering this SYNC have both arrived, or until the in-cycle deadline
-//!    (`bus.tpdo_deadline_fraction` x T after the SYNC). Every frame goes through the
-//!    [`E2eChecker`] (ID, length, CRC-8, counter = this SYNC's); a failed check is counted and
-//!    the sample is `Corrupt` unless valid TPDOs still arrive in time. Heartbeats and EMCYs
-//!    met on the way are recorded.
+//! One cycle on the bus (docs/design.md#the-can-protocol, pneuma-daq.dbc), in the loop's
+//! three phases (docs/design.md#the-control-cycle):
+//! 1. read, `read`: send SYNC with the next counter (1..=240), then receive until TPDO1 and
+//!    TPDO2 answering this SYNC have both arrived, or until the in-cycle deadline
+//!    (`bus.tpdo_deadline_fraction` x T after the SYNC): one `Bus::recv_deadline(deadline)`
+//!    per frame, so the wait is as fine as the transport's (microseconds with ppoll). Every
+//!    frame goes through the [`E2eChecker`] (ID, length, CRC-8, counter = this SYNC's); a
+//!    failed check is counted and the sample is `Corrupt` unless valid TPDOs still arrive in
+//!    time. Heartbeats and EMCYs met on the way are recorded. The read ends with the health
+//!    snapshot of the cycle: heartbeat age (alive = a heartbeat within
+//!    `bus.heartbeat_timeout_ms` saying operational), bus-off, the EMCY received in this read.
 //!    The sample's time (`sample_time_ns`, `bus.sample_time`) is when the SYNC went out, or
 //!    one period per SYNC for a DAQ that steps its time by SYNCs.
-//! 2. `write`: RPDO1 with the valve command, the enable bit and this SYNC's counter.
-//! 3. `safe`: RPDO1 with u = 0 and enable off (closed centre), this SYNC's counter.
-//! 4. `health`: heartbeat age (alive = a heartbeat within `bus.heartbeat_timeout_ms` saying
-//!    operational), bus-off, the EMCY received since the last call; sends NMT start (at most
-//!    every 100 ms) while the DAQ says pre-operational.
+//! 2. update: `health` returns that snapshot; it sends nothing and changes nothing.
+//! 3. write, `write` or `safe` (one of them every cycle): RPDO1 with the valve command and
+//!    the enable bit (`safe`: u = 0, enable off, the closed centre), with this SYNC's counter;
+//!    then the NMT start, when it is due: the DAQ's heartbeat, fresh at the snapshot, says
+//!    pre-operational (or boot-up), `bus.nmt_start` is on and the last start went out at least
+//!    100 ms ago.
+//!
+//! `shutdown` (outside a cycle) sends a fresh SYNC, then the safe RPDO1.
 //!
 //! Nothing here allocates after [`CanDaq::new`] (frames are `Copy`, the transports keep their
 //! buffers).
@@ -27,15 +34,14 @@ use io_drivers::protocol::{
 };
 use io_drivers::{Bus, BusError, BusState, CanFilter, E2eChecker, NodeId, SensorScaling};
 use pneuma_rt::monotonic_now_ns;
-use pneuma_rt::timer::sleep_until_ns;
 use pneumatics::Measurement;
 
 use crate::config::{BusConfig, DaemonConfig, SampleTime};
-use crate::control_loop::{CycleClock, DaqCounters, DaqHealth, DaqPort, SampleFault, ValveCommand};
+use crate::port::{DaqCounters, DaqHealth, DaqPort, SampleFault, ValveCommand};
 
-/// Sleep between two receive polls while waiting for the TPDOs (the in-cycle deadline's
-/// resolution).
-const RECEIVE_POLL_INTERVAL: Duration = Duration::from_micros(20);
+// The old path `can_daq::RtClock` stays valid.
+pub use crate::clock::RtClock;
+
 /// Shortest interval between two NMT start requests, ns.
 const NMT_START_INTERVAL_NS: u64 = 100_000_000;
 
@@ -60,10 +66,15 @@ pub struct CanDaq {
     last_heartbeat_ns: Option<u64>,
     nmt_state: Option<NmtState>,
     last_nmt_start_ns: Option<u64>,
+    /// EMCY (non-zero) received in the current read, not yet in a health snapshot.
     pending_emergency: Option<u16>,
     last_emergency_code: u16,
     counters: DaqCounters,
     bus_off: bool,
+    /// The DAQ's heartbeat was fresh at the last health snapshot.
+    heartbeat_fresh: bool,
+    /// The health snapshot of the last read ([`DaqPort::health`]).
+    health: DaqHealth,
 }
 
 impl CanDaq {
@@ -107,6 +118,8 @@ impl CanDaq {
             last_emergency_code: 0,
             counters: DaqCounters::default(),
             bus_off: false,
+            heartbeat_fresh: false,
+            health: DaqHealth::default(),
         })
     }
 
@@ -148,6 +161,53 @@ impl CanDaq {
         }
     }
 
+    /// The end of the read phase: this cycle's health (heartbeat age, bus-off, the EMCY of
+    /// this read), which [`DaqPort::health`] then returns unchanged.
+    fn take_health_snapshot(&mut self) {
+        let now = monotonic_now_ns();
+        self.heartbeat_fresh = self
+            .last_heartbeat_ns
+            .is_some_and(|t| now.saturating_sub(t) <= self.heartbeat_timeout_ns);
+        let bus_off = self.bus_off || self.bus.bus_state() == BusState::BusOff;
+        if bus_off && !self.bus_off {
+            self.counters.bus_off_events += 1;
+        }
+        self.bus_off = bus_off;
+        self.health = DaqHealth {
+            alive: self.heartbeat_fresh && self.nmt_state == Some(NmtState::Operational),
+            heartbeat_lost: self.last_heartbeat_ns.is_some() && !self.heartbeat_fresh,
+            bus_off,
+            emergency_code: self.pending_emergency.take(),
+        };
+    }
+
+    /// The write phase's management frame: NMT start while the DAQ, heard at the health
+    /// snapshot, says pre-operational or boot-up (`bus.nmt_start`), at most every 100 ms.
+    fn send_due_nmt_start(&mut self) {
+        if !(self.nmt_start
+            && self.heartbeat_fresh
+            && matches!(
+                self.nmt_state,
+                Some(NmtState::PreOperational | NmtState::BootUp)
+            ))
+        {
+            return;
+        }
+        let now = monotonic_now_ns();
+        if self
+            .last_nmt_start_ns
+            .is_some_and(|t| now.saturating_sub(t) < NMT_START_INTERVAL_NS)
+        {
+            return;
+        }
+        self.last_nmt_start_ns = Some(now);
+        let nmt = Nmt {
+            command: NmtCommand::Start,
+            target_node: self.node.get(),
+        };
+        self.send(&nmt.encode());
+    }
+
     fn note_check_error(&mut self, error: &io_drivers::protocol::CheckError) {
         use io_drivers::protocol::CheckError;
         self.counters.e2e_errors += 1;
@@ -180,20 +240,11 @@ impl DaqPort for CanDaq {
         let mut tpdo2 = None;
         let mut corrupt = false;
         while tpdo1.is_none() || tpdo2.is_none() {
-            // Poll without waiting, then sleep a short slice: the transports' own waits
-            // (poll(2)) have millisecond granularity, far coarser than a sub-millisecond
-            // in-cycle deadline.
-            let frame = match self.bus.recv_deadline(Instant::now()) {
+            // One wait per frame, up to the in-cycle deadline: as fine as the transport's own
+            // (ppoll: microseconds).
+            let frame = match self.bus.recv_deadline(deadline) {
                 Ok(Some(frame)) => frame,
-                Ok(None) => {
-                    let now = Instant::now();
-                    if now >= deadline {
-                        break;
-                    }
-                    std::thread::sleep(RECEIVE_POLL_INTERVAL.min(deadline - now));
-                    continue;
-                }
-                Err(_) => break,
+                Ok(None) | Err(_) => break,
             };
             self.counters.rx_frames += 1;
             if frame.is_error() {
@@ -227,6 +278,7 @@ impl DaqPort for CanDaq {
                 }
             }
         }
+        self.take_health_snapshot();
         match (tpdo1, tpdo2) {
             (Some(t1), Some(t2)) => {
                 if t2.status & STATUS_SENSOR_FAULT != 0 {
@@ -263,45 +315,17 @@ impl DaqPort for CanDaq {
 
     fn write(&mut self, _cycle: u64, command: ValveCommand) {
         self.send_rpdo(command);
+        self.send_due_nmt_start();
     }
 
     fn safe(&mut self) {
         self.send_rpdo(ValveCommand::default());
+        self.send_due_nmt_start();
     }
 
-    fn health(&mut self) -> DaqHealth {
-        let now = monotonic_now_ns();
-        let heartbeat_fresh = self
-            .last_heartbeat_ns
-            .is_some_and(|t| now.saturating_sub(t) <= self.heartbeat_timeout_ns);
-        if self.nmt_start
-            && heartbeat_fresh
-            && matches!(
-                self.nmt_state,
-                Some(NmtState::PreOperational | NmtState::BootUp)
-            )
-            && self
-                .last_nmt_start_ns
-                .is_none_or(|t| now.saturating_sub(t) >= NMT_START_INTERVAL_NS)
-        {
-            self.last_nmt_start_ns = Some(now);
-            let nmt = Nmt {
-                command: NmtCommand::Start,
-                target_node: self.node.get(),
-            };
-            self.send(&nmt.encode());
-        }
-        let bus_off = self.bus_off || self.bus.bus_state() == BusState::BusOff;
-        if bus_off && !self.bus_off {
-            self.counters.bus_off_events += 1;
-        }
-        self.bus_off = bus_off;
-        DaqHealth {
-            alive: heartbeat_fresh && self.nmt_state == Some(NmtState::Operational),
-            heartbeat_lost: self.last_heartbeat_ns.is_some() && !heartbeat_fresh,
-            bus_off,
-            emergency_code: self.pending_emergency.take(),
-        }
+    /// The snapshot the last `read` took: a pure read, no frame goes out here.
+    fn health(&self) -> DaqHealth {
+        self.health
     }
 
     fn counters(&self) -> DaqCounters {
@@ -315,42 +339,6 @@ impl DaqPort for CanDaq {
         self.sync_sent_ns = monotonic_now_ns();
         self.send(&Sync { counter }.encode());
         self.send_rpdo(ValveCommand::default());
-    }
-}
-
-/// The real-time clock of `pneumad run`: CLOCK_MONOTONIC, absolute-deadline sleep
-/// (`clock_nanosleep`, TIMER_ABSTIME), loop time 0 = the first deadline.
-#[derive(Debug, Clone, Copy)]
-pub struct RtClock {
-    /// CLOCK_MONOTONIC of loop time 0, ns.
-    origin_ns: u64,
-}
-
-impl RtClock {
-    /// A clock whose loop time 0 is `lead` from now.
-    pub fn starting_in(lead: Duration) -> Self {
-        Self {
-            origin_ns: monotonic_now_ns() + lead.as_nanos() as u64,
-        }
-    }
-
-    /// CLOCK_MONOTONIC of loop time 0, ns.
-    pub fn origin_ns(&self) -> u64 {
-        self.origin_ns
-    }
-}
-
-impl CycleClock for RtClock {
-    fn wait_until(&mut self, deadline_ns: u64) -> u64 {
-        let absolute = self.origin_ns + deadline_ns;
-        // EINTR is retried inside; another error cannot happen with a valid timespec, and if it
-        // did the cycle would just start late (and show it as latency).
-        let _ = sleep_until_ns(absolute);
-        monotonic_now_ns().saturating_sub(absolute)
-    }
-
-    fn now_ns(&mut self) -> u64 {
-        monotonic_now_ns().saturating_sub(self.origin_ns)
     }
 }
 
@@ -393,7 +381,7 @@ mod tests {
         let mut config = DaemonConfig::default();
         config.loop_.period_us = 2000;
         config.bus.sample_time = sample_time;
-        config.bus.tpdo_deadline_fraction = 0.01; // 20 us of waiting per read
+        config.bus.tpdo_deadline_fraction = 0.01; // a 20 us in-cycle deadline
         CanDaq::new(Box::new(QuietBus { refuse: false }), &config).unwrap()
     }
 
@@ -423,5 +411,82 @@ mod tests {
         daq.bus = Box::new(QuietBus { refuse: true });
         let _ = daq.read(2);
         assert_eq!(daq.sample_time_ns(), Some(4_000_000));
+    }
+
+    /// A bus that delivers the frames of `inbox`, then nothing, and records what is sent.
+    struct RecordingBus {
+        inbox: std::collections::VecDeque<CanFrame>,
+        sent: std::sync::Arc<std::sync::Mutex<Vec<CanFrame>>>,
+    }
+
+    impl Bus for RecordingBus {
+        fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
+            self.sent.lock().unwrap().push(*frame);
+            Ok(())
+        }
+        fn recv_deadline(&mut self, _deadline: Instant) -> Result<Option<CanFrame>, BusError> {
+            Ok(self.inbox.pop_front())
+        }
+        fn set_filters(&mut self, _filters: &[CanFilter]) -> Result<(), BusError> {
+            Ok(())
+        }
+        fn bus_state(&self) -> BusState {
+            BusState::Active
+        }
+        fn counters(&self) -> BusCounters {
+            BusCounters::default()
+        }
+        fn name(&self) -> &str {
+            "recording"
+        }
+    }
+
+    #[test]
+    fn health_is_a_pure_read_and_the_nmt_start_goes_out_in_the_write_phase() {
+        use io_drivers::protocol::Heartbeat;
+        let config = DaemonConfig::default();
+        assert!(config.bus.nmt_start);
+        let node = config.bus.node_id;
+        let sent = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let bus = RecordingBus {
+            inbox: [Heartbeat {
+                state: NmtState::PreOperational,
+            }
+            .encode(node)]
+            .into(),
+            sent: sent.clone(),
+        };
+        let mut daq = CanDaq::new(Box::new(bus), &config).unwrap();
+        let kinds = || -> Vec<Option<MessageKind>> {
+            sent.lock()
+                .unwrap()
+                .iter()
+                .map(|f| MessageKind::of_cob_id(f.id(), node))
+                .collect()
+        };
+
+        // read: the SYNC, and the heartbeat taken in
+        assert_eq!(daq.read(0), Err(SampleFault::Timeout));
+        assert_eq!(kinds(), [Some(MessageKind::Sync)]);
+        // update: health twice, the same answer, nothing sent
+        let health = daq.health();
+        assert_eq!(daq.health(), health);
+        assert!(!health.alive && !health.heartbeat_lost && !health.bus_off);
+        assert_eq!(kinds(), [Some(MessageKind::Sync)]);
+        // write: the safe RPDO1, then the NMT start the pre-operational DAQ is due
+        daq.safe();
+        assert_eq!(
+            kinds(),
+            [
+                Some(MessageKind::Sync),
+                Some(MessageKind::Rpdo1),
+                Some(MessageKind::Nmt)
+            ]
+        );
+        // the next cycle: no second start within 100 ms
+        let _ = daq.read(1);
+        daq.safe();
+        assert_eq!(kinds().len(), 5);
+        assert_eq!(daq.counters().tx_frames, 5);
     }
 }

@@ -266,7 +266,8 @@ pub struct DaemonConfig {
     /// `[loop]`: period and sample-miss tolerance.
     #[serde(rename = "loop")]
     pub loop_: LoopConfig,
-    /// `[cylinder]`: the cylinder model the controller assumes (defaults: the paper, MODEL.md).
+    /// `[cylinder]`: the cylinder model the controller assumes (defaults: the paper,
+    /// docs/model.md#reference-plant).
     pub cylinder: CylinderParams,
     /// `[controller]`: law and gains.
     pub controller: ControllerConfig,
@@ -431,7 +432,7 @@ pub struct SimulationFile {
     /// Everything the daemon reads.
     #[serde(flatten)]
     pub daemon: DaemonConfig,
-    /// The simulated plant (its true parameters; defaults MODEL.md).
+    /// The simulated plant (its true parameters; defaults docs/model.md#reference-plant).
     pub plant: plant_emulator::PlantConfig,
     /// Duration, measurement mode, seed.
     pub simulation: SimulationConfig,

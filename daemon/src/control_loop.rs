@@ -1,22 +1,25 @@
-//! The control loop as a library, generic over its I/O ([`DaqPort`]) and its clock
-//! ([`CycleClock`]), in the ros2_control spirit: every cycle is read -> update -> write.
+//! The control loop itself: [`ControlLoop::run_cycle`], one allocation-free cycle of
+//! read -> update -> write over a [`DaqPort`] and a [`CycleClock`] (the ros2_control cycle;
+//! docs/design.md#the-control-cycle). The ports and the plain data are in [`crate::port`], the
+//! clocks in [`crate::clock`]; the same loop runs in simulated time against the plant library
+//! ([`crate::sim`]) and in real time over CAN ([`crate::can_daq::CanDaq`],
+//! [`crate::clock::RtClock`]).
 //!
 //! [`ControlLoop::run_cycle`] is the whole cycle body, one function the real-time thread calls
-//! once per period; it allocates nothing and returns a [`CycleSample`] (plain `Copy` data) for
-//! the shm/log side. The same loop runs in simulated time against the plant library
-//! ([`crate::sim`]) and in real time over CAN ([`crate::can_daq::CanDaq`] and
-//! [`crate::can_daq::RtClock`]).
+//! once per period; it returns a [`CycleSample`] (plain `Copy` data) for the shm/log side.
 //!
 //! One cycle k (deadline t_k = k T from the loop's start):
 //! 1. wait for the absolute deadline t_k, record the wake-up latency (now - t_k);
-//! 2. `read(k)`: the DAQ's sample for this cycle (over CAN: SYNC, then the TPDOs until the
-//!    in-cycle deadline, E2E-checked); a missing or invalid sample is counted and the last
+//! 2. read: `read(k)`, the DAQ's sample for this cycle (over CAN: SYNC, then the TPDOs until
+//!    the in-cycle deadline, E2E-checked); a missing or invalid sample is counted and the last
 //!    command held;
-//! 3. fault checks ([`ControlLoop`] docs) and the safety state machine
-//!    ([`crate::state_machine::SafetyMachine`]);
-//! 4. in Running: the controller step (pure, [`pneumatics::Controller::step`]) and
-//!    `write(k, command)`; in every other state the valve gets `safe()` (u = 0, enable off),
-//!    every cycle;
+//! 3. update: fault checks ([`ControlLoop`] docs, with the port's [`DaqPort::health`], a pure
+//!    read of what the read phase saw), the safety state machine
+//!    ([`crate::state_machine::SafetyMachine`]) and, in Running, the controller step (pure,
+//!    [`pneumatics::Controller::step`]);
+//! 4. write: in Running `write(k, command)`, in every other state `safe()` (u = 0, enable
+//!    off), exactly one of them every cycle; whatever else the port has to send in the cycle
+//!    (over CAN: a due NMT start) goes out there too;
 //! 5. the execution time (now - wake-up) goes into the sample.
 //!
 //! Overrun policy (`loop.overrun_policy`): "skip-missed" skips the deadlines already past
@@ -30,7 +33,6 @@
 
 use pneuma_rt::OverrunPolicy;
 use pneumatics::{ControlOutput, Controller, LawKind, Measurement, Reference, Trajectory};
-use serde::{Deserialize, Serialize};
 use shm_schema::{
     AdaptationMode, Command, ControlLaw, FaultFlags, GainKey, MachineState, RejectReason,
 };
@@ -38,120 +40,12 @@ use shm_schema::{
 use crate::config::{ConfigError, DaemonConfig, LimitsConfig};
 use crate::state_machine::{RequestRefused, SafetyInputs, SafetyMachine, StateRequest};
 
-/// Why a sample could not be used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum SampleFault {
-    /// No sample arrived before the in-cycle deadline.
-    Timeout,
-    /// A sample arrived but failed its checks (CRC, counter, length, COB-ID).
-    Corrupt,
-    /// A sensor reading is outside its physical range (e.g. a broken wire reads 0), or the DAQ
-    /// flags a sensor fault.
-    OutOfRange,
-}
-
-/// The command written to the valve.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct ValveCommand {
-    /// Normalized valve command u in [-1, 1] (0 = closed centre).
-    pub command: f64,
-    /// Output stage enabled.
-    pub enable: bool,
-}
-
-/// What the DAQ side knows beyond the sample: liveness, bus state, emergencies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub struct DaqHealth {
-    /// The DAQ is there and operational (over CAN: a heartbeat within the timeout saying
-    /// operational).
-    pub alive: bool,
-    /// The DAQ was alive and its heartbeat has not been seen within the timeout since.
-    pub heartbeat_lost: bool,
-    /// The CAN controller is bus-off.
-    pub bus_off: bool,
-    /// Error code of an EMCY (non-zero) received since the previous cycle.
-    pub emergency_code: Option<u16>,
-}
-
-impl DaqHealth {
-    /// A DAQ that is always there (the simulated one).
-    pub const ALWAYS_ALIVE: Self = Self {
-        alive: true,
-        heartbeat_lost: false,
-        bus_off: false,
-        emergency_code: None,
-    };
-}
-
-/// Counters of the DAQ port since it was opened (zeros for the simulated DAQ). Plain data.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
-pub struct DaqCounters {
-    /// Frames sent.
-    pub tx_frames: u64,
-    /// Frames received.
-    pub rx_frames: u64,
-    /// Sends that failed.
-    pub tx_errors: u64,
-    /// Received frames that failed the E2E check (all kinds).
-    pub e2e_errors: u64,
-    /// ... of which: wrong CRC-8.
-    pub e2e_crc_errors: u64,
-    /// ... of which: counter not echoing the SYNC (stale, repeated, out of range).
-    pub e2e_counter_errors: u64,
-    /// ... of which: wrong length or frame type.
-    pub e2e_length_errors: u64,
-    /// Cycles whose TPDOs did not all arrive before the in-cycle deadline.
-    pub tpdo_timeouts: u64,
-    /// Bus-off events.
-    pub bus_off_events: u64,
-    /// EMCY frames received.
-    pub emergencies: u64,
-    /// Error code of the last EMCY received (0: none or "no error").
-    pub last_emergency_code: u16,
-    /// Heartbeats received.
-    pub heartbeats: u64,
-    /// Time from sending SYNC to sending the valve command in the last cycle, ns (0: none).
-    pub sync_to_command_ns: u64,
-}
-
-/// The loop's I/O: one DAQ with sensors and the valve.
-pub trait DaqPort {
-    /// The sample of cycle `cycle` (triggered and awaited within the cycle).
-    fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault>;
-    /// When the sample of the last `read` was taken, ns, on any monotonic time base of the
-    /// DAQ's own (only differences count): the controller integrates over the interval between
-    /// two good samples. `None` (the default): at its cycle's nominal time k T.
-    fn sample_time_ns(&self) -> Option<u64> {
-        None
-    }
-    /// Sends the valve command of cycle `cycle`.
-    fn write(&mut self, cycle: u64, command: ValveCommand);
-    /// Puts the valve to its safe state (closed centre, output disabled).
-    fn safe(&mut self);
-    /// Liveness, bus state and emergencies as of this cycle's read. Default: always alive.
-    fn health(&mut self) -> DaqHealth {
-        DaqHealth::ALWAYS_ALIVE
-    }
-    /// Counters since open. Default: zeros.
-    fn counters(&self) -> DaqCounters {
-        DaqCounters::default()
-    }
-    /// The last word before the loop lets go of the DAQ (shutdown, panic): the safe command,
-    /// made valid outside a cycle (over CAN: a fresh SYNC first). Default: `safe()`.
-    fn shutdown(&mut self) {
-        self.safe();
-    }
-}
-
-/// The loop's clock, in nanoseconds since the loop started.
-pub trait CycleClock {
-    /// Sleeps until the absolute time `deadline_ns`; returns the wake-up latency, ns
-    /// (now - deadline, as cyclictest measures it; 0 if the deadline had already passed and
-    /// the clock does not report lateness).
-    fn wait_until(&mut self, deadline_ns: u64) -> u64;
-    /// Now, ns.
-    fn now_ns(&mut self) -> u64;
-}
+// The old paths (`control_loop::DaqPort`, `control_loop::SimulatedClock`, ...) stay valid.
+pub use crate::clock::SimulatedClock;
+pub use crate::port::{
+    CommandOutcome, CycleClock, CycleSample, DaqCounters, DaqHealth, DaqPort, SampleFault,
+    ValveCommand,
+};
 
 /// The fault flag of a sample-loss fault: E2E errors when the last failed sample was corrupt,
 /// else a sensor timeout.
@@ -169,59 +63,6 @@ pub fn first_fault_name(faults: FaultFlags) -> &'static str {
         .find(|(flag, _)| faults.contains(*flag))
         .map_or("none", |(_, name)| name)
 }
-
-/// Everything about one cycle, for the shm `state` stream, logs and traces. Plain data.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct CycleSample {
-    /// Cycle number k.
-    pub cycle: u64,
-    /// Loop time of the cycle's deadline, t_k = k T, s.
-    pub time_s: f64,
-    /// Trajectory time, s: t_k - t_arm while Running, else 0.
-    pub run_time_s: f64,
-    /// Wake-up latency, ns.
-    pub wake_latency_ns: u64,
-    /// The interval the controller integrated over this cycle, s: from the previous good
-    /// sample to this one, by the DAQ's sample times ([`DaqPort::sample_time_ns`]); 0 when
-    /// the controller did not step.
-    pub sample_interval_s: f64,
-    /// Execution time of the cycle body, ns.
-    pub execution_ns: u64,
-    /// Deadlines skipped (skip-missed) or cycles run late (catch-up) so far.
-    pub overruns: u64,
-    /// The sample used (the last good one when this cycle's failed).
-    pub measurement: Measurement,
-    /// This cycle's sample fault, if any.
-    pub sample_fault: Option<SampleFault>,
-    /// Consecutive sample faults so far.
-    pub consecutive_sample_faults: u32,
-    /// Cycles without a valid sample while Ready or Running, so far.
-    pub missed_samples: u64,
-    /// The reference at `run_time_s`.
-    pub reference: Reference,
-    /// The controller's output (the held one when the sample failed).
-    pub output: ControlOutput,
-    /// The command written (0, disabled, outside Running).
-    pub command: ValveCommand,
-    /// The state machine's state after this cycle.
-    pub state: MachineState,
-    /// The latched faults after this cycle.
-    pub faults: FaultFlags,
-    /// Fault bits newly latched in this cycle.
-    pub new_faults: FaultFlags,
-    /// Adaptation on.
-    pub adaptation_on: bool,
-    /// The law running or being blended to.
-    pub law: LawKind,
-    /// Q_hat after this cycle [Q1_fill, Q1_exh, Q2_fill, Q2_exh], kg/s (eq. 18).
-    pub q_hat_kgps: [f64; 4],
-    /// The DAQ port's counters after this cycle.
-    pub daq: DaqCounters,
-}
-
-/// The outcome of a command applied by the loop (plain data, so the RT thread can report it
-/// without allocating).
-pub type CommandOutcome = Result<(), RejectReason>;
 
 /// The control loop: controller + trajectory + state machine + I/O + clock.
 ///
@@ -654,190 +495,5 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
     }
 }
 
-/// A clock for simulated time: `wait_until` jumps to the deadline (latency 0), and time does
-/// not move while a cycle computes.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct SimulatedClock {
-    now_ns: u64,
-}
-
-impl CycleClock for SimulatedClock {
-    fn wait_until(&mut self, deadline_ns: u64) -> u64 {
-        self.now_ns = self.now_ns.max(deadline_ns);
-        self.now_ns - deadline_ns
-    }
-
-    fn now_ns(&mut self) -> u64 {
-        self.now_ns
-    }
-}
-
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A DAQ that reports a fixed plant at rest and can drop samples.
-    struct FixedDaq {
-        drop_from: u64,
-        writes: u32,
-        safes: u32,
-    }
-
-    impl DaqPort for FixedDaq {
-        fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault> {
-            if cycle >= self.drop_from {
-                return Err(SampleFault::Timeout);
-            }
-            Ok(Measurement {
-                position_m: 0.5,
-                pressure_1_pa: 4e5,
-                pressure_2_pa: 4e5,
-                supply_pressure_pa: 7e5,
-                truth: None,
-            })
-        }
-        fn write(&mut self, _cycle: u64, _command: ValveCommand) {
-            self.writes += 1;
-        }
-        fn safe(&mut self) {
-            self.safes += 1;
-        }
-    }
-
-    #[test]
-    fn sample_loss_latches_a_fault_after_the_tolerance() {
-        let mut cfg = DaemonConfig::default();
-        cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
-        let daq = FixedDaq {
-            drop_from: 5,
-            writes: 0,
-            safes: 0,
-        };
-        let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
-        let mut states = Vec::new();
-        for _ in 0..12 {
-            let s = lp.run_cycle();
-            states.push((s.state, s.faults));
-        }
-        // cycles 5, 6, 7 missed (held), the 4th miss (cycle 8) faults
-        assert_eq!(states[7].0, MachineState::Running);
-        assert_eq!(states[8], (MachineState::Fault, FaultFlags::SENSOR_TIMEOUT));
-        assert_eq!(lp.daq().writes, 8);
-        assert_eq!(lp.daq().safes, 4);
-        // reset while samples are still missing: PreOperational (waits for a valid sample)
-        assert!(lp.reset_fault());
-        assert_eq!(lp.state(), MachineState::PreOperational);
-        assert_eq!(lp.apply_command(Command::Arm), Err(RejectReason::NotReady));
-    }
-
-    /// A DAQ whose heartbeat and EMCY are scripted per cycle.
-    struct ScriptedDaq {
-        cycle: u64,
-        alive_from: u64,
-        emergency_at: Option<u64>,
-        commands: Vec<ValveCommand>,
-    }
-
-    impl DaqPort for ScriptedDaq {
-        fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault> {
-            self.cycle = cycle;
-            Ok(Measurement {
-                position_m: 0.5,
-                pressure_1_pa: 4e5,
-                pressure_2_pa: 4e5,
-                supply_pressure_pa: 7e5,
-                truth: None,
-            })
-        }
-        fn write(&mut self, _cycle: u64, command: ValveCommand) {
-            self.commands.push(command);
-        }
-        fn safe(&mut self) {
-            self.commands.push(ValveCommand::default());
-        }
-        fn health(&mut self) -> DaqHealth {
-            DaqHealth {
-                alive: self.cycle >= self.alive_from,
-                emergency_code: (self.emergency_at == Some(self.cycle)).then_some(0x7300),
-                ..DaqHealth::default()
-            }
-        }
-    }
-
-    #[test]
-    fn boot_waits_for_the_daq_arms_once_and_an_emcy_makes_the_valve_safe() {
-        let mut cfg = DaemonConfig::default();
-        cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
-        let daq = ScriptedDaq {
-            cycle: 0,
-            alive_from: 3,
-            emergency_at: Some(10),
-            commands: Vec::new(),
-        };
-        let mut lp = ControlLoop::new(&cfg, daq, SimulatedClock::default()).unwrap();
-        lp.arm_when_ready(true);
-        let states: Vec<MachineState> = (0..12).map(|_| lp.run_cycle().state).collect();
-        // Boot until the DAQ is alive at cycle 3, then Ready and armed in the same cycle
-        assert_eq!(&states[..3], &[MachineState::Boot; 3]);
-        assert_eq!(states[3], MachineState::Running);
-        assert_eq!(states[10], MachineState::Fault);
-        let commands = &lp.daq().commands;
-        assert!(
-            commands[..3].iter().all(|c| !c.enable),
-            "safe before the arm"
-        );
-        assert!(commands[3..10].iter().all(|c| c.enable));
-        assert!(commands[10..].iter().all(|c| *c == ValveCommand::default()));
-        assert_eq!(lp.faults(), FaultFlags::DAQ_EMERGENCY);
-        // arm refused while faulted; reset -> Ready; arm -> Running; disarm -> Ready, safe
-        assert_eq!(
-            lp.apply_command(Command::Arm),
-            Err(RejectReason::ArmWhileFaulted)
-        );
-        assert_eq!(lp.apply_command(Command::Reset), Ok(()));
-        assert_eq!(lp.state(), MachineState::Ready);
-        assert_eq!(lp.apply_command(Command::Arm), Ok(()));
-        let s = lp.run_cycle();
-        assert_eq!((s.state, s.run_time_s), (MachineState::Running, 0.0));
-        assert!(s.command.enable);
-        assert_eq!(lp.apply_command(Command::Disarm), Ok(()));
-        let s = lp.run_cycle();
-        assert_eq!(s.state, MachineState::Ready);
-        assert_eq!(s.command, ValveCommand::default());
-        assert_eq!(
-            lp.apply_command(Command::Reset),
-            Err(RejectReason::NotFaulted)
-        );
-    }
-
-    /// A clock that advances 2.5 periods per cycle: overruns are skipped and counted.
-    struct SlowClock {
-        now: u64,
-    }
-    impl CycleClock for SlowClock {
-        fn wait_until(&mut self, deadline_ns: u64) -> u64 {
-            self.now = self.now.max(deadline_ns);
-            self.now - deadline_ns
-        }
-        fn now_ns(&mut self) -> u64 {
-            self.now += 2_500_000;
-            self.now
-        }
-    }
-
-    #[test]
-    fn overruns_skip_missed_deadlines() {
-        let cfg = DaemonConfig::default();
-        let daq = FixedDaq {
-            drop_from: u64::MAX,
-            writes: 0,
-            safes: 0,
-        };
-        let mut lp = ControlLoop::new_running(&cfg, daq, SlowClock { now: 0 }).unwrap();
-        let s = lp.run_cycle();
-        assert_eq!(s.execution_ns, 2_500_000);
-        // ended at 2.5 ms: deadlines 1 and 2 missed, next is 3
-        assert_eq!(lp.next_cycle(), 3);
-        assert_eq!(s.overruns, 2);
-    }
-}
+mod tests;

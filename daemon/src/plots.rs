@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 
 use plotters::prelude::*;
 
-use crate::sim::{OutputError, Summary, TraceRow};
+use crate::sim_trace::{OutputError, Summary, TraceRow};
 
 /// Where the font is looked for, in order.
 pub const FONT_PATHS: [&str; 2] = [

@@ -27,10 +27,12 @@ use io_drivers::{open_bus, BusAddress};
 use pneuma_rt::{monotonic_now_ns, RtReport};
 use shm_schema::{AxisName, CommandLimits, RejectReason, ShmNode, ShmNodeOptions};
 
-use crate::can_daq::{CanDaq, RtClock};
+use crate::can_daq::CanDaq;
+use crate::clock::RtClock;
 use crate::config::DaemonConfig;
-use crate::control_loop::{ControlLoop, CycleClock, DaqPort};
+use crate::control_loop::ControlLoop;
 use crate::notify::Notifier;
+use crate::port::{CycleClock, DaqPort};
 use crate::service::{
     CommandAck, QueuedCommand, RingSample, Service, SharedStatus, COMMAND_RING_CAPACITY,
     SAMPLE_RING_CAPACITY,

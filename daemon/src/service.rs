@@ -24,8 +24,8 @@ use shm_schema::{
     MachineState, RejectReason, Rejection, ShmNode, StateSample, SCHEMA_VERSION,
 };
 
-use crate::control_loop::{CommandOutcome, CycleSample};
 use crate::notify::{Notifier, WatchdogGate};
+use crate::port::{CommandOutcome, CycleSample};
 
 /// Capacity of the RT -> service sample ring (4 s at 1 kHz).
 pub const SAMPLE_RING_CAPACITY: usize = 4096;

@@ -1,5 +1,6 @@
-//! The safety state machine of DESIGN.md, as a pure struct: [`SafetyMachine::step`] takes what
-//! one cycle saw ([`SafetyInputs`]) and returns what changed ([`SafetyStep`]). No clock, no I/O.
+//! The safety state machine (docs/design.md#safety-state-machine), as a pure struct:
+//! [`SafetyMachine::step`] takes what one cycle saw ([`SafetyInputs`]) and returns what changed
+//! ([`SafetyStep`]). No clock, no I/O.
 //!
 //! ```text
 //! Boot --DAQ alive--> PreOperational --valid sample--> Ready --arm--> Running

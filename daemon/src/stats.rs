@@ -1,6 +1,6 @@
 //! The statistics of one `pneumad run`: accumulated on the RT thread without allocating
 //! ([`RunAccumulator::record`], preallocated histograms and fault list), turned into the
-//! `--stats-json` document and the exit summary ([`RunStats`], exactly the keys of issue 6) and
+//! `--stats-json` document and the exit summary ([`RunStats`], its fields the keys) and
 //! the `--timing-json` document ([`TimingStats`]: the same latency figures in full plus the
 //! in-cycle SYNC -> RPDO time).
 //!
@@ -12,7 +12,7 @@ use pneuma_rt::{LatencyHistogram, LatencySummary};
 use serde::Serialize;
 use shm_schema::{FaultFlags, MachineState};
 
-use crate::control_loop::CycleSample;
+use crate::port::CycleSample;
 
 /// Histogram bound of the wake-up latency, execution and in-cycle times, us (10 ms; above it
 /// a sample counts as an overflow with its cycle number).
@@ -219,7 +219,9 @@ pub struct TrackingErrorMm {
     pub max_after_2s: f64,
 }
 
-/// The `--stats-json` document and the exit summary: exactly the keys of issue 6.
+/// The `--stats-json` document and the exit summary: its fields are the keys, read by scripts
+/// and by the tests crate (tests/tests/daemon_emulator.rs, tests/tests/fault_matrix.rs), so a
+/// rename is an interface change.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunStats {
     /// Control cycles executed.

@@ -1,0 +1,168 @@
+//! Unit tests of the control loop: sample loss, boot and arm, EMCY, overruns.
+
+use super::*;
+
+/// A DAQ that reports a fixed plant at rest and can drop samples.
+struct FixedDaq {
+    drop_from: u64,
+    writes: u32,
+    safes: u32,
+}
+
+impl DaqPort for FixedDaq {
+    fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault> {
+        if cycle >= self.drop_from {
+            return Err(SampleFault::Timeout);
+        }
+        Ok(Measurement {
+            position_m: 0.5,
+            pressure_1_pa: 4e5,
+            pressure_2_pa: 4e5,
+            supply_pressure_pa: 7e5,
+            truth: None,
+        })
+    }
+    fn write(&mut self, _cycle: u64, _command: ValveCommand) {
+        self.writes += 1;
+    }
+    fn safe(&mut self) {
+        self.safes += 1;
+    }
+}
+
+#[test]
+fn sample_loss_latches_a_fault_after_the_tolerance() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let daq = FixedDaq {
+        drop_from: 5,
+        writes: 0,
+        safes: 0,
+    };
+    let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
+    let mut states = Vec::new();
+    for _ in 0..12 {
+        let s = lp.run_cycle();
+        states.push((s.state, s.faults));
+    }
+    // cycles 5, 6, 7 missed (held), the 4th miss (cycle 8) faults
+    assert_eq!(states[7].0, MachineState::Running);
+    assert_eq!(states[8], (MachineState::Fault, FaultFlags::SENSOR_TIMEOUT));
+    assert_eq!(lp.daq().writes, 8);
+    assert_eq!(lp.daq().safes, 4);
+    // reset while samples are still missing: PreOperational (waits for a valid sample)
+    assert!(lp.reset_fault());
+    assert_eq!(lp.state(), MachineState::PreOperational);
+    assert_eq!(lp.apply_command(Command::Arm), Err(RejectReason::NotReady));
+}
+
+/// A DAQ whose heartbeat and EMCY are scripted per cycle.
+struct ScriptedDaq {
+    cycle: u64,
+    alive_from: u64,
+    emergency_at: Option<u64>,
+    commands: Vec<ValveCommand>,
+}
+
+impl DaqPort for ScriptedDaq {
+    fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault> {
+        self.cycle = cycle;
+        Ok(Measurement {
+            position_m: 0.5,
+            pressure_1_pa: 4e5,
+            pressure_2_pa: 4e5,
+            supply_pressure_pa: 7e5,
+            truth: None,
+        })
+    }
+    fn write(&mut self, _cycle: u64, command: ValveCommand) {
+        self.commands.push(command);
+    }
+    fn safe(&mut self) {
+        self.commands.push(ValveCommand::default());
+    }
+    fn health(&self) -> DaqHealth {
+        DaqHealth {
+            alive: self.cycle >= self.alive_from,
+            emergency_code: (self.emergency_at == Some(self.cycle)).then_some(0x7300),
+            ..DaqHealth::default()
+        }
+    }
+}
+
+#[test]
+fn boot_waits_for_the_daq_arms_once_and_an_emcy_makes_the_valve_safe() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let daq = ScriptedDaq {
+        cycle: 0,
+        alive_from: 3,
+        emergency_at: Some(10),
+        commands: Vec::new(),
+    };
+    let mut lp = ControlLoop::new(&cfg, daq, SimulatedClock::default()).unwrap();
+    lp.arm_when_ready(true);
+    let states: Vec<MachineState> = (0..12).map(|_| lp.run_cycle().state).collect();
+    // Boot until the DAQ is alive at cycle 3, then Ready and armed in the same cycle
+    assert_eq!(&states[..3], &[MachineState::Boot; 3]);
+    assert_eq!(states[3], MachineState::Running);
+    assert_eq!(states[10], MachineState::Fault);
+    let commands = &lp.daq().commands;
+    assert!(
+        commands[..3].iter().all(|c| !c.enable),
+        "safe before the arm"
+    );
+    assert!(commands[3..10].iter().all(|c| c.enable));
+    assert!(commands[10..].iter().all(|c| *c == ValveCommand::default()));
+    assert_eq!(lp.faults(), FaultFlags::DAQ_EMERGENCY);
+    // arm refused while faulted; reset -> Ready; arm -> Running; disarm -> Ready, safe
+    assert_eq!(
+        lp.apply_command(Command::Arm),
+        Err(RejectReason::ArmWhileFaulted)
+    );
+    assert_eq!(lp.apply_command(Command::Reset), Ok(()));
+    assert_eq!(lp.state(), MachineState::Ready);
+    assert_eq!(lp.apply_command(Command::Arm), Ok(()));
+    let s = lp.run_cycle();
+    assert_eq!((s.state, s.run_time_s), (MachineState::Running, 0.0));
+    assert!(s.command.enable);
+    assert_eq!(lp.apply_command(Command::Disarm), Ok(()));
+    let s = lp.run_cycle();
+    assert_eq!(s.state, MachineState::Ready);
+    assert_eq!(s.command, ValveCommand::default());
+    assert_eq!(
+        lp.apply_command(Command::Reset),
+        Err(RejectReason::NotFaulted)
+    );
+}
+
+/// A clock that advances 2.5 periods per cycle: overruns are skipped and counted.
+struct SlowClock {
+    now: u64,
+}
+impl CycleClock for SlowClock {
+    fn wait_until(&mut self, deadline_ns: u64) -> u64 {
+        self.now = self.now.max(deadline_ns);
+        self.now - deadline_ns
+    }
+    fn now_ns(&mut self) -> u64 {
+        self.now += 2_500_000;
+        self.now
+    }
+}
+
+#[test]
+fn overruns_skip_missed_deadlines() {
+    let cfg = DaemonConfig::default();
+    let daq = FixedDaq {
+        drop_from: u64::MAX,
+        writes: 0,
+        safes: 0,
+    };
+    let mut lp = ControlLoop::new_running(&cfg, daq, SlowClock { now: 0 }).unwrap();
+    let s = lp.run_cycle();
+    assert_eq!(s.execution_ns, 2_500_000);
+    // ended at 2.5 ms: deadlines 1 and 2 missed, next is 3
+    assert_eq!(lp.next_cycle(), 3);
+    assert_eq!(s.overruns, 2);
+}
