@@ -47,7 +47,7 @@ pub struct DaqHealth {
     pub heartbeat_lost: bool,
     /// The CAN controller is bus-off.
     pub bus_off: bool,
-    /// Error code of an EMCY (non-zero) received since the previous cycle.
+    /// Error code of an EMCY (non-zero) received in this cycle's read.
     pub emergency_code: Option<u16>,
 }
 
