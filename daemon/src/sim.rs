@@ -7,7 +7,7 @@
 //!   the DAQ does), then samples it. "exact" mode delivers the true states and the true flows
 //!   under the held command; "estimated" mode delivers only the sensor counts of
 //!   [`plant_emulator::SensorModel`] (16-bit, noisy, seeded) scaled back to SI.
-//! - [`SimulatedClock`](crate::clock::SimulatedClock): time jumps to each deadline.
+//! - [`SimulatedClock`]: time jumps to each deadline.
 //! - [`scenario`]: the built-in scenarios, `paper-{prop,vsc}-{under50,over50}` with
 //!   `-noadapt` and `-estimated` variants: 10 s at 1 ms, y_d = 0.5 + 0.45 sin(2 t), Table 2
 //!   gains, Q_hat(0) = 0.5 Q or 1.5 Q.
