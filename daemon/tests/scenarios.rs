@@ -1,5 +1,5 @@
-//! The built-in scenarios of issue 3, run through `pneumad simulate`, checked on the
-//! summary.json they write (the "Must show" bounds).
+//! The built-in scenarios (docs/model.md#paper-scenarios), run through `pneumad simulate`,
+//! checked on the summary.json they write (the bounds each scenario promises).
 
 use std::path::Path;
 use std::process::Command;

@@ -1,7 +1,8 @@
 //! Test helpers: an in-test DAQ node on cannelloni UDP loopback ([`Responder`]), written against
 //! io-drivers and the plant library, independent of the `pneuma-plant` binary.
 //!
-//! It behaves as the DAQ of DESIGN.md in "sync-stepped" mode: boots pre-operational, sends a
+//! It behaves as the DAQ of docs/design.md#the-can-protocol on the SYNC-counted clock
+//! (docs/design.md#clocks): boots pre-operational, sends a
 //! heartbeat every 100 ms of wall time, goes operational on NMT start, and on each SYNC advances
 //! the plant by exactly one period under the valve command in force, samples the sensors
 //! (16-bit counts, noise from the plant config) and answers TPDO1 + TPDO2 with the SYNC's
