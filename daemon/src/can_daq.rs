@@ -309,7 +309,7 @@ impl DaqPort for CanDaq {
     fn sample_time_ns(&self) -> Option<u64> {
         Some(match self.sample_time {
             SampleTime::SyncSent => self.sync_sent_ns,
-            SampleTime::SyncCount => self.syncs_sent * self.period_ns,
+            SampleTime::SyncStepped => self.syncs_sent * self.period_ns,
         })
     }
 
@@ -401,7 +401,7 @@ mod tests {
 
     #[test]
     fn sync_count_sample_time_is_one_period_per_sync_that_left() {
-        let mut daq = daq(SampleTime::SyncCount);
+        let mut daq = daq(SampleTime::SyncStepped);
         let _ = daq.read(0);
         assert_eq!(daq.sample_time_ns(), Some(2_000_000));
         std::thread::sleep(Duration::from_millis(3));

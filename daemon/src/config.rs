@@ -98,8 +98,10 @@ pub struct BusConfig {
     /// integrate over (eqs. 2-3, 19-20). "sync-sent" (default): the master's monotonic clock
     /// as it sent the SYNC that triggered the sample - the true interval on a rig and against
     /// an emulator on the wall clock, also across a late wake-up or skipped deadlines.
-    /// "sync-count": one period per SYNC - for a DAQ whose time advances one period per SYNC
-    /// whatever the wall clock does (`pneuma-plant serve --clock sync-stepped`).
+    /// "sync-stepped": one period per SYNC sent - for a DAQ whose time advances one period per
+    /// SYNC whatever the wall clock does (`pneuma-plant serve --clock sync-stepped`; the same
+    /// SYNC-counted clock, docs/design.md#clocks). The old spelling "sync-count" is accepted
+    /// for one release, with a deprecation warning ([`deprecations`]).
     pub sample_time: SampleTime,
 }
 
@@ -110,8 +112,32 @@ pub enum SampleTime {
     /// The master's monotonic clock when it sent the sample's SYNC.
     #[default]
     SyncSent,
-    /// One loop period per SYNC sent.
-    SyncCount,
+    /// One loop period per SYNC sent (the SYNC-counted clock).
+    #[serde(alias = "sync-count")]
+    SyncStepped,
+}
+
+/// Deprecated spellings in a daemon config's TOML `text`, one message each (naming the dotted
+/// key and the spelling to use); empty when there are none or the text does not parse (the
+/// parse error is reported elsewhere).
+pub fn deprecations(text: &str) -> Vec<String> {
+    let Ok(table) = text.parse::<toml::Table>() else {
+        return Vec::new();
+    };
+    let mut found = Vec::new();
+    let sample_time = table
+        .get("bus")
+        .and_then(|bus| bus.get("sample_time"))
+        .and_then(|value| value.as_str());
+    if sample_time == Some("sync-count") {
+        found.push(
+            "bus.sample_time = \"sync-count\" is deprecated: write \"sync-stepped\" (the same \
+             SYNC-counted clock, named as the emulator's --clock sync-stepped); the old spelling \
+             is accepted for one release"
+                .to_string(),
+        );
+    }
+    found
 }
 
 impl Default for BusConfig {

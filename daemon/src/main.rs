@@ -83,14 +83,12 @@ struct SimulateArgs {
     duration: Option<f64>,
 }
 
-/// A failure with its exit code: 2 for bad arguments or config, 1 otherwise.
-struct Failure {
-    code: u8,
-    error: anyhow::Error,
-}
+/// The exit-code convention of every pneuma binary: 2 for bad arguments or config, 1 for a
+/// runtime failure (pneuma_cli).
+use pneuma_cli::Failure;
 
 fn usage(error: anyhow::Error) -> Failure {
-    Failure { code: 2, error }
+    Failure::bad_input(error)
 }
 
 fn simulate(args: SimulateArgs) -> Result<(), Failure> {
@@ -148,10 +146,7 @@ fn simulate(args: SimulateArgs) -> Result<(), Failure> {
     let started = std::time::Instant::now();
     let result = sim::run(&file, &name).map_err(|e| usage(e.into()))?;
     let wall_s = started.elapsed().as_secs_f64();
-    let written = sim::write_outputs(&result, &file, &out).map_err(|e| Failure {
-        code: 1,
-        error: e.into(),
-    })?;
+    let written = sim::write_outputs(&result, &file, &out).map_err(Failure::runtime)?;
     let s = &result.summary;
     tracing::info!(
         wall_s,
@@ -184,6 +179,9 @@ fn load_run_config(path: &std::path::Path) -> Result<DaemonConfig, Failure> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("reading {}", path.display()))
         .map_err(usage)?;
+    for warning in pneuma_daemon::config::deprecations(&text) {
+        tracing::warn!("{}: {warning}", path.display());
+    }
     let (config, problems) = DaemonConfig::parse_run_file(&text)
         .map_err(|e| usage(anyhow::anyhow!("{}: {e}", path.display())))?;
     if !problems.is_empty() {
@@ -199,6 +197,11 @@ fn load_run_config(path: &std::path::Path) -> Result<DaemonConfig, Failure> {
 fn check_config(args: CheckConfigArgs) -> Result<(), Failure> {
     let config = load_run_config(&args.file)?;
     println!("{}: valid", args.file.display());
+    if let Ok(text) = std::fs::read_to_string(&args.file) {
+        for warning in pneuma_daemon::config::deprecations(&text) {
+            println!("  warning: {warning}");
+        }
+    }
     println!(
         "  loop: {} us ({} Hz), {} missed samples tolerated, overruns {:?} (fault after {})",
         config.loop_.period_us,
@@ -240,13 +243,10 @@ fn check_config(args: CheckConfigArgs) -> Result<(), Failure> {
 }
 
 fn write_json<T: serde::Serialize>(path: &std::path::Path, value: &T) -> Result<(), Failure> {
-    let text = serde_json::to_string_pretty(value).map_err(|e| Failure {
-        code: 1,
-        error: e.into(),
-    })?;
+    let text = serde_json::to_string_pretty(value).map_err(Failure::runtime)?;
     std::fs::write(path, format!("{text}\n"))
         .with_context(|| format!("writing {}", path.display()))
-        .map_err(|error| Failure { code: 1, error })
+        .map_err(Failure::runtime)
 }
 
 fn run(args: RunArgs) -> Result<(), Failure> {
@@ -260,18 +260,12 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
         signal_hook::flag::register(signal, std::sync::Arc::clone(&status.stop))
             .context("installing the SIGTERM/SIGINT handler")
-            .map_err(|error| Failure { code: 1, error })?;
+            .map_err(Failure::runtime)?;
     }
     tracing::info!(config = %args.config.display(), duration_s = ?args.duration, arm = args.arm, "pneumad run");
     let outcome = pneuma_daemon::run::run(&config, &options, status).map_err(|e| match e {
-        RunError::RealtimeRefused(text) => Failure {
-            code: 1,
-            error: anyhow::anyhow!("{text}"),
-        },
-        other => Failure {
-            code: 1,
-            error: other.into(),
-        },
+        RunError::RealtimeRefused(text) => Failure::runtime(anyhow::anyhow!("{text}")),
+        other => Failure::runtime(other),
     })?;
     let s = &outcome.stats;
     let faults: Vec<&str> = s.faults.iter().map(|f| f.fault).collect();
@@ -309,26 +303,12 @@ fn run(args: RunArgs) -> Result<(), Failure> {
 fn main() -> ExitCode {
     // before any thread: one malloc arena, so VmLck holds no per-thread 64 MiB reserves
     pneuma_rt::setup::limit_malloc_arenas();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        // colour on a terminal only: journald and log files get plain text
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+    pneuma_cli::init_logging("info");
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => run(args),
         Command::CheckConfig(args) => check_config(args),
         Command::Simulate(args) => simulate(args),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(f) => {
-            eprintln!("pneumad: {:#}", f.error);
-            ExitCode::from(f.code)
-        }
-    }
+    pneuma_cli::exit("pneumad", result)
 }

@@ -252,3 +252,28 @@ fn refused_realtime_setup_warns_or_refuses_as_configured() {
     assert!(stderr.contains("require_realtime"), "{stderr}");
     assert!(stats.is_none(), "no run, no stats");
 }
+
+/// The SYNC-counted clock is `sync-stepped` on both sides; the daemon's old spelling
+/// `sync-count` still parses to the same clock, and check-config warns that it is deprecated.
+#[test]
+fn the_old_sample_time_spelling_is_accepted_with_a_deprecation_warning() {
+    let tmp = tempfile::tempdir().unwrap();
+    for (spelling, deprecated) in [("sync-stepped", false), ("sync-count", true)] {
+        let path = tmp.path().join(format!("{spelling}.toml"));
+        std::fs::write(&path, format!("[bus]\nsample_time = \"{spelling}\"\n")).unwrap();
+        let out = pneumad(&["check-config", path.to_str().unwrap()]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{spelling}: {stdout}");
+        assert_eq!(
+            stdout.contains("warning: bus.sample_time = \"sync-count\" is deprecated"),
+            deprecated,
+            "{spelling}: {stdout}"
+        );
+        let text = std::fs::read_to_string(&path).unwrap();
+        let config = pneuma_daemon::DaemonConfig::from_toml_str(&text).unwrap();
+        assert_eq!(
+            config.bus.sample_time,
+            pneuma_daemon::config::SampleTime::SyncStepped
+        );
+    }
+}

@@ -150,22 +150,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        // colour on a terminal only: journald and log files get plain text
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "info,iceoryx2_bb_loggers=error".into()),
-        )
-        .init();
+    pneuma_cli::init_logging("info");
     let cli = Cli::parse();
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            tracing::error!("{error:#}");
-            eprintln!("pneuma-logger: {error:#}");
-            ExitCode::FAILURE
+    let result = run(cli).map_err(|error| {
+        tracing::error!("{error:#}");
+        // no daemon on the axis (within --wait): unavailable, as for every pneuma binary
+        let unavailable = matches!(
+            error.downcast_ref::<shm_schema::ShmError>(),
+            Some(
+                shm_schema::ShmError::DaemonNotRunning { .. }
+                    | shm_schema::ShmError::Timeout { .. }
+            )
+        );
+        if unavailable {
+            pneuma_cli::Failure::unavailable(error)
+        } else {
+            pneuma_cli::Failure::runtime(error)
         }
-    }
+    });
+    pneuma_cli::exit("pneuma-logger", result)
 }

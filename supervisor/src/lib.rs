@@ -14,11 +14,12 @@ pub mod commands;
 pub mod status;
 pub mod tui;
 
+// The exit codes: pneuma_cli's convention, shared by every pneuma binary.
 /// Exit code: the command was accepted / the status was read.
-pub const EXIT_OK: u8 = 0;
+pub const EXIT_OK: u8 = pneuma_cli::ExitKind::Ok as u8;
 /// Exit code: the daemon rejected the command.
-pub const EXIT_REJECTED: u8 = 1;
+pub const EXIT_REJECTED: u8 = pneuma_cli::ExitKind::Failure as u8;
 /// Exit code: bad arguments (also clap's).
-pub const EXIT_USAGE: u8 = 2;
+pub const EXIT_USAGE: u8 = pneuma_cli::ExitKind::BadInput as u8;
 /// Exit code: no daemon, no answer in time, or a shared-memory failure.
-pub const EXIT_NO_DAEMON: u8 = 3;
+pub const EXIT_NO_DAEMON: u8 = pneuma_cli::ExitKind::Unavailable as u8;

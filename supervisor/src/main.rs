@@ -262,15 +262,7 @@ fn send(axis: &AxisName, timeout: Duration, commands: &[Command]) -> ExitCode {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        // colour on a terminal only: journald and log files get plain text
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "warn,iceoryx2_bb_loggers=error".into()),
-        )
-        .init();
+    pneuma_cli::init_logging("warn");
     let cli = Cli::parse();
     let timeout = Duration::from_secs_f64(cli.timeout);
     match cli.action.unwrap_or(Action::Watch) {

@@ -66,7 +66,7 @@ fn scenario_files(
     config.realtime.lock_memory = false;
     // most cases run the sync-stepped emulator (one period per SYNC); the wall-clock ones
     // switch back to "sync-sent"
-    config.bus.sample_time = SampleTime::SyncCount;
+    config.bus.sample_time = SampleTime::SyncStepped;
     let daemon_path = dir.join("pneumad.toml");
     std::fs::write(&daemon_path, toml::to_string(&config).unwrap()).unwrap();
     let plant_path = dir.join("plant.toml");

@@ -202,7 +202,7 @@ impl Stack {
         if clock == Clock::SyncStepped {
             set(&mut config, "loop", "overrun_policy", "catch-up".into());
             // the emulator's time advances one period per SYNC
-            set(&mut config, "bus", "sample_time", "sync-count".into());
+            set(&mut config, "bus", "sample_time", "sync-stepped".into());
         }
         for (key, value) in limits {
             set(&mut config, "limits", key, (*value).into());

@@ -351,6 +351,6 @@ pub fn scenario_config(scenario: &str) -> (pneuma_daemon::DaemonConfig, PlantCon
     config.realtime.lock_memory = false;
     config.realtime.hold_cpu_dma_latency = false;
     // the responder steps its plant one period per SYNC
-    config.bus.sample_time = pneuma_daemon::config::SampleTime::SyncCount;
+    config.bus.sample_time = pneuma_daemon::config::SampleTime::SyncStepped;
     (config, file.plant)
 }

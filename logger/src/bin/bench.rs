@@ -222,13 +222,7 @@ fn max_rate(rates: &[f64], seconds: f64) -> anyhow::Result<()> {
 }
 
 fn main() -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "warn,iceoryx2_bb_loggers=error".into()),
-        )
-        .init();
+    pneuma_cli::init_logging("warn");
     match Args::parse().bench {
         Bench::Latency { samples, rate_hz } => latency(samples, rate_hz),
         Bench::Sink {

@@ -127,27 +127,16 @@ struct SingleRun {
 struct UsageError(String);
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+    pneuma_cli::init_logging("info");
     let args = Args::parse();
-    match run(&args) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            if let Some(UsageError(message)) = error.downcast_ref::<UsageError>() {
-                eprintln!("pneuma-latency: invalid argument: {message}");
-                ExitCode::from(2)
-            } else {
-                eprintln!("pneuma-latency: error: {error:#}");
-                ExitCode::FAILURE
-            }
+    let result = run(&args).map_err(|error| {
+        if let Some(UsageError(message)) = error.downcast_ref::<UsageError>() {
+            pneuma_cli::Failure::bad_input(anyhow::anyhow!("invalid argument: {message}"))
+        } else {
+            pneuma_cli::Failure::runtime(error)
         }
-    }
+    });
+    pneuma_cli::exit("pneuma-latency", result)
 }
 
 impl std::fmt::Display for UsageError {

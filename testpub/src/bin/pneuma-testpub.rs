@@ -40,13 +40,7 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| "warn,iceoryx2_bb_loggers=error".into()),
-        )
-        .init();
+    pneuma_cli::init_logging("warn");
     let args = Args::parse();
     if !(args.rate_hz.is_finite() && args.rate_hz > 0.0 && args.rate_hz <= 100_000.0) {
         eprintln!(
