@@ -1,6 +1,10 @@
-//! All plant parameters in one serde/TOML struct whose defaults are MODEL.md's reference.
-//! `plant-emulator/plant.example.toml` lists every key with its default (a test keeps the two
-//! in step). Validation names the bad key by its dotted path, e.g. `cylinder.mass_kg`.
+//! All plant parameters in one serde/TOML struct whose defaults are the reference plant
+//! (docs/model.md#reference-plant), and the checks of what the config alone can judge
+//! ([`PlantConfig::field_problems`]). `plant-emulator/plant.example.toml` lists every key with
+//! its default (a test keeps the two in step). Problems name the bad key by its dotted path,
+//! e.g. `cylinder.mass_kg`. Whether the plant a config builds can be integrated is
+//! `Plant::new`'s check; `PlantConfig::{problems, validate, from_toml_str}`, which answer for
+//! both, are in `plant::validate`, so this module needs nothing from the plant.
 
 use crate::friction::FrictionConfig;
 use crate::sensors::SensorConfig;
@@ -59,7 +63,7 @@ pub struct PlantConfig {
     /// Constant external force on the piston, N, acting like friction (against positive y):
     /// `M y_dd = A (p1 - p2) - F_friction - external_force_n`, eq. (1).
     pub external_force_n: f64,
-    /// Geometry, gas and supply (the paper's Section 7 and MODEL.md).
+    /// Geometry, gas and supply (the paper's Section 7 and docs/model.md#reference-plant).
     pub cylinder: CylinderParams,
     /// Valve flow law and its parameters.
     pub valve: ValveConfig,
@@ -106,10 +110,12 @@ fn prefixed(section: &str, problems: Vec<InvalidParam>) -> impl Iterator<Item = 
 }
 
 impl PlantConfig {
-    /// Every problem found, each naming its dotted key (`cylinder.mass_kg`, ...).
-    pub fn problems(&self) -> Vec<InvalidParam> {
+    /// Every problem the config alone shows, each naming its dotted key (`cylinder.mass_kg`,
+    /// ...). Whether the plant it builds can be integrated is `Plant::new`'s check;
+    /// `PlantConfig::problems` (in `plant::validate`) runs both.
+    pub fn field_problems(&self) -> Vec<InvalidParam> {
         let mut out = Vec::new();
-        // A bound on |F| keeps the fixed-step integration meaningful (fuzz finding 1: 1e9 N
+        // A bound on |F| keeps the fixed-step integration meaningful (docs/fuzzing.md finding 1: 1e9 N
         // is finite but turns the state into NaN within two steps): ten times the cylinder's
         // stall force A (p_s - p_atm) is far beyond any load the axis can hold.
         let cyl = &self.cylinder;
@@ -155,7 +161,7 @@ impl PlantConfig {
                 ),
             ));
         }
-        // a pneumatic piston moves a few m/s (fuzz findings 4 and 6: 1.6e3 and 4.0e5 m/s)
+        // a pneumatic piston moves a few m/s (docs/fuzzing.md findings 4 and 6: 1.6e3 and 4.0e5 m/s)
         if init.velocity_mps.is_finite() && init.velocity_mps.abs() > MAX_INITIAL_SPEED_MPS {
             out.push(InvalidParam::new(
                 "initial.velocity_mps",
@@ -177,7 +183,7 @@ impl PlantConfig {
             }
         }
         // The LuGre bristles never deflect beyond F_s / sigma0 in steady state; a start far
-        // beyond it is not a physical state and makes the z equation stiff (fuzz finding 2).
+        // beyond it is not a physical state and makes the z equation stiff (docs/fuzzing.md finding 2).
         let friction = &self.friction;
         let max_bristle_m = friction.static_n / friction.sigma0_n_per_m;
         if init.bristle_z_m.is_finite()
@@ -193,7 +199,7 @@ impl PlantConfig {
             ));
         }
         // a chamber starts at most at a few times the supply: far above it the gas spring is
-        // too stiff for the integrator (fuzz finding 5: p1 = 3.2e118 Pa gave NaN at once)
+        // too stiff for the integrator (docs/fuzzing.md finding 5: p1 = 3.2e118 Pa gave NaN at once)
         let max_initial_pa = INITIAL_PRESSURE_SUPPLY_FACTOR * self.cylinder.supply_pressure_pa;
         for (name, value) in [("initial.p1_pa", init.p1_pa), ("initial.p2_pa", init.p2_pa)] {
             if let Err(e) = require_positive(name, value) {
@@ -208,30 +214,13 @@ impl PlantConfig {
                 ));
             }
         }
-        // every field in range: can the integrator step it? (fuzz finding 3)
-        if out.is_empty() {
-            if let Some(problem) = crate::plant::Plant::build(*self).stiffness_problem() {
-                out.push(problem);
-            }
-        }
         out
     }
 
-    /// `Ok` when valid, else every problem.
-    pub fn validate(&self) -> Result<(), ConfigError> {
-        let problems = self.problems();
-        if problems.is_empty() {
-            Ok(())
-        } else {
-            Err(ConfigError::Invalid(problems))
-        }
-    }
-
-    /// Parses and validates a TOML document (missing keys take their defaults).
-    pub fn from_toml_str(text: &str) -> Result<Self, ConfigError> {
-        let config: Self = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        config.validate()?;
-        Ok(config)
+    /// Parses a TOML document (missing keys take their defaults) without validating it
+    /// (`PlantConfig::from_toml_str` parses and validates).
+    pub(crate) fn parse_toml_str(text: &str) -> Result<Self, ConfigError> {
+        toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))
     }
 
     /// The config as a TOML document.

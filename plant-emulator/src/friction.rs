@@ -16,7 +16,8 @@
 use pneumatics::model::{require_positive, InvalidParam};
 use serde::{Deserialize, Serialize};
 
-/// LuGre parameters (MODEL.md's reference for a 25 mm cylinder).
+/// LuGre parameters (defaults: the reference plant of docs/model.md#reference-plant, a 25 mm
+/// cylinder).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FrictionConfig {
@@ -252,7 +253,7 @@ mod tests {
             1e-4, 3e-4, 1e-3, 3e-3, 0.01, 0.02, 0.05, 0.1, 0.3, 0.9, 2.0, -1e-3, -0.01, -0.5,
         ] {
             let simulated = settled_friction(&model, velocity);
-            // MODEL.md / issue 2: F_c + (F_s - F_c) e^-(v/v_s)^2 + sigma2 v, odd in v
+            // docs/model.md#friction: F_c + (F_s - F_c) e^-(v/v_s)^2 + sigma2 v, odd in v
             let expected = velocity.signum()
                 * (c.coulomb_n
                     + (c.static_n - c.coulomb_n)
@@ -274,7 +275,7 @@ mod tests {
         let at_speed = model.steady_state_force_n(0.9);
         assert!((at_rest - 15.0).abs() < 0.01, "{at_rest}");
         assert!(at_minimum < at_rest && at_minimum < at_speed);
-        // MODEL.md: about 35 N at 0.9 m/s
+        // docs/model.md#friction: about 35 N at 0.9 m/s
         assert!((at_speed - 35.2).abs() < 0.1, "{at_speed}");
     }
 

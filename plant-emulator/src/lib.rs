@@ -1,37 +1,59 @@
-//! The simulated plant of the pneumatic servo axis (MODEL.md): a double-acting cylinder driven
-//! by a proportional 5/3 valve, with LuGre friction, inelastic end stops, optional spool
-//! dynamics and the sensors as a CAN DAQ sees them. Pure and deterministic: `Plant::advance`
-//! steps a plain `PlantState` with fixed-step RK4 and allocates nothing; threads, sockets and
-//! clocks live in the `pneuma-plant` binary.
+//! The simulated plant of the pneumatic servo axis (docs/model.md#plant): a double-acting
+//! cylinder driven by a proportional 5/3 valve, with LuGre friction, inelastic end stops,
+//! optional spool dynamics and the sensors as a CAN DAQ sees them. Pure and deterministic:
+//! `Plant::advance` steps a plain `PlantState` with fixed-step RK4 and allocates nothing;
+//! threads, sockets and clocks live in the `pneuma-plant` binary.
 //!
-//! - module [`config`]: [`PlantConfig`], every parameter (TOML, defaults = MODEL.md), validation;
-//! - module [`plant`]: [`Plant`], [`PlantState`], [`PlantSignals`]: eqs. (1)-(3) in time;
+//! The plant (what the daemon and the tests build on):
+//! - module [`config`]: [`PlantConfig`], every parameter (TOML, defaults =
+//!   docs/model.md#reference-plant), the checks of the config alone;
+//! - module [`plant`]: [`Plant`], [`PlantState`], [`PlantSignals`]: eqs. (1)-(3) in time, the
+//!   stiffness guard, what a valid config is;
 //! - module [`valve`]: the reference polynomial valve (eq. 17) and the ISO 6358 valve, spool dynamics;
 //! - module [`friction`]: LuGre friction;
 //! - module [`sensors`]: 16-bit counts, noise, faults ([`SensorModel`]);
 //! - module [`command`]: open-loop command profiles ([`CommandProfile`]);
 //! - module [`offline`]: an open-loop run to a CSV trace (`pneuma-plant offline`);
-//! - module [`rng`]: the seeded generator behind the noise;
-//! - module [`daq_node`]: [`DaqNode`], the plant as a CANopen-style DAQ node on the bus (pure
-//!   state machine behind `pneuma-plant serve`); [`daq_faults`]: its fault injection;
-//!   [`serve_config`]: the serve config (`[daq]` + the plant).
+//! - module [`rng`]: the seeded generator behind the noise.
+//!
+//! Above it, the reference DAQ firmware (module [`daq`]): [`DaqNode`], the plant as a
+//! CANopen-style DAQ node on the bus (pure state machine behind `pneuma-plant serve`), its
+//! fault injection and the serve config. `daq_node`, `daq_faults` and `serve_config` are its
+//! old paths, kept as re-exports.
 
 pub mod command;
 pub mod config;
-pub mod daq_faults;
-pub mod daq_node;
+pub mod daq;
 pub mod friction;
 pub mod offline;
 pub mod plant;
 pub mod rng;
 pub mod sensors;
-pub mod serve_config;
 pub mod valve;
+
+pub use daq::serve_config;
+
+/// The old path of the DAQ node's items (now [`daq`]).
+pub mod daq_node {
+    pub use crate::daq::{
+        nmt_name, Actions, ClockMode, DaqNode, FaultActivation, FaultEffects, NodeSettings,
+        NodeSummary, RejectCounts, TraceRow, MAX_ACTION_FRAMES, MAX_DELAYED_FRAMES,
+    };
+}
+
+/// The old path of the DAQ node's fault injection (now [`daq::fault_spec`] and
+/// [`daq::fault_control`]).
+pub mod daq_faults {
+    pub use crate::daq::fault_control::*;
+    pub use crate::daq::fault_spec::*;
+}
 
 pub use command::{CommandProfile, CommandSampler, CommandSpecError};
 pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
-pub use daq_faults::{FaultControl, FaultKind, FaultSpec, FaultSpecError};
-pub use daq_node::{Actions, ClockMode, DaqNode, NodeSettings, NodeSummary, TraceRow};
+pub use daq::{
+    Actions, ClockMode, DaqConfig, DaqNode, FaultCode, FaultControl, FaultKind, FaultSpec,
+    FaultSpecError, NodeSettings, NodeSummary, ServeConfig, ServeConfigError, TraceRow,
+};
 pub use friction::{FrictionConfig, LuGre};
 pub use offline::{run_offline, OfflineSummary, CSV_HEADER};
 pub use plant::{EndStop, Plant, PlantSignals, PlantState};
@@ -39,5 +61,4 @@ pub use sensors::{
     parse_fault_spec, SensorChannel, SensorConfig, SensorCounts, SensorFault, SensorModel,
     SensorReadings,
 };
-pub use serve_config::{DaqConfig, ServeConfig, ServeConfigError};
 pub use valve::{IsoOpening, OpeningGains, SpoolConfig, Valve, ValveConfig, ValveKind};

@@ -1,7 +1,7 @@
 //! The proportional 5/3 valve: mass flows into the two chambers from the chamber pressures and
 //! the valve opening, by one of two laws, plus the optional spool dynamics.
 //!
-//! - `polynomial` (default): the project's reference model of eq. (17) (MODEL.md), with the
+//! - `polynomial` (default): the project's reference model of eq. (17) (docs/model.md#valve-flow-model), with the
 //!   TRUE flow maxima `Q`: `q = Q f_p(x) f_u(|u|)` via `pneumatics::model::flow_regressors` and
 //!   `mass_flows`. This is exactly the model the controller inverts (with its estimates of Q).
 //! - `iso6358`: the ISO 6358 law that the polynomials approximate, so that the controller's
@@ -52,7 +52,7 @@ pub enum ValveKind {
 /// How the ISO 6358 valve's opening scales with the command `u`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 pub enum IsoOpening {
-    /// `C_eff = C f_u(|u|)`, f_u of MODEL.md.
+    /// `C_eff = C f_u(|u|)`, f_u of docs/model.md#valve-flow-model.
     #[default]
     #[serde(rename = "f_u")]
     CommandCurve,
@@ -503,7 +503,7 @@ mod tests {
 
     #[test]
     fn polynomial_and_iso_agree_within_the_fit_error() {
-        // MODEL.md: the polynomials fit the ISO curves within 0.05 (exhaust) and 0.21 (fill)
+        // docs/model.md#valve-flow-model: the polynomials fit the ISO curves within 0.05 (exhaust) and 0.21 (fill)
         // of the maximum flow.
         let poly = Valve::new(&ValveConfig::default(), &CylinderParams::default());
         let iso = iso_valve();

@@ -1,4 +1,5 @@
-//! `pneuma-plant`: the plant emulator of pneuma (MODEL.md's pneumatic servo axis).
+//! `pneuma-plant`: the plant emulator of pneuma (the pneumatic servo axis of
+//! docs/model.md#plant), the command line around the `plant_emulator` library.
 //!
 //! Subcommands:
 //! - `offline`: runs the plant open loop from a valve command profile and writes a CSV trace

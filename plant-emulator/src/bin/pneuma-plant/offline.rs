@@ -19,7 +19,7 @@ pub struct OfflineArgs {
     /// Simulated duration, s.
     #[arg(long, value_name = "SECONDS")]
     duration: f64,
-    /// Plant config (TOML; see plant-emulator/plant.example.toml). Default: MODEL.md's values.
+    /// Plant config (TOML; see plant-emulator/plant.example.toml). Default: the reference plant (docs/model.md#reference-plant).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
     /// Integrator step, us (overrides integrator.step_s).

@@ -7,9 +7,10 @@ use io_drivers::{BusAddress, NodeId};
 use pneuma_rt::RtConfig;
 use serde::{Deserialize, Serialize};
 
+use super::clock::ClockMode;
+use super::fault_spec::FaultSpec;
+use super::node::NodeSettings;
 use crate::config::{ConfigError, PlantConfig};
-use crate::daq_faults::FaultSpec;
-use crate::daq_node::{ClockMode, NodeSettings};
 
 /// Longest nominal period accepted, s.
 pub const MAX_PERIOD_S: f64 = 1.0;
@@ -204,7 +205,7 @@ impl ServeConfig {
 mod tests {
     use super::*;
 
-    const EXAMPLE: &str = include_str!("../serve.example.toml");
+    const EXAMPLE: &str = include_str!("../../serve.example.toml");
 
     #[test]
     fn example_file_is_the_defaults() {

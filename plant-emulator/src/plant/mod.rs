@@ -1,4 +1,4 @@
-//! The plant in time: state, derivatives and the fixed-step RK4 integrator.
+//! The plant in time: state, derivatives and the fixed-step RK4 integrator (docs/model.md#plant).
 //!
 //! State `x = [y, y_dot, p1, p2, z, spool position, spool velocity]` (m, m/s, Pa, Pa, m, 1, 1/s):
 //! - mechanics, eq. (1): `M y_dd = A (p1 - p2) - F_friction(y_dot, z) - F_external`;
@@ -14,85 +14,24 @@
 //! stop is zeroed. The piston never passes through.
 //!
 //! Integration: classical RK4 with the configured step `h` (default 10 us), the command held
-//! constant over the step (zero-order hold, as the DAQ does). Stiffness guard: before each
-//! step the fastest local rate `lambda` is bounded (LuGre bristles `sigma0 |v| / F_c`, chamber
-//! pressure `(r R T |dq/dp| + r A |v|) / V_i`, mechanical `sqrt(k/M) + (sigma1+sigma2)/M` with
-//! the bristle and gas-spring stiffness `k`), and the step is split into `n = ceil(lambda h /
-//! 0.5)` equal sub-steps (RK4 is stable to `lambda h = 2.78` and accurate to about 1e-4 per step
-//! at 0.5). A bound precomputed for the worst-case volumes makes the check a multiply-add per
-//! step: with the reference values at 10 us it needs no sub-steps below 4.6 m/s (polynomial
-//! valve) or 2.3 m/s (ISO valve); a coarse step (e.g. 1 ms) is sub-stepped only where needed.
-//! This keeps the explicit method deterministic and allocation-free without an implicit solve
-//! for `z`.
+//! constant over the step (zero-order hold, as the DAQ does), sub-stepped where the dynamics
+//! are stiffer than the step allows ([`stiffness`]).
+//!
+//! - [`state`]: the plain data ([`PlantState`], [`EndStop`], [`PlantSignals`]);
+//! - [`stiffness`]: the sub-step rule and the stiffness check of [`Plant::new`];
+//! - [`validate`]: what a valid [`PlantConfig`] is (its fields, then the plant's stiffness).
+
+mod state;
+mod stiffness;
+mod validate;
+
+pub use state::{EndStop, PlantSignals, PlantState};
 
 use crate::config::{ConfigError, PlantConfig};
 use crate::friction::LuGre;
 use crate::sensors::SensorModel;
 use crate::valve::{OpeningGains, Valve};
-use pneumatics::model::{CylinderParams, FlowMaxima, InvalidParam};
-use serde::{Deserialize, Serialize};
-
-/// The plant's state: plain data, `Copy`, everything SI.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct PlantState {
-    /// Simulated time, s.
-    pub time_s: f64,
-    /// Piston position y, m, in [0, L].
-    pub position_m: f64,
-    /// Piston velocity, m/s.
-    pub velocity_mps: f64,
-    /// Chamber 1 pressure, Pa absolute.
-    pub p1_pa: f64,
-    /// Chamber 2 pressure, Pa absolute.
-    pub p2_pa: f64,
-    /// LuGre bristle deflection z, m.
-    pub bristle_z_m: f64,
-    /// Spool position (normalized opening, 1 = fully open towards chamber 1); equals the
-    /// command after each step when the spool dynamics are off.
-    pub spool_position: f64,
-    /// Spool velocity, 1/s.
-    pub spool_velocity_per_s: f64,
-}
-
-/// Which end stop the piston rests against, if any.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum EndStop {
-    /// Not at a stop (or leaving one).
-    None,
-    /// At y = 0, moving or pushed towards it.
-    Lower,
-    /// At y = L, moving or pushed towards it.
-    Upper,
-}
-
-/// True values of the plant at one instant, for logs and the controller's "exact" mode.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct PlantSignals {
-    /// Piston acceleration y_dd, m/s^2 (eq. 1, 0 into an end stop).
-    pub acceleration_mps2: f64,
-    /// LuGre friction force, N (positive opposes positive motion).
-    pub friction_n: f64,
-    /// Mass flow into chamber 1, kg/s.
-    pub q1_kgps: f64,
-    /// Mass flow into chamber 2, kg/s.
-    pub q2_kgps: f64,
-    /// Chamber 1 pressure rate, Pa/s (eq. 2).
-    pub p1_rate_pa_per_s: f64,
-    /// Chamber 2 pressure rate, Pa/s (eq. 3).
-    pub p2_rate_pa_per_s: f64,
-    /// Bristle deflection rate z_dot, m/s.
-    pub bristle_rate_mps: f64,
-    /// Valve opening in [-1, 1] that produced the flows (command, or spool position).
-    pub valve_opening: f64,
-    /// Regressors `[f1^1 f1^2 f2^1 f2^2]` with `q_i^j = Q_i^j f_i^j` (eq. 17; for the ISO valve
-    /// the effective ones, see [`crate::valve`]).
-    pub regressors: [f64; 4],
-    /// Flow maxima `[Q1^1 Q1^2 Q2^1 Q2^2]`, kg/s (true ones; effective for the ISO valve).
-    pub flow_maxima: FlowMaxima,
-    /// End stop the piston rests against.
-    pub end_stop: EndStop,
-}
+use pneumatics::model::{CylinderParams, InvalidParam};
 
 /// Integrated variables, in state order.
 type Vector = [f64; 7];
@@ -103,11 +42,6 @@ const P2: usize = 3;
 const Z: usize = 4;
 const SPOOL_X: usize = 5;
 const SPOOL_V: usize = 6;
-
-/// RK4's accuracy target for `lambda h` per (sub-)step.
-const STIFFNESS_STEP_LIMIT: f64 = 0.5;
-/// At most this many sub-steps per step (reached only by absurd configs).
-const MAX_SUBSTEPS: u32 = 1000;
 
 /// Everything a derivative evaluation computes besides the rates.
 #[derive(Debug, Clone, Copy)]
@@ -139,22 +73,36 @@ pub struct Plant {
     pneumatic_gain_bound: f64,
     /// Fast stiffness check: the local rate is at most `rate_bound_at_rest_per_s +
     /// rate_bound_per_speed * |v|` (1/s, 1/m) while both pressures stay below
-    /// `rate_bound_pressure_ceiling_pa` (worst-case volumes, see [`Plant::new`]).
+    /// `rate_bound_pressure_ceiling_pa` (worst-case volumes, see [`stiffness`]).
     rate_bound_at_rest_per_s: f64,
     rate_bound_per_speed: f64,
     rate_bound_pressure_ceiling_pa: f64,
 }
 
 impl Plant {
-    /// A plant for a config; fails with every problem named when the config is invalid.
+    /// A plant for a config; fails with every problem named when the config is invalid: the
+    /// checks of the config alone ([`PlantConfig::field_problems`]) first, then, when they all
+    /// pass, whether the plant can be integrated at its step ([`Plant::stiffness_problem`],
+    /// named by the parameter behind the fastest rate and `integrator.step_s`).
     pub fn new(config: PlantConfig) -> Result<Self, ConfigError> {
-        config.validate()?;
-        Ok(Self::build(config))
+        Self::checked(config).map_err(ConfigError::Invalid)
     }
 
-    /// The plant of a config whose field-by-field checks passed (no stiffness check: that is
-    /// [`Plant::stiffness_problem`], which `PlantConfig::validate` runs on this).
-    pub(crate) fn build(config: PlantConfig) -> Self {
+    /// [`Plant::new`] with the problems as a list (empty never: `Err` has at least one).
+    pub(crate) fn checked(config: PlantConfig) -> Result<Self, Vec<InvalidParam>> {
+        let problems = config.field_problems();
+        if !problems.is_empty() {
+            return Err(problems);
+        }
+        let plant = Self::build(config);
+        match plant.stiffness_problem() {
+            Some(problem) => Err(vec![problem]),
+            None => Ok(plant),
+        }
+    }
+
+    /// The plant of a config whose field checks passed (the stiffness check is the caller's).
+    fn build(config: PlantConfig) -> Self {
         let cylinder = config.cylinder;
         let valve = Valve::new(&config.valve, &cylinder);
         let mut plant = Self {
@@ -173,98 +121,8 @@ impl Plant {
             rate_bound_per_speed: 0.0,
             rate_bound_pressure_ceiling_pa: 0.0,
         };
-        // Worst case of `local_rate_per_s` over the stroke: both chambers at their dead
-        // volume (smaller than any real pair, so an upper bound) and both pressures at the
-        // ceiling (twice the supply; above it the exact rate is computed instead).
-        let ceiling = 2.0 * cylinder.supply_pressure_pa;
-        let smallest = cylinder.dead_volume_1_m3.min(cylinder.dead_volume_2_m3);
-        let worst_case_state = [0.0, 0.0, ceiling, ceiling, 0.0, 0.0, 0.0];
-        plant.rate_bound_at_rest_per_s = plant.local_rate_per_s(
-            &worst_case_state,
-            cylinder.dead_volume_1_m3,
-            cylinder.dead_volume_2_m3,
-        );
-        plant.rate_bound_per_speed = plant
-            .friction
-            .stiffness_bound_per_s(1.0)
-            .max(cylinder.heat_ratio * cylinder.area_m2 / smallest);
-        plant.rate_bound_pressure_ceiling_pa = ceiling;
+        plant.set_rate_bounds();
         plant
-    }
-
-    /// `Some` when the plant at rest is too stiff for its integrator step: more than
-    /// `MAX_SUBSTEPS` sub-steps per step (beyond the cap RK4 goes unstable and the state turns
-    /// to NaN: fuzz finding 3, `friction.sigma1_ns_per_m = 8.9e56`). Names the parameter
-    /// behind the fastest rate.
-    pub(crate) fn stiffness_problem(&self) -> Option<InvalidParam> {
-        let h = self.config.integrator.step_s;
-        let needed = self.rate_bound_at_rest_per_s * h / STIFFNESS_STEP_LIMIT;
-        if needed.is_finite() && needed <= f64::from(MAX_SUBSTEPS) {
-            return None;
-        }
-        let c = &self.cylinder;
-        let f = self.friction.config();
-        let smallest = c.dead_volume_1_m3.min(c.dead_volume_2_m3);
-        let pneumatic = self.pneumatic_gain_bound / smallest;
-        let (stiffness, damping) = if f.enabled {
-            (
-                (f.sigma0_n_per_m * self.inverse_mass).sqrt(),
-                (f.sigma1_ns_per_m + f.sigma2_ns_per_m) * self.inverse_mass,
-            )
-        } else {
-            (0.0, 0.0)
-        };
-        let spool = if self.config.spool.enabled {
-            self.spool_omega
-        } else {
-            0.0
-        };
-        let candidates = [
-            (
-                pneumatic,
-                "valve",
-                "the valve's flow gain over the smallest dead volume",
-            ),
-            (
-                damping,
-                if f.sigma1_ns_per_m >= f.sigma2_ns_per_m {
-                    "friction.sigma1_ns_per_m"
-                } else {
-                    "friction.sigma2_ns_per_m"
-                },
-                "LuGre damping (sigma1 + sigma2) / cylinder.mass_kg",
-            ),
-            (
-                stiffness,
-                "friction.sigma0_n_per_m",
-                "sqrt(sigma0 / cylinder.mass_kg)",
-            ),
-            (
-                spool,
-                "spool.natural_frequency_hz",
-                "the spool's natural frequency",
-            ),
-        ];
-        let (rate, field, what) = candidates
-            .into_iter()
-            .map(|(rate, field, what)| {
-                (if rate.is_finite() { rate } else { f64::MAX }, field, what)
-            })
-            .fold((f64::MIN, "integrator.step_s", "the plant"), |best, c| {
-                if c.0 > best.0 {
-                    c
-                } else {
-                    best
-                }
-            });
-        Some(InvalidParam::new(
-            field,
-            format!(
-                "makes the plant too stiff for integrator.step_s = {h:e} s: {what} is {rate:e} \
-                 1/s, which needs {needed:e} RK4 sub-steps per step (at most {MAX_SUBSTEPS}); \
-                 lower it or the step"
-            ),
-        ))
     }
 
     /// The config the plant was built from.
@@ -375,55 +233,6 @@ impl Plant {
         }
         from_vector(state, &x);
         state.time_s += h;
-    }
-
-    /// How many sub-steps the step `h` needs at `x` (see the module docs).
-    #[inline]
-    fn substeps(&self, x: &Vector, h: f64) -> u32 {
-        // fast path: the precomputed bound says one step is enough
-        let speed = x[V].abs();
-        let bound = self.rate_bound_at_rest_per_s + self.rate_bound_per_speed * speed;
-        let below_ceiling = x[P1].max(x[P2]) <= self.rate_bound_pressure_ceiling_pa;
-        if below_ceiling && bound * h <= STIFFNESS_STEP_LIMIT {
-            return 1;
-        }
-        let (v1, v2) = self
-            .cylinder
-            .volumes(x[Y].clamp(0.0, self.cylinder.stroke_m));
-        let needed = (self.local_rate_per_s(x, v1, v2) * h / STIFFNESS_STEP_LIMIT).ceil();
-        if needed.is_finite() && needed > 1.0 {
-            (needed as u32).min(MAX_SUBSTEPS)
-        } else {
-            1
-        }
-    }
-
-    /// Upper bound of the fastest local rate at `x` with chamber volumes `v1, v2`, 1/s:
-    /// chamber pressure `(r R T |dq/dp| + r A |v|) / V_i`, LuGre bristles `sigma0 |v| / F_c`,
-    /// mechanical `sqrt(k/M) + (sigma1 + sigma2)/M` with the bristle and gas-spring stiffness
-    /// `k = sigma0 + r p A^2 (1/V1 + 1/V2)`, and the spool's natural frequency.
-    fn local_rate_per_s(&self, x: &Vector, v1: f64, v2: f64) -> f64 {
-        let c = &self.cylinder;
-        let speed = x[V].abs();
-        let pneumatic = (self.pneumatic_gain_bound + c.heat_ratio * c.area_m2 * speed) / v1.min(v2);
-        let bristle = self.friction.stiffness_bound_per_s(speed);
-        let f = self.friction.config();
-        let highest_pressure = x[P1].max(x[P2]).max(c.supply_pressure_pa);
-        let gas_stiffness =
-            c.heat_ratio * highest_pressure * c.area_m2 * c.area_m2 * (1.0 / v1 + 1.0 / v2);
-        let (bristle_stiffness, damping) = if f.enabled {
-            (f.sigma0_n_per_m, f.sigma1_ns_per_m + f.sigma2_ns_per_m)
-        } else {
-            (0.0, 0.0)
-        };
-        let mechanical = ((bristle_stiffness + gas_stiffness) * self.inverse_mass).sqrt()
-            + damping * self.inverse_mass;
-        let spool = if self.config.spool.enabled {
-            self.spool_omega
-        } else {
-            0.0
-        };
-        pneumatic.max(bristle).max(mechanical).max(spool)
     }
 
     /// One classical RK4 step of `h` on `x`, then the end-stop clamp.

@@ -1,5 +1,7 @@
-//! Fault injection of the emulated DAQ node (`pneuma-plant serve --fault SPEC`): what can go
-//! wrong on a real CAN I/O module, each observable on the bus.
+//! The faults the DAQ node can inject (`pneuma-plant serve --fault SPEC`): what can go wrong on
+//! a real CAN I/O module, each observable on the bus; [`FaultKind`], [`FaultSpec`] and the SPEC
+//! text. Switching them at run time is [`super::fault_control`]; their effects on frames are
+//! [`super::tpdo`] and [`super::schedule`].
 //!
 //! # SPEC grammar
 //!
@@ -27,36 +29,12 @@
 //! Examples: `drop-tpdo:0.1`, `delay-tpdo:300us`, `offset-sensor:p1:20000`,
 //! `corrupt-crc@1.5s`, `silent-after:2s`, `stuck-valve:0.3@0.5s`.
 //!
-//! # Switching at run time: the fault control frame
-//!
-//! Besides `--fault` (scheduled by START), faults are switched while the node runs by a
-//! private frame on COB-ID [`FAULT_CONTROL_BASE`] + node id (0x690 for node 0x10; 0x680..0x6DF
-//! is unassigned in CiA 301's predefined connection set), 8 bytes:
-//!
-//! | byte | meaning |
-//! |---|---|
-//! | 0 | operation: 0x01 switch on, 0x00 switch this kind off, 0xFF switch every fault off |
-//! | 1 | kind code ([`FaultKind::code`]: 1 drop-tpdo, 2 duplicate-tpdo, 3 delay-tpdo, 4 corrupt-crc, 5 freeze-counter, 6 stuck-sensor, 7 offset-sensor, 8 dropout-sensor, 9 silent, 10 no-heartbeat, 11 stuck-valve, 12 emcy) |
-//! | 2 | channel (0 position, 1 p1, 2 p2, 3 supply) for the sensor kinds, else 0 |
-//! | 3 | reserved, 0 |
-//! | 4..8 | parameter, f32 little endian, SI (fraction, seconds, m or Pa, probability, opening, or the EMCY code) |
-//!
-//! `pneuma-plant fault-frame SPEC` prints that frame as `ID#HEX` for `pneuma-can send`.
-//! A silent node still obeys the control frame (it listens), so `silent` can be switched off.
+//! At run time faults are switched by the fault control frame ([`super::fault_control`]).
 
-use io_drivers::{CanFrame, NodeId};
 use serde::Serialize;
 
 use crate::sensors::SensorChannel;
 
-/// COB-ID base of the fault control frame (+ node id).
-pub const FAULT_CONTROL_BASE: u32 = 0x680;
-/// Fault control operation: switch every fault off.
-pub const FAULT_OP_CLEAR_ALL: u8 = 0xFF;
-/// Fault control operation: switch a fault on.
-pub const FAULT_OP_ON: u8 = 0x01;
-/// Fault control operation: switch a fault kind off.
-pub const FAULT_OP_OFF: u8 = 0x00;
 /// Longest TPDO delay accepted, s.
 pub const MAX_TPDO_DELAY_S: f64 = 10.0;
 
@@ -111,25 +89,6 @@ pub struct FaultSpecError {
     pub spec: String,
     /// What is wrong.
     pub reason: String,
-}
-
-/// A fault control frame that cannot be read.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("fault control frame: {0}")]
-pub struct FaultControlError(pub String);
-
-/// What a fault control frame asks for.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum FaultControl {
-    /// Switch this fault on now.
-    On(FaultKind),
-    /// Switch off the fault of this kind code (for sensor kinds: on this channel).
-    Off {
-        code: u8,
-        channel: Option<SensorChannel>,
-    },
-    /// Switch every fault off.
-    ClearAll,
 }
 
 /// A duration `300us`, `2ms`, `1.5s` or a bare number of seconds, in s.
@@ -187,38 +146,7 @@ fn parse_emcy_code(text: &str) -> Result<u16, String> {
 impl FaultKind {
     /// The kind's name in specs (`drop-tpdo`, ...).
     pub fn name(&self) -> &'static str {
-        match self {
-            FaultKind::DropTpdo { .. } => "drop-tpdo",
-            FaultKind::DuplicateTpdo => "duplicate-tpdo",
-            FaultKind::DelayTpdo { .. } => "delay-tpdo",
-            FaultKind::CorruptCrc => "corrupt-crc",
-            FaultKind::FreezeCounter => "freeze-counter",
-            FaultKind::StuckSensor { .. } => "stuck-sensor",
-            FaultKind::OffsetSensor { .. } => "offset-sensor",
-            FaultKind::DropoutSensor { .. } => "dropout-sensor",
-            FaultKind::Silent => "silent",
-            FaultKind::NoHeartbeat => "no-heartbeat",
-            FaultKind::StuckValve { .. } => "stuck-valve",
-            FaultKind::Emcy { .. } => "emcy",
-        }
-    }
-
-    /// The kind code of the fault control frame.
-    pub fn code(&self) -> u8 {
-        match self {
-            FaultKind::DropTpdo { .. } => 1,
-            FaultKind::DuplicateTpdo => 2,
-            FaultKind::DelayTpdo { .. } => 3,
-            FaultKind::CorruptCrc => 4,
-            FaultKind::FreezeCounter => 5,
-            FaultKind::StuckSensor { .. } => 6,
-            FaultKind::OffsetSensor { .. } => 7,
-            FaultKind::DropoutSensor { .. } => 8,
-            FaultKind::Silent => 9,
-            FaultKind::NoHeartbeat => 10,
-            FaultKind::StuckValve { .. } => 11,
-            FaultKind::Emcy { .. } => 12,
-        }
+        self.code().name()
     }
 
     /// The sensor channel of a sensor fault.
@@ -228,19 +156,6 @@ impl FaultKind {
             | FaultKind::OffsetSensor { channel, .. }
             | FaultKind::DropoutSensor { channel, .. } => Some(*channel),
             _ => None,
-        }
-    }
-
-    /// The parameter as carried by the control frame (0 when there is none).
-    fn parameter(&self) -> f64 {
-        match *self {
-            FaultKind::DropTpdo { fraction } => fraction,
-            FaultKind::DelayTpdo { delay_s } => delay_s,
-            FaultKind::OffsetSensor { offset, .. } => offset,
-            FaultKind::DropoutSensor { probability, .. } => probability,
-            FaultKind::StuckValve { opening } => opening,
-            FaultKind::Emcy { code } => f64::from(code),
-            _ => 0.0,
         }
     }
 
@@ -261,70 +176,6 @@ impl FaultKind {
             FaultKind::Emcy { code } => format!("emcy:0x{code:04X}"),
             _ => self.name().to_string(),
         }
-    }
-
-    /// A fault from its kind code, channel and parameter (the control frame's fields).
-    fn from_code(code: u8, channel: u8, parameter: f64) -> Result<FaultKind, String> {
-        let channel = || {
-            SensorChannel::ALL
-                .get(usize::from(channel))
-                .copied()
-                .ok_or_else(|| format!("channel {channel} is not 0..=3"))
-        };
-        let probability = |p: f64| {
-            if (0.0..=1.0).contains(&p) {
-                Ok(p)
-            } else {
-                Err(format!("probability {p} is outside [0, 1]"))
-            }
-        };
-        Ok(match code {
-            1 => FaultKind::DropTpdo {
-                fraction: probability(parameter)?,
-            },
-            2 => FaultKind::DuplicateTpdo,
-            3 => {
-                if !(parameter > 0.0 && parameter <= MAX_TPDO_DELAY_S) {
-                    return Err(format!("delay {parameter} s is outside (0, 10] s"));
-                }
-                FaultKind::DelayTpdo { delay_s: parameter }
-            }
-            4 => FaultKind::CorruptCrc,
-            5 => FaultKind::FreezeCounter,
-            6 => FaultKind::StuckSensor {
-                channel: channel()?,
-            },
-            7 => {
-                if !parameter.is_finite() {
-                    return Err("offset is not finite".into());
-                }
-                FaultKind::OffsetSensor {
-                    channel: channel()?,
-                    offset: parameter,
-                }
-            }
-            8 => FaultKind::DropoutSensor {
-                channel: channel()?,
-                probability: probability(parameter)?,
-            },
-            9 => FaultKind::Silent,
-            10 => FaultKind::NoHeartbeat,
-            11 => {
-                if !(-1.0..=1.0).contains(&parameter) {
-                    return Err(format!("opening {parameter} is outside [-1, 1]"));
-                }
-                FaultKind::StuckValve { opening: parameter }
-            }
-            12 => {
-                if !(0.0..=65535.0).contains(&parameter) || parameter.fract() != 0.0 {
-                    return Err(format!("EMCY code {parameter} is not a 16-bit number"));
-                }
-                FaultKind::Emcy {
-                    code: parameter as u16,
-                }
-            }
-            other => return Err(format!("unknown fault kind code {other}")),
-        })
     }
 }
 
@@ -432,87 +283,6 @@ impl FaultSpec {
     }
 }
 
-/// The COB-ID of the fault control frame of `node`.
-pub fn fault_control_cob_id(node: NodeId) -> u32 {
-    FAULT_CONTROL_BASE + u32::from(node.get())
-}
-
-fn control_frame(node: NodeId, bytes: [u8; 8]) -> CanFrame {
-    CanFrame::new_standard(fault_control_cob_id(node), &bytes)
-        .unwrap_or_else(|_| unreachable!("0x680 + 127 is an 11-bit id and 8 bytes fit"))
-}
-
-impl FaultControl {
-    /// The control frame for `node`.
-    pub fn encode(&self, node: NodeId) -> CanFrame {
-        match *self {
-            FaultControl::On(kind) => {
-                let channel = kind.channel().map_or(0, channel_index);
-                let [a, b, c, d] = (kind.parameter() as f32).to_le_bytes();
-                control_frame(node, [FAULT_OP_ON, kind.code(), channel, 0, a, b, c, d])
-            }
-            FaultControl::Off { code, channel } => control_frame(
-                node,
-                [
-                    FAULT_OP_OFF,
-                    code,
-                    channel.map_or(0, channel_index),
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                ],
-            ),
-            FaultControl::ClearAll => {
-                control_frame(node, [FAULT_OP_CLEAR_ALL, 0, 0, 0, 0, 0, 0, 0])
-            }
-        }
-    }
-
-    /// Reads a control frame's payload (the COB-ID is checked by the caller).
-    pub fn decode(data: &[u8]) -> Result<FaultControl, FaultControlError> {
-        let bytes: [u8; 8] = data
-            .try_into()
-            .map_err(|_| FaultControlError(format!("expected 8 bytes, got {}", data.len())))?;
-        let parameter = f64::from(f32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]));
-        match bytes[0] {
-            FAULT_OP_ON => FaultKind::from_code(bytes[1], bytes[2], parameter)
-                .map(FaultControl::On)
-                .map_err(FaultControlError),
-            FAULT_OP_OFF => {
-                // validate the code with a neutral parameter
-                let kind = FaultKind::from_code(bytes[1], bytes[2], neutral_parameter(bytes[1]))
-                    .map_err(FaultControlError)?;
-                Ok(FaultControl::Off {
-                    code: bytes[1],
-                    channel: kind.channel(),
-                })
-            }
-            FAULT_OP_CLEAR_ALL => Ok(FaultControl::ClearAll),
-            other => Err(FaultControlError(format!(
-                "unknown operation 0x{other:02X} (0x01 on, 0x00 off, 0xFF clear all)"
-            ))),
-        }
-    }
-}
-
-/// A parameter every kind accepts (for validating an "off" request).
-fn neutral_parameter(code: u8) -> f64 {
-    if code == 3 {
-        1e-3
-    } else {
-        0.0
-    }
-}
-
-fn channel_index(channel: SensorChannel) -> u8 {
-    SensorChannel::ALL
-        .iter()
-        .position(|c| *c == channel)
-        .unwrap_or(0) as u8
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -602,53 +372,5 @@ mod tests {
             let error = FaultSpec::parse(spec).unwrap_err().to_string();
             assert!(error.contains(needle), "{spec}: {error}");
         }
-    }
-
-    #[test]
-    fn control_frames_round_trip() {
-        let node = NodeId::default();
-        let kinds = [
-            FaultKind::DropTpdo { fraction: 0.5 },
-            FaultKind::DuplicateTpdo,
-            FaultKind::DelayTpdo { delay_s: 0.25 },
-            FaultKind::CorruptCrc,
-            FaultKind::FreezeCounter,
-            FaultKind::StuckSensor {
-                channel: SensorChannel::P2,
-            },
-            FaultKind::OffsetSensor {
-                channel: SensorChannel::P1,
-                offset: 20000.0,
-            },
-            FaultKind::DropoutSensor {
-                channel: SensorChannel::Supply,
-                probability: 0.75,
-            },
-            FaultKind::Silent,
-            FaultKind::NoHeartbeat,
-            FaultKind::StuckValve { opening: -0.5 },
-            FaultKind::Emcy { code: 0x7300 },
-        ];
-        for kind in kinds {
-            let frame = FaultControl::On(kind).encode(node);
-            assert_eq!(frame.id(), 0x690);
-            assert_eq!(
-                FaultControl::decode(frame.data()),
-                Ok(FaultControl::On(kind))
-            );
-            let off = FaultControl::Off {
-                code: kind.code(),
-                channel: kind.channel(),
-            };
-            assert_eq!(FaultControl::decode(off.encode(node).data()), Ok(off));
-        }
-        let clear = FaultControl::ClearAll.encode(node);
-        assert_eq!(
-            FaultControl::decode(clear.data()),
-            Ok(FaultControl::ClearAll)
-        );
-        assert!(FaultControl::decode(&[1, 99, 0, 0, 0, 0, 0, 0]).is_err());
-        assert!(FaultControl::decode(&[7, 1, 0, 0, 0, 0, 0, 0]).is_err());
-        assert!(FaultControl::decode(&[1, 1]).is_err());
     }
 }

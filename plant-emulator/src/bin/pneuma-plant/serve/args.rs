@@ -1,0 +1,214 @@
+//! The command line of `pneuma-plant serve` and `pneuma-plant fault-frame`: the options, the
+//! serve config they settle with the config file, and the fault control frame printer.
+
+use std::path::PathBuf;
+
+use io_drivers::{BusAddress, NodeId};
+use plant_emulator::daq_faults::FaultControl;
+use plant_emulator::{ClockMode, FaultSpec, ServeConfig};
+
+use crate::BadInput;
+
+const FAULT_HELP: &str = "\
+Fault SPEC: KIND[:ARGS][@START]; START = node time at which it switches on (default 0; node
+time = j*T at the j-th SYNC in sync-stepped mode, wall time since start in realtime mode).
+DURATION: a number with us, ms or s (bare number = s). Kinds:
+  drop-tpdo:FRACTION          drop each TPDO frame with this probability (seeded)
+  duplicate-tpdo              send each TPDO twice
+  delay-tpdo:DURATION         send TPDOs DURATION (wall time) after the SYNC
+  corrupt-crc                 invert the TPDO CRC bytes
+  freeze-counter              keep the TPDO counter at its value when switched on
+  stuck-sensor:CHANNEL        freeze a channel (position, p1, p2, supply)
+  offset-sensor:CHANNEL:VALUE add VALUE (m or Pa) to a channel
+  dropout-sensor:CHANNEL[:P]  channel reads 0 counts with probability P (default 1)
+  silent-after:DURATION       send nothing from node time DURATION on (same as silent@DURATION)
+  silent                      send nothing (still listens)
+  no-heartbeat                stop the heartbeat
+  stuck-valve:OPENING         the valve stays at OPENING (-1..1) whatever is commanded
+  emcy:CODE                   send one EMCY with CODE (e.g. 0x7300)
+Examples: drop-tpdo:0.1  delay-tpdo:300us  offset-sensor:p1:20000  corrupt-crc@1.5s
+At run time faults are switched by the fault control frame on 0x680+node id (0x690):
+`pneuma-plant fault-frame SPEC` prints it for `pneuma-can send`.";
+
+/// Arguments of `pneuma-plant serve`.
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// Bus address: socketcan:IFACE | cannelloni:LOCAL_IP:LOCAL_PORT:REMOTE_IP:REMOTE_PORT |
+    /// cannelloni-tcp-server:LISTEN_IP:PORT | cannelloni-tcp:SERVER_IP:PORT (or daq.bus in
+    /// the config).
+    #[arg(long, value_name = "BUS")]
+    bus: Option<String>,
+    /// CANopen node id, 1..=127, decimal or 0x hex (default 0x10).
+    #[arg(long, value_name = "ID", value_parser = parse_node_id)]
+    node_id: Option<NodeId>,
+    /// Serve config (TOML): a [daq] table and the plant sections; see
+    /// plant-emulator/serve.example.toml. Default: the reference plant (docs/model.md#reference-plant), node defaults.
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Clock: sync-stepped (each SYNC advances the plant by one period) or realtime.
+    #[arg(long, value_name = "MODE", value_parser = parse_clock)]
+    clock: Option<ClockMode>,
+    /// Inject a fault (repeatable); see the SPEC grammar below.
+    #[arg(long = "fault", value_name = "SPEC", long_help = FAULT_HELP)]
+    faults: Vec<String>,
+    /// Seed of the sensor noise and of random fault effects.
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// Nominal SYNC period, us (overrides daq.period_s).
+    #[arg(long, value_name = "N")]
+    period_us: Option<f64>,
+    /// RPDO cycles that may be missing before the safe state (overrides daq.rpdo_deadline_periods).
+    #[arg(long, value_name = "N")]
+    rpdo_deadline_periods: Option<u32>,
+    /// Go operational after boot without waiting for NMT start.
+    #[arg(long)]
+    start_operational: bool,
+    /// Realtime clock tick, us (overrides daq.realtime_tick_s).
+    #[arg(long, value_name = "N")]
+    tick_us: Option<f64>,
+    /// Stop after this many seconds of wall time (default: until SIGINT/SIGTERM).
+    #[arg(long, value_name = "SECONDS")]
+    pub(super) duration: Option<f64>,
+    /// Write the exit summary as JSON to FILE (it is also printed as one line on stdout).
+    #[arg(long, value_name = "FILE")]
+    pub(super) summary_json: Option<PathBuf>,
+    /// Write the plant trace at each SYNC (columns t,u,y,v,p1,p2,z,friction,q1,q2 as
+    /// `pneuma-plant offline`; u = the opening applied after the sample).
+    #[arg(long, value_name = "OUT.csv")]
+    pub(super) trace_csv: Option<PathBuf>,
+}
+
+/// Arguments of `pneuma-plant fault-frame`.
+#[derive(Debug, clap::Args)]
+pub struct FaultFrameArgs {
+    /// The fault to switch on (or off with --off); see `pneuma-plant serve --help`.
+    #[arg(value_name = "SPEC", required_unless_present = "clear_all")]
+    spec: Option<String>,
+    /// Node id of the target, 1..=127 (default 0x10).
+    #[arg(long, value_name = "ID", value_parser = parse_node_id, default_value = "0x10")]
+    node_id: NodeId,
+    /// Switch the fault of SPEC's kind (and channel) off instead.
+    #[arg(long)]
+    off: bool,
+    /// Switch every fault off.
+    #[arg(long, conflicts_with_all = ["spec", "off"])]
+    clear_all: bool,
+}
+
+fn parse_node_id(text: &str) -> Result<NodeId, String> {
+    let t = text.trim();
+    let number = match t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
+        Some(hex) => u8::from_str_radix(hex, 16),
+        None => t.parse::<u8>(),
+    }
+    .map_err(|_| format!("'{t}' is not a node id (1..=127, decimal or 0x hex)"))?;
+    NodeId::new(number).map_err(|e| e.to_string())
+}
+
+fn parse_clock(text: &str) -> Result<ClockMode, String> {
+    match text {
+        "sync-stepped" => Ok(ClockMode::SyncStepped),
+        "realtime" => Ok(ClockMode::Realtime),
+        other => Err(format!(
+            "'{other}' is not a clock (expected sync-stepped or realtime)"
+        )),
+    }
+}
+
+/// `pneuma-plant fault-frame`: prints the control frame as `ID#HEX`.
+pub fn fault_frame(args: &FaultFrameArgs) -> anyhow::Result<()> {
+    let control = if args.clear_all {
+        FaultControl::ClearAll
+    } else {
+        let text = args.spec.as_deref().unwrap_or_default();
+        let spec = FaultSpec::parse(text).map_err(|e| BadInput(e.to_string()))?;
+        if spec.start_s > 0.0 {
+            return Err(BadInput(format!(
+                "{text}: a control frame acts at once; drop the @START"
+            ))
+            .into());
+        }
+        if args.off {
+            FaultControl::Off {
+                code: spec.kind.code(),
+                channel: spec.kind.channel(),
+            }
+        } else {
+            FaultControl::On(spec.kind)
+        }
+    };
+    println!("{}", control.encode(args.node_id));
+    Ok(())
+}
+
+/// Builds the config from the file and the options; errors are `BadInput`.
+pub(super) fn settle_config(
+    args: &ServeArgs,
+) -> anyhow::Result<(ServeConfig, Vec<FaultSpec>, BusAddress)> {
+    let mut config = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .map_err(|e| BadInput(format!("--config {}: cannot read: {e}", path.display())))?;
+            ServeConfig::from_toml_str(&text)
+                .map_err(|e| BadInput(format!("--config {}: {e}", path.display())))?
+        }
+        None => ServeConfig::default(),
+    };
+    let daq = &mut config.daq;
+    if let Some(node_id) = args.node_id {
+        daq.node_id = node_id;
+    }
+    if let Some(clock) = args.clock {
+        daq.clock = clock;
+    }
+    if let Some(seed) = args.seed {
+        daq.seed = seed;
+    }
+    if let Some(period_us) = args.period_us {
+        daq.period_s = period_us * 1e-6;
+    }
+    if let Some(periods) = args.rpdo_deadline_periods {
+        daq.rpdo_deadline_periods = periods;
+    }
+    if args.start_operational {
+        daq.start_operational = true;
+    }
+    if let Some(tick_us) = args.tick_us {
+        daq.realtime_tick_s = tick_us * 1e-6;
+    }
+    if let Some(problem) = daq.problems().into_iter().next() {
+        // name the option when it came from one
+        let option = match problem.key.as_str() {
+            "daq.period_s" if args.period_us.is_some() => "--period-us",
+            "daq.rpdo_deadline_periods" if args.rpdo_deadline_periods.is_some() => {
+                "--rpdo-deadline-periods"
+            }
+            "daq.realtime_tick_s" if args.tick_us.is_some() => "--tick-us",
+            _ => "config",
+        };
+        return Err(BadInput(format!("{option}: {problem}")).into());
+    }
+    let mut faults = Vec::new();
+    for text in daq.faults.iter().chain(&args.faults) {
+        faults.push(FaultSpec::parse(text).map_err(|e| BadInput(format!("--fault {e}")))?);
+    }
+    let bus_text = match (&args.bus, &daq.bus) {
+        (Some(text), _) => text.clone(),
+        (None, Some(address)) => address.to_string(),
+        (None, None) => {
+            return Err(BadInput("--bus BUS is required (or daq.bus in --config)".into()).into())
+        }
+    };
+    let bus: BusAddress = bus_text
+        .parse()
+        .map_err(|e| BadInput(format!("--bus: {e}")))?;
+    if let Some(duration) = args.duration {
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(BadInput(format!(
+                "--duration must be a finite number > 0, got {duration}"
+            ))
+            .into());
+        }
+    }
+    Ok((config, faults, bus))
+}

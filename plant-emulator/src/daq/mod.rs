@@ -1,0 +1,65 @@
+//! The reference DAQ firmware: the plant as a CANopen-style DAQ node on the bus (`pneuma-plant
+//! serve`), a pure state machine over the plant, its sensors and the DAQ protocol of
+//! `io-drivers/pneuma-daq.dbc` (docs/design.md#the-can-protocol). No sockets, no clock: the
+//! caller passes each received frame and the wall time to [`DaqNode::on_frame`], calls
+//! [`DaqNode::on_tick`] for timed work (heartbeat, delayed frames) and, in realtime mode,
+//! [`DaqNode::advance_wall_clock`]; each returns the [`Actions`] to carry out (frames to send,
+//! a finished trace row). The binary's `serve` module is the imperative shell around it.
+//!
+//! # Node behaviour (CiA 301 style)
+//! - Boot and NMT ([`nmt`]): boot-up message (heartbeat with state 0x00), then
+//!   pre-operational (or operational at once with `start_operational`); a heartbeat with the
+//!   NMT state every `heartbeat_interval_s` of wall time (default 100 ms).
+//! - SYNC (E2E-checked: length, counter 1..=240): the sample instant ([`clock`]); in
+//!   operational the node answers TPDO1 and TPDO2 ([`tpdo`]).
+//! - RPDO1 and its deadline, the safe state ([`safety`], docs/design.md#safety-state-machine).
+//! - Faults ([`fault_spec`], [`fault_control`], [`schedule`]) switch on at their start in node
+//!   time, or at run time by the fault control frame.
+//!
+//! # Trace
+//! Each valid SYNC's sampled state becomes a [`TraceRow`] (the columns of
+//! [`crate::offline::CSV_HEADER`]) once the command applied after it is known: at the next
+//! SYNC, or at [`DaqNode::finish`]. In sync-stepped mode the trace equals `pneuma-plant
+//! offline`'s rows for the same command sequence.
+//!
+//! # Modules
+//! - [`node`]: [`DaqNode`] (state, entry points, frame dispatch) and [`NodeSettings`];
+//! - [`nmt`]: NMT commands, boot-up, heartbeat state;
+//! - [`clock`]: [`ClockMode`], the sync-stepped period and the wall clock, the SYNC;
+//! - [`safety`]: RPDO1, the RPDO deadline and the latched safe state;
+//! - [`tpdo`]: TPDO1/TPDO2 and the five frame faults, one function each;
+//! - [`fault_spec`]: [`FaultKind`], [`FaultSpec`] and the `--fault` SPEC grammar;
+//! - [`fault_control`]: the fault control frame and the typed kind codes [`FaultCode`];
+//! - [`schedule`]: the fault schedule and switching faults on and off;
+//! - [`actions`]: [`Actions`] and [`TraceRow`]; [`summary`]: [`NodeSummary`];
+//! - [`serve_config`]: the serve config file (`[daq]` + the plant).
+
+pub mod actions;
+pub mod clock;
+pub mod fault_control;
+pub mod fault_spec;
+pub mod nmt;
+pub mod node;
+pub mod safety;
+pub mod schedule;
+pub mod serve_config;
+pub mod summary;
+pub mod tpdo;
+
+#[cfg(test)]
+mod tests;
+
+pub use actions::{Actions, TraceRow, MAX_ACTION_FRAMES, MAX_DELAYED_FRAMES};
+pub use clock::ClockMode;
+pub use fault_control::{
+    fault_control_cob_id, FaultCode, FaultControl, FaultControlError, FAULT_CONTROL_BASE,
+    FAULT_OP_CLEAR_ALL, FAULT_OP_OFF, FAULT_OP_ON,
+};
+pub use fault_spec::{parse_duration_s, FaultKind, FaultSpec, FaultSpecError, MAX_TPDO_DELAY_S};
+pub use nmt::nmt_name;
+pub use node::{DaqNode, NodeSettings};
+pub use serve_config::{DaqConfig, ServeConfig, ServeConfigError};
+pub use summary::{FaultActivation, FaultEffects, NodeSummary, RejectCounts};
+
+/// Nanoseconds per second.
+const NS_PER_S: f64 = 1e9;

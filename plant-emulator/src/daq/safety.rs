@@ -1,0 +1,105 @@
+//! The node's safety: RPDO1 reaches the valve only when valid and in operational, and the
+//! RPDO deadline latches the safe state (docs/design.md#safety-state-machine).
+//!
+//! - RPDO1 (E2E-checked: length, CRC, counter = the latest SYNC's, not repeated): enable bit
+//!   set: enabled (unless the safe state is latched), the valve follows the command; enable
+//!   bit clear: disabled (u = 0) and the latch released. Invalid RPDOs are counted by reason
+//!   and never applied; a wrong length also sends EMCY 0x8210 once per run of bad frames.
+//! - Deadline: while enabled, when `rpdo_deadline_periods + 1` periods have passed since the
+//!   SYNC that the last valid RPDO answered (the RPDOs of `rpdo_deadline_periods` consecutive
+//!   cycles are missing; default 3), the valve goes to the safe command (u = 0), EMCY 0x8250
+//!   goes out and the state latches: only a new enable edge (an RPDO with enable clear, then
+//!   one with enable set) opens the valve again. When the last error clears the node sends
+//!   EMCY 0x0000 (CiA 301 "error reset").
+
+use io_drivers::protocol::{
+    CheckError, NmtState, Rpdo1, EMCY_NO_ERROR, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT,
+};
+
+use super::actions::Actions;
+use super::node::DaqNode;
+use super::NS_PER_S;
+
+impl DaqNode {
+    /// Node time (ns) at which the RPDO deadline expires if no valid RPDO comes, while enabled.
+    pub fn rpdo_deadline_node_ns(&self) -> Option<u64> {
+        self.enabled.then(|| {
+            self.last_valid_rpdo_sync_ns
+                + u64::from(self.settings.rpdo_deadline_periods + 1) * self.period_ns
+        })
+    }
+
+    /// The deadline at the current node time: expired while enabled, the safe state latches.
+    pub(super) fn check_rpdo_deadline(&mut self, out: &mut Actions) {
+        let limit_ns = u64::from(self.settings.rpdo_deadline_periods + 1) * self.period_ns;
+        if self.enabled
+            && self
+                .node_time_ns
+                .saturating_sub(self.last_valid_rpdo_sync_ns)
+                >= limit_ns
+        {
+            self.enabled = false;
+            self.command = 0.0;
+            self.safe_latched = true;
+            self.summary.safe_state_events += 1;
+            tracing::warn!(
+                node_time_s = self.node_time_ns as f64 / NS_PER_S,
+                "no valid RPDO within the deadline: valve to the safe command, EMCY 0x8250"
+            );
+            // error register: generic (bit 0) + communication (bit 4)
+            self.emit_emcy(
+                out,
+                EMCY_RPDO_TIMEOUT,
+                0x11,
+                self.settings.rpdo_deadline_periods.min(255) as u8,
+            );
+        }
+    }
+
+    /// EMCY 0x0000 when no error is left (safe state released, sensors healthy).
+    pub(super) fn emit_error_reset_if_clear(&mut self, out: &mut Actions) {
+        if !self.safe_latched && !self.sensor_fault_reported {
+            self.emit_emcy(out, EMCY_NO_ERROR, 0x00, 0);
+        }
+    }
+
+    /// A valid RPDO1: applied in operational (see the module docs), ignored elsewhere.
+    pub(super) fn on_rpdo(&mut self, rpdo: Rpdo1, out: &mut Actions) {
+        if self.nmt != NmtState::Operational {
+            self.summary.rpdo_ignored_not_operational += 1;
+            return;
+        }
+        self.summary.rpdo_valid += 1;
+        self.length_error_reported = false;
+        self.last_valid_rpdo_sync_ns = self.last_sync_node_ns;
+        if rpdo.enable {
+            if !self.enabled && !self.safe_latched {
+                self.enabled = true;
+                self.summary.enable_edges += 1;
+            }
+        } else {
+            self.enabled = false;
+            if self.safe_latched {
+                self.safe_latched = false;
+                tracing::info!("safe state released by an RPDO with enable clear");
+                self.emit_error_reset_if_clear(out);
+            }
+        }
+        self.command = if self.enabled {
+            self.summary.rpdo_applied += 1;
+            rpdo.valve_command()
+        } else {
+            0.0
+        };
+    }
+
+    /// An RPDO1 that failed its E2E check: counted by reason, never applied.
+    pub(super) fn on_bad_rpdo(&mut self, error: &CheckError, out: &mut Actions) {
+        self.summary.rpdo_rejected.record(error);
+        tracing::debug!(%error, "rejected an RPDO");
+        if matches!(error, CheckError::WrongLength { .. }) && !self.length_error_reported {
+            self.length_error_reported = true;
+            self.emit_emcy(out, EMCY_PDO_LENGTH, 0x11, 0);
+        }
+    }
+}
