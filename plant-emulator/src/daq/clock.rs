@@ -15,7 +15,7 @@
 //!   ([`DaqNode::advance_wall_clock`], in fixed ticks from an RT thread); a SYNC samples the
 //!   state as it is at that moment.
 //!
-//! In both a valid SYNC is the sample instant ([`DaqNode::on_sync`] here; the TPDOs it answers
+//! In both a valid SYNC is the sample instant (`DaqNode::on_sync` here; the TPDOs it answers
 //! are [`super::tpdo`]).
 
 use serde::{Deserialize, Serialize};

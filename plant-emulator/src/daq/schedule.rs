@@ -1,6 +1,6 @@
 //! Faults switching on and off in the DAQ node: the `--fault` schedule by node time, the
 //! fault control frame at run time ([`super::fault_control`]), and the faults in force.
-//! Frame faults act in [`super::tpdo`] (TPDOs), [`DaqNode::emit`] (`silent`), the heartbeat
+//! Frame faults act in [`super::tpdo`] (TPDOs), `DaqNode::emit` (`silent`), the heartbeat
 //! (`no-heartbeat`) and the valve (`stuck-valve`); sensor faults live in the `SensorModel`.
 
 use super::actions::Actions;

@@ -15,11 +15,11 @@
 //!
 //! Integration: classical RK4 with the configured step `h` (default 10 us), the command held
 //! constant over the step (zero-order hold, as the DAQ does), sub-stepped where the dynamics
-//! are stiffer than the step allows ([`stiffness`]).
+//! are stiffer than the step allows (module `stiffness`).
 //!
-//! - [`state`]: the plain data ([`PlantState`], [`EndStop`], [`PlantSignals`]);
-//! - [`stiffness`]: the sub-step rule and the stiffness check of [`Plant::new`];
-//! - [`validate`]: what a valid [`PlantConfig`] is (its fields, then the plant's stiffness).
+//! - `state`: the plain data ([`PlantState`], [`EndStop`], [`PlantSignals`]);
+//! - `stiffness`: the sub-step rule and the stiffness check of [`Plant::new`];
+//! - `validate`: what a valid [`PlantConfig`] is (its fields, then the plant's stiffness).
 
 mod state;
 mod stiffness;
@@ -73,7 +73,7 @@ pub struct Plant {
     pneumatic_gain_bound: f64,
     /// Fast stiffness check: the local rate is at most `rate_bound_at_rest_per_s +
     /// rate_bound_per_speed * |v|` (1/s, 1/m) while both pressures stay below
-    /// `rate_bound_pressure_ceiling_pa` (worst-case volumes, see [`stiffness`]).
+    /// `rate_bound_pressure_ceiling_pa` (worst-case volumes, see module `stiffness`).
     rate_bound_at_rest_per_s: f64,
     rate_bound_per_speed: f64,
     rate_bound_pressure_ceiling_pa: f64,
@@ -82,7 +82,7 @@ pub struct Plant {
 impl Plant {
     /// A plant for a config; fails with every problem named when the config is invalid: the
     /// checks of the config alone ([`PlantConfig::field_problems`]) first, then, when they all
-    /// pass, whether the plant can be integrated at its step ([`Plant::stiffness_problem`],
+    /// pass, whether the plant can be integrated at its step (`Plant::stiffness_problem`,
     /// named by the parameter behind the fastest rate and `integrator.step_s`).
     pub fn new(config: PlantConfig) -> Result<Self, ConfigError> {
         Self::checked(config).map_err(ConfigError::Invalid)
