@@ -17,9 +17,9 @@
 //! frames follow back to back with no header.
 //!
 //! Where cannelloni trusts its input (a classic `len` over 8 would overrun its buffer), this
-//! implementation rejects it and counts it ([`Malformed`]).
+//! implementation rejects it ([`Malformed`]) and the transports count it
+//! ([`MalformedCounters`]).
 
-use crate::bus::MalformedCounters;
 use crate::frame::{
     is_valid_fd_len, CanFrame, CANFD_MAX_DLEN, CAN_EFF_FLAG, CAN_ERR_FLAG, CAN_MAX_DLEN,
     CAN_RTR_FLAG, CAN_SFF_MASK,
@@ -63,7 +63,48 @@ pub enum Malformed {
     InvalidFrame,
 }
 
+/// Counts of malformed input a transport rejected (never a panic), by [`Malformed`] kind, plus
+/// what only a socket sees (`foreign_source`). Each field counts one rejected packet (UDP) or
+/// one rejected stream/connection event (TCP); SocketCAN counts kernel frames it cannot
+/// represent in `invalid_frame`. Part of [`crate::bus::BusCounters`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MalformedCounters {
+    /// A packet or stream ended inside a header or a frame (UDP: shorter than the header, or than
+    /// the frames its count announces).
+    pub truncated: u64,
+    /// A frame length over 8 (classic) or 64 (CAN FD), or not a CAN FD length.
+    pub oversized: u64,
+    /// A packet with a version byte other than 2.
+    pub wrong_version: u64,
+    /// A packet with an op code other than DATA (0).
+    pub wrong_op_code: u64,
+    /// A packet with bytes left over after the frames its count announces.
+    pub count_mismatch: u64,
+    /// A TCP peer that did not send `CANNELLONIv1` first.
+    pub bad_handshake: u64,
+    /// A TCP peer that disconnected in the middle of a frame.
+    pub disconnected_mid_frame: u64,
+    /// A UDP packet from an address other than the configured remote.
+    pub foreign_source: u64,
+    /// A frame that cannot exist on a bus (a standard identifier above 0x7FF, a remote CAN FD
+    /// frame).
+    pub invalid_frame: u64,
+}
+
 impl MalformedCounters {
+    /// Sum of all rejections.
+    pub fn total(&self) -> u64 {
+        self.truncated
+            + self.oversized
+            + self.wrong_version
+            + self.wrong_op_code
+            + self.count_mismatch
+            + self.bad_handshake
+            + self.disconnected_mid_frame
+            + self.foreign_source
+            + self.invalid_frame
+    }
+
     /// Counts one rejection of this kind.
     pub fn record(&mut self, kind: Malformed) {
         match kind {

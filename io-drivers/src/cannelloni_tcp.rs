@@ -11,18 +11,20 @@
 //! invalid frame) is counted and the connection dropped, as cannelloni does. A peer that closes
 //! in the middle of a frame is counted too. All buffers are allocated per connection, none per frame.
 //! The receiving half is [`TcpStreamDecoder`] (pure state, fuzzed in `fuzz/`); this module adds the socket.
+//! Every wait (for bytes, for a peer to accept, for room to finish a frame) is
+//! [`crate::readiness::wait`] on the exact deadline; the client sleeps to its next connection
+//! attempt or the deadline, whichever comes first.
 
 use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpListener, TcpStream};
-use std::os::fd::AsRawFd;
 use std::time::{Duration, Instant};
 
 use crate::bus::{passes_filters, Bus, BusCounters, BusError, BusState, CanFilter};
 use crate::cannelloni::{
     encode_frame, Malformed, TcpStreamDecoder, MAX_FRAME_WIRE_LEN, TCP_HANDSHAKE,
 };
-use crate::cannelloni_udp::wait_readable;
 use crate::frame::CanFrame;
+use crate::readiness::{wait_readable, wait_writable};
 
 /// The client waits at least this long between connection attempts.
 pub const RECONNECT_INTERVAL: Duration = Duration::from_millis(500);
@@ -86,13 +88,7 @@ fn write_all_within(
                         "frame only half sent",
                     ));
                 }
-                let mut poll_fd = libc::pollfd {
-                    fd: stream.as_raw_fd(),
-                    events: libc::POLLOUT,
-                    revents: 0,
-                };
-                // SAFETY: one valid pollfd, count 1.
-                unsafe { libc::poll(&mut poll_fd, 1, 1) };
+                wait_writable(&*stream, deadline)?;
             }
             Err(e) if e.kind() == ErrorKind::Interrupted => {}
             Err(e) => return Err(e),
@@ -264,7 +260,9 @@ impl CannelloniTcpBus {
     /// Waits until `deadline` for something to do while disconnected.
     fn wait_disconnected(&mut self, deadline: Instant) -> Result<bool, BusError> {
         match &self.role {
-            Role::Server { listener } => wait_readable(listener.as_raw_fd(), deadline),
+            Role::Server { listener } => {
+                wait_readable(listener, deadline).map_err(|e| BusError::io("poll", e))
+            }
             Role::Client { next_attempt, .. } => {
                 let until = (*next_attempt).min(deadline);
                 let now = Instant::now();
@@ -356,8 +354,11 @@ impl Bus for CannelloniTcpBus {
             let Some(connection) = self.connection.as_ref() else {
                 continue;
             };
-            let fd = connection.stream.as_raw_fd();
-            if Instant::now() >= deadline || !wait_readable(fd, deadline)? {
+            // The read above was the one poll of a deadline that has passed.
+            if Instant::now() >= deadline
+                || !wait_readable(&connection.stream, deadline)
+                    .map_err(|e| BusError::io("poll", e))?
+            {
                 return Ok(None);
             }
         }

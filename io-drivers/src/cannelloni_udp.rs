@@ -3,7 +3,8 @@
 //! Each `send` goes out at once as a one-frame packet (cannelloni itself batches frames for up to
 //! its timeout; a 1 ms control loop cannot wait). Received packets may hold many frames (as
 //! cannelloni sends them); a packet is validated whole and then returned frame by frame from the
-//! receive buffer. Both buffers are allocated at open: no allocation per frame.
+//! receive buffer. Both buffers are allocated at open: no allocation per frame. The deadline
+//! receive waits on the socket with [`crate::readiness::wait_readable`] (to the nanosecond).
 //! Only packets from the remote IP are accepted (others are counted as `foreign_source`);
 //! a gap in the packets' sequence numbers is counted in `rx_sequence_gaps`.
 
@@ -17,41 +18,7 @@ use crate::cannelloni::{
     UDP_HEADER_LEN,
 };
 use crate::frame::CanFrame;
-
-/// Waits until `fd` is readable or `deadline` passes; true if readable.
-pub(crate) fn wait_readable(fd: i32, deadline: Instant) -> Result<bool, BusError> {
-    loop {
-        let now = Instant::now();
-        let timeout_ms: i32 = if deadline <= now {
-            0
-        } else {
-            // Round up so that we never wake before the deadline and spin.
-            let remaining = deadline - now;
-            let ms = remaining.as_micros().div_ceil(1000);
-            ms.min(i32::MAX as u128) as i32
-        };
-        let mut poll_fd = libc::pollfd {
-            fd,
-            events: libc::POLLIN,
-            revents: 0,
-        };
-        // SAFETY: one valid pollfd, count 1.
-        let ready = unsafe { libc::poll(&mut poll_fd, 1, timeout_ms) };
-        if ready < 0 {
-            let error = std::io::Error::last_os_error();
-            if error.kind() == std::io::ErrorKind::Interrupted {
-                continue;
-            }
-            return Err(BusError::io("poll", error));
-        }
-        if ready > 0 {
-            return Ok(true);
-        }
-        if Instant::now() >= deadline {
-            return Ok(false);
-        }
-    }
-}
+use crate::readiness::wait_readable;
 
 /// The socket receive buffer asked for: a burst of packets waits here while the receiver is
 /// descheduled. The kernel caps it at `net.core.rmem_max` (often 208 KiB; raise that sysctl on
@@ -249,7 +216,10 @@ impl Bus for CannelloniUdpBus {
             if self.read_packet()? {
                 continue;
             }
-            if Instant::now() >= deadline || !wait_readable(self.socket.as_raw_fd(), deadline)? {
+            // The read above was the one poll of a deadline that has passed.
+            if Instant::now() >= deadline
+                || !wait_readable(&self.socket, deadline).map_err(|e| BusError::io("poll", e))?
+            {
                 return Ok(None);
             }
         }

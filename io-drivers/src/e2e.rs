@@ -1,7 +1,7 @@
-//! The receiving side's E2E check (DESIGN.md, "CAN protocol"): identifier, frame type, length,
-//! CRC and counter range of each frame ([`DaqMessage::decode`]), plus the counter rule across
-//! frames: a TPDO1/TPDO2/RPDO1 counter must echo the latest SYNC counter, and a counter already
-//! accepted for that message is a repeat.
+//! The receiving side's E2E check (`docs/design.md#the-can-protocol`): identifier, frame type,
+//! length, CRC and counter range of each frame ([`DaqMessage::decode`]), plus the counter rule
+//! across frames: a TPDO1/TPDO2/RPDO1 counter must echo the latest SYNC counter, and a counter
+//! already accepted for that message is a repeat.
 //!
 //! The checker learns the SYNC counter either from the SYNC frames it checks (a DAQ, or a
 //! sniffer such as `pneuma-can dump`) or from [`E2eChecker::expect_counter`] (the daemon, which

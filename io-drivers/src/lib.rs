@@ -1,16 +1,23 @@
-//! `io-drivers`: the CAN side of pneuma.
+//! `io-drivers`: the CAN side of pneuma. Transports that carry CAN frames (SocketCAN, cannelloni
+//! over UDP and TCP) behind one [`Bus`] trait with an exact receive deadline, and the codec of
+//! the DAQ protocol (`pneuma-daq.dbc`) with its E2E check and sensor scaling. The protocol is
+//! described in `docs/design.md#the-can-protocol`.
 //!
-//! - [`frame`]: [`CanFrame`], a transport-independent CAN frame, and its can-utils text form.
-//! - [`bus`]: the [`Bus`] trait (send, receive with a deadline, state and counters), the one bus
-//!   address syntax [`BusAddress`] and [`open_bus`]; transports [`socketcan_bus`] (SocketCAN),
-//!   [`cannelloni_udp`] and [`cannelloni_tcp`] over the [`cannelloni`] wire format.
-//! - [`protocol`]: the DAQ protocol of `pneuma-daq.dbc` (typed messages, CRC-8, counters);
+//! Modules, lowest first (each imports only those above it):
+//! - [`frame`]: [`CanFrame`], a transport-independent CAN frame, and its can-utils text form;
+//!   [`error_frame`]: Linux CAN error frames to bus states.
+//! - [`cannelloni`]: the cannelloni wire format (pure functions) and its rejection counters;
+//!   [`readiness`]: the nanosecond-deadline wait on a socket.
+//! - [`bus`]: the [`Bus`] trait and its types (errors, counters, filters, state).
+//! - transports: [`socketcan_bus`], [`cannelloni_udp`], [`cannelloni_tcp`].
+//! - [`address`]: the one bus address syntax [`BusAddress`] and [`open_bus`].
+//! - [`protocol`]: the DAQ protocol's typed messages, COB-IDs, CRC-8 and counters;
 //!   [`e2e`]: the receiving side's check; [`signals`]: the DBC's signal table for tools;
 //!   [`scaling`]: raw counts to SI from config.
-//! - [`error_frame`]: Linux CAN error frames to bus states.
 //!
 //! The `pneuma-can` binary (dump, send, encode, decode) is built on this library.
 
+pub mod address;
 pub mod bus;
 pub mod cannelloni;
 pub mod cannelloni_tcp;
@@ -19,11 +26,13 @@ pub mod e2e;
 pub mod error_frame;
 pub mod frame;
 pub mod protocol;
+pub mod readiness;
 pub mod scaling;
 pub mod signals;
 pub mod socketcan_bus;
 
-pub use bus::{open_bus, Bus, BusAddress, BusCounters, BusError, BusState, CanFilter};
+pub use address::{open_bus, BusAddress, BusAddressError};
+pub use bus::{Bus, BusCounters, BusError, BusState, CanFilter};
 pub use e2e::E2eChecker;
 pub use frame::CanFrame;
 pub use protocol::{DaqMessage, NodeId};

@@ -3,19 +3,18 @@
 //! The socket is a CAN FD raw socket (it sends and receives classic and FD frames), with every
 //! error class enabled in the error mask: error frames are returned by `recv_deadline` and move
 //! [`Bus::bus_state`] (bus-off, error-passive, warning, active again after a restart). Filters are
-//! installed in the kernel. The deadline receive is a `poll` on the socket; nothing allocates per
-//! frame.
+//! installed in the kernel. The deadline receive waits on the socket with
+//! [`crate::readiness::wait_readable`] (to the nanosecond); nothing allocates per frame.
 
-use std::os::fd::AsRawFd;
 use std::time::Instant;
 
 use socketcan::frame::{can_frame_default, canfd_frame_default};
 use socketcan::{CanFdSocket, CanRawFrame, Socket, SocketOptions};
 
 use crate::bus::{Bus, BusCounters, BusError, BusState, CanFilter};
-use crate::cannelloni_udp::wait_readable;
 use crate::error_frame::decode_error_frame;
 use crate::frame::CanFrame;
+use crate::readiness::wait_readable;
 
 /// All error classes (`CAN_ERR_MASK`).
 const ERROR_MASK_ALL: u32 = 0x1FFF_FFFF;
@@ -144,7 +143,10 @@ impl Bus for SocketCanBus {
                         || e.kind() == std::io::ErrorKind::Interrupted => {}
                 Err(error) => return Err(BusError::io("receive a CAN frame", error)),
             }
-            if Instant::now() >= deadline || !wait_readable(self.socket.as_raw_fd(), deadline)? {
+            // The read above was the one poll of a deadline that has passed.
+            if Instant::now() >= deadline
+                || !wait_readable(&self.socket, deadline).map_err(|e| BusError::io("poll", e))?
+            {
                 return Ok(None);
             }
         }
