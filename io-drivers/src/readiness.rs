@@ -113,7 +113,7 @@ mod tests {
             let now = Instant::now();
             assert!(now >= deadline, "returned before the {wait_us} us deadline");
             println!(
-                "{wait_us} us wait: {} us late",
+                "{wait_us} us wait: {:.1} us late",
                 (now - deadline).as_secs_f64() * 1e6
             );
         }
