@@ -1,4 +1,5 @@
-//! Inputs found by the `plant_config` fuzz target (fuzz/, docs/fuzzing.md), kept as tests.
+//! Inputs found by the `plant_config` fuzz target (fuzz/, docs/fuzzing.md), kept as tests;
+//! "Finding N" is the numbered finding of docs/fuzzing.md.
 //!
 //! The property: a config that `PlantConfig::from_toml_str` accepts gives a plant whose state
 //! stays finite, inside the stroke and at positive pressures over a few steps at full opening.

@@ -1,5 +1,5 @@
-//! The physics of the plant, checked against what eqs. (1)-(3) and LuGre imply (issue 2's
-//! "Must show"): invariants of the chamber equations, equilibrium, symmetry, end stops,
+//! The physics of the plant, checked against what eqs. (1)-(3) and LuGre imply
+//! (docs/model.md#plant, #friction): invariants of the chamber equations, equilibrium, symmetry, end stops,
 //! stick-slip, spool dynamics, and convergence of the integrator.
 
 use plant_emulator::{
@@ -326,7 +326,7 @@ fn final_state(config: PlantConfig, spec: &str, duration_s: f64, step_s: f64) ->
         .final_state
 }
 
-/// Issue 2: y and p1 after 2 s of `sine:0.3,1.0` at the default step agree with a step 10x
+/// The integrator's accuracy (docs/model.md#plant): y and p1 after 2 s of `sine:0.3,1.0` at the default step agree with a step 10x
 /// smaller within 0.1 % of their ranges (L, and p_s - p_atm).
 #[test]
 fn default_step_converges_within_a_tenth_percent_of_range() {

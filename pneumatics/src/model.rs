@@ -1,7 +1,7 @@
 //! The model of the pneumatic servo: the chamber equations (2)-(3), the pressure-difference
 //! rate (5) with its two terms (6) and (7), and the reference valve flow model of eq. (17)
 //! (docs/model.md#plant, docs/model.md#valve-flow-model). Newton's law (1)/(4) is integrated by
-//! the plant emulator (`plant-emulator/src/plant.rs`) and used by the motion observer
+//! the plant emulator (`plant-emulator/src/plant/mod.rs`) and used by the motion observer
 //! ([`crate::estimators::MotionObserver`]). Shared by the controller (which uses it with
 //! *estimated* flow maxima) and the plant emulator (which uses it with the *true* ones).
 //!

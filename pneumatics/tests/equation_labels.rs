@@ -13,8 +13,9 @@
 //!   whose file is in this crate has a label `eq. (PN)` under `src/`;
 //! - every function the table names exists (`fn name` in the file of its row). Rows whose
 //!   equation is implemented on the plant side name files of the plant emulator, which this
-//!   test therefore also reads: `../plant-emulator/src/plant.rs`, `../plant-emulator/src/valve.rs`
-//!   and `../plant-emulator/src/friction.rs` (read only, relative to this crate).
+//!   test therefore also reads: `../plant-emulator/src/plant/mod.rs`,
+//!   `../plant-emulator/src/valve.rs` and `../plant-emulator/src/friction.rs` (read only,
+//!   relative to this crate).
 
 use std::collections::BTreeSet;
 use std::fs;

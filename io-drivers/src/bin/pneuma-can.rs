@@ -317,14 +317,7 @@ fn decode(frame: &CanFrame, node: NodeId) -> bool {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+    pneuma_cli::init_logging("info");
     let cli = Cli::parse();
     let outcome = match &cli.command {
         Command::Dump {
@@ -333,36 +326,32 @@ fn main() -> ExitCode {
             duration,
             raw,
             filters,
-        } => dump(bus, cli.node, *count, *duration, *raw, filters),
+        } => {
+            dump(bus, cli.node, *count, *duration, *raw, filters).map_err(pneuma_cli::Failure::from)
+        }
         Command::Send {
             bus,
             frames,
             connect_timeout,
             linger_ms,
-        } => send(bus, frames, *connect_timeout, *linger_ms),
+        } => send(bus, frames, *connect_timeout, *linger_ms).map_err(pneuma_cli::Failure::from),
         Command::Encode { message, signals } => match encode(message, signals, cli.node) {
             Ok(frame) => {
                 println!("{frame}");
                 Ok(())
             }
-            Err(message) => {
-                eprintln!("pneuma-can encode: {message}");
-                return ExitCode::from(2);
-            }
+            Err(message) => Err(pneuma_cli::Failure::bad_input(anyhow::anyhow!(
+                "encode: {message}"
+            ))),
         },
         Command::Decode { frame } => {
-            return if decode(frame, cli.node) {
-                ExitCode::SUCCESS
+            if decode(frame, cli.node) {
+                Ok(())
             } else {
-                ExitCode::FAILURE
-            };
+                // the decode printed why; a frame that fails its checks is a runtime failure
+                return pneuma_cli::ExitKind::Failure.into();
+            }
         }
     };
-    match outcome {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("pneuma-can: {error:#}");
-            ExitCode::FAILURE
-        }
-    }
+    pneuma_cli::exit("pneuma-can", outcome)
 }

@@ -54,7 +54,7 @@ def main():
     failures = 0
     checked = 0
 
-    # The example of the issue, then random values for every message.
+    # A typical TPDO1 (mid-stroke, 4 and 3 bar), then random values for every message.
     cases = [("TPDO1", {"position": 0.5, "p1": 400000.0, "p2": 300000.0, "counter": 7})]
     for message in db.messages:
         for _ in range(12):

@@ -44,30 +44,19 @@ pub struct BadInput(pub String);
 fn main() -> ExitCode {
     // before any thread: one malloc arena (VmLck without per-thread 64 MiB reserves)
     pneuma_rt::setup::limit_malloc_arenas();
-    tracing_subscriber::fmt()
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .init();
+    pneuma_cli::init_logging("info");
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Offline(args) => offline::run(&args),
         Command::Serve(args) => serve::run(&args),
         Command::FaultFrame(args) => serve::fault_frame(&args),
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            if let Some(bad) = error.downcast_ref::<BadInput>() {
-                eprintln!("pneuma-plant: {bad}");
-                ExitCode::from(2)
-            } else {
-                eprintln!("pneuma-plant: {error:#}");
-                ExitCode::from(1)
-            }
+    let result = result.map_err(|error| {
+        if error.downcast_ref::<BadInput>().is_some() {
+            pneuma_cli::Failure::bad_input(error)
+        } else {
+            pneuma_cli::Failure::runtime(error)
         }
-    }
+    });
+    pneuma_cli::exit("pneuma-plant", result)
 }

@@ -11,7 +11,6 @@ use anyhow::Context;
 use io_drivers::{Bus, CanFrame};
 use plant_emulator::{Actions, DaqNode};
 use pneuma_rt::monotonic_now_ns;
-use pneuma_rt::timer::sleep_until_ns;
 
 /// What the I/O thread counted.
 #[derive(Debug, Default)]
@@ -37,10 +36,6 @@ pub(super) struct IoLoop {
     pub(super) duration: Option<Duration>,
 }
 
-/// Below this time to the node's next timed work the sync-stepped loop polls.
-const POLL_BELOW: Duration = Duration::from_millis(2);
-/// Sleep between polls.
-const POLL_SLEEP: Duration = Duration::from_micros(20);
 /// Longest blocking receive (the stop flag is checked at least this often).
 const LONGEST_WAIT: Duration = Duration::from_millis(50);
 /// Most frames handled in one stall catch-up (see `catch_up_before_rpdo_deadline`).
@@ -111,18 +106,10 @@ impl IoLoop {
         while !self.should_stop() {
             let now = self.now_ns();
             let until_wake = Duration::from_nanos(self.node.next_wakeup_ns().saturating_sub(now));
-            let received = if until_wake > POLL_BELOW {
-                self.bus
-                    .recv_deadline(Instant::now() + until_wake.min(LONGEST_WAIT))
-            } else {
-                match self.bus.recv_deadline(Instant::now()) {
-                    Ok(None) => {
-                        std::thread::sleep(until_wake.min(POLL_SLEEP));
-                        Ok(None)
-                    }
-                    other => other,
-                }
-            };
+            // one wait to the next timed work: the transports' waits keep nanosecond deadlines
+            let received = self
+                .bus
+                .recv_deadline(Instant::now() + until_wake.min(LONGEST_WAIT));
             match received {
                 Ok(Some(frame)) => {
                     let now = self.now_ns();
@@ -212,20 +199,10 @@ impl IoLoop {
                 .map_or(u64::MAX, |t| t.div_ceil(tick_ns) * tick_ns);
             let wake = self.node.next_wakeup_ns().min(deadline_wake);
             let until_wake = Duration::from_nanos(wake.saturating_sub(now));
-            let received = if until_wake > POLL_BELOW {
-                self.bus
-                    .recv_deadline(Instant::now() + until_wake.min(LONGEST_WAIT))
-            } else {
-                match self.bus.recv_deadline(Instant::now()) {
-                    Ok(None) => {
-                        let sleep_to = origin_ns + wake.min(now + POLL_SLEEP.as_nanos() as u64);
-                        sleep_until_ns(sleep_to)
-                            .map_err(|e| anyhow::anyhow!("realtime wait: {e}"))?;
-                        Ok(None)
-                    }
-                    other => other,
-                }
-            };
+            // one wait to the next timed work: the transports' waits keep nanosecond deadlines
+            let received = self
+                .bus
+                .recv_deadline(Instant::now() + until_wake.min(LONGEST_WAIT));
             match received {
                 Ok(Some(frame)) => {
                     // sample at the frame's arrival: advance to its tick first
