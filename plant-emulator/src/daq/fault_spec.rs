@@ -1,7 +1,7 @@
 //! The faults the DAQ node can inject (`pneuma-plant serve --fault SPEC`): what can go wrong on
 //! a real CAN I/O module, each observable on the bus; [`FaultKind`], [`FaultSpec`] and the SPEC
 //! text. Switching them at run time is [`super::fault_control`]; their effects on frames are
-//! [`super::tpdo`] and [`super::schedule`].
+//! `node/tpdo.rs` and [`super::schedule`].
 //!
 //! # SPEC grammar
 //!

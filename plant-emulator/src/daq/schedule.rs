@@ -1,15 +1,10 @@
 //! Faults switching on and off in the DAQ node: the `--fault` schedule by node time, the
 //! fault control frame at run time ([`super::fault_control`]), and the faults in force.
-//! Frame faults act in [`super::tpdo`] (TPDOs), `DaqNode::emit` (`silent`), the heartbeat
+//! Frame faults act in `node/tpdo.rs` (TPDOs), `DaqNode::emit` (`silent`), the heartbeat
 //! (`no-heartbeat`) and the valve (`stuck-valve`); sensor faults live in the `SensorModel`.
 
-use super::actions::Actions;
-use super::fault_control::{FaultCode, FaultControl};
 use super::fault_spec::{FaultKind, FaultSpec};
-use super::node::DaqNode;
-use super::summary::FaultActivation;
 use super::NS_PER_S;
-use crate::sensors::{SensorChannel, SensorFault};
 
 /// Faults in force that act on frames or the valve (sensor faults live in the SensorModel).
 #[derive(Debug, Clone, Copy, Default)]
@@ -45,95 +40,12 @@ impl FaultSchedule {
     }
 
     /// The next fault whose start has come at node time `now_ns` (each once).
-    fn next_due(&mut self, now_ns: u64) -> Option<FaultKind> {
+    pub(super) fn next_due(&mut self, now_ns: u64) -> Option<FaultKind> {
         let &(start_ns, spec) = self.entries.get(self.next)?;
         if start_ns > now_ns {
             return None;
         }
         self.next += 1;
         Some(spec.kind)
-    }
-}
-
-impl DaqNode {
-    /// Switches on the scheduled faults whose start has come.
-    pub(super) fn apply_schedule(&mut self, out: &mut Actions) {
-        while let Some(kind) = self.schedule.next_due(self.node_time_ns) {
-            self.switch_on(kind, "schedule", out);
-        }
-    }
-
-    /// A fault control frame's request.
-    pub(super) fn apply_control(&mut self, control: FaultControl, out: &mut Actions) {
-        match control {
-            FaultControl::On(kind) => self.switch_on(kind, "control-frame", out),
-            FaultControl::Off { code, channel } => {
-                tracing::info!(code = code.byte(), "fault switched off by a control frame");
-                self.switch_off(code, channel);
-            }
-            FaultControl::ClearAll => {
-                tracing::info!("every fault switched off by a control frame");
-                self.faults = ActiveFaults::default();
-                self.sensors.clear_faults();
-            }
-        }
-    }
-
-    fn switch_on(&mut self, kind: FaultKind, source: &'static str, out: &mut Actions) {
-        let node_time_s = self.node_time_ns as f64 / NS_PER_S;
-        tracing::info!(fault = %kind.spec(), node_time_s, source, "fault switched on");
-        self.summary.faults_injected += 1;
-        self.summary.fault_activations.push(FaultActivation {
-            spec: kind.spec(),
-            node_time_s,
-            source,
-        });
-        let f = &mut self.faults;
-        match kind {
-            FaultKind::DropTpdo { fraction } => f.drop_tpdo = Some(fraction),
-            FaultKind::DuplicateTpdo => f.duplicate_tpdo = true,
-            FaultKind::DelayTpdo { delay_s } => {
-                f.delay_tpdo_ns = Some((delay_s * NS_PER_S).round() as u64)
-            }
-            FaultKind::CorruptCrc => f.corrupt_crc = true,
-            FaultKind::FreezeCounter => f.freeze_counter = Some(None),
-            FaultKind::StuckSensor { channel } => {
-                self.sensors.set_fault(channel, SensorFault::Stuck)
-            }
-            FaultKind::OffsetSensor { channel, offset } => {
-                self.sensors.set_fault(channel, SensorFault::Offset(offset))
-            }
-            FaultKind::DropoutSensor {
-                channel,
-                probability,
-            } => self
-                .sensors
-                .set_fault(channel, SensorFault::Dropout(probability)),
-            FaultKind::Silent => f.silent = true,
-            FaultKind::NoHeartbeat => f.no_heartbeat = true,
-            FaultKind::StuckValve { opening } => f.stuck_valve = Some(opening),
-            FaultKind::Emcy { code } => self.emit_emcy(out, code, 0x01, 0),
-        }
-    }
-
-    fn switch_off(&mut self, code: FaultCode, channel: Option<SensorChannel>) {
-        let f = &mut self.faults;
-        match code {
-            FaultCode::DropTpdo => f.drop_tpdo = None,
-            FaultCode::DuplicateTpdo => f.duplicate_tpdo = false,
-            FaultCode::DelayTpdo => f.delay_tpdo_ns = None,
-            FaultCode::CorruptCrc => f.corrupt_crc = false,
-            FaultCode::FreezeCounter => f.freeze_counter = None,
-            FaultCode::StuckSensor | FaultCode::OffsetSensor | FaultCode::DropoutSensor => {
-                if let Some(channel) = channel {
-                    self.sensors.set_fault(channel, SensorFault::Healthy);
-                }
-            }
-            FaultCode::Silent => f.silent = false,
-            FaultCode::NoHeartbeat => f.no_heartbeat = false,
-            FaultCode::StuckValve => f.stuck_valve = None,
-            // one-shot: nothing stays on
-            FaultCode::Emcy => {}
-        }
     }
 }

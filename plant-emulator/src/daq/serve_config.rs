@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::clock::ClockMode;
 use super::fault_spec::FaultSpec;
-use super::node::NodeSettings;
+use super::settings::NodeSettings;
 use crate::config::{ConfigError, PlantConfig};
 
 /// Longest nominal period accepted, s.

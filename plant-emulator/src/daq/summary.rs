@@ -5,8 +5,7 @@ use io_drivers::protocol::{CheckError, NmtState};
 use serde::Serialize;
 
 use super::clock::ClockMode;
-use super::nmt::nmt_name;
-use super::node::NodeSettings;
+use super::settings::NodeSettings;
 use crate::plant::PlantState;
 
 /// RPDOs rejected, by reason (the codes of `io_drivers::protocol::CheckError`).
@@ -166,5 +165,16 @@ impl NodeSummary {
             valve_opening: 0.0,
             final_state: state,
         }
+    }
+}
+
+/// The NMT state's name in summaries.
+pub fn nmt_name(state: NmtState) -> &'static str {
+    match state {
+        NmtState::BootUp => "boot-up",
+        NmtState::Stopped => "stopped",
+        NmtState::Operational => "operational",
+        NmtState::PreOperational => "pre-operational",
+        NmtState::Other(_) => "other",
     }
 }

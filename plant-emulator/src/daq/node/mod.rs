@@ -1,7 +1,14 @@
 //! The DAQ node itself: [`DaqNode`] (its state and the entry points the shell calls: boot,
-//! frames, timed work, finish) and its [`NodeSettings`]. What each frame does is in the
-//! sibling modules: [`super::nmt`], [`super::clock`] (SYNC), [`super::safety`] (RPDO and its
-//! deadline), [`super::tpdo`] and [`super::schedule`] (faults).
+//! frames, timed work, finish). What each frame does is in its child modules: `nmt`,
+//! `sync` (SYNC and the wall clock), `safety` (RPDO and its deadline), `tpdo` and
+//! `faults`. They add methods to `DaqNode` and import only from here and below; this file
+//! imports none of them (no import circle).
+
+mod faults;
+mod nmt;
+mod safety;
+mod sync;
+mod tpdo;
 
 use std::collections::VecDeque;
 
@@ -9,12 +16,12 @@ use io_drivers::protocol::{DaqMessage, Emcy, Heartbeat, MessageKind, NmtState};
 use io_drivers::{CanFrame, E2eChecker, NodeId};
 
 use super::actions::{Actions, TraceRow, MAX_DELAYED_FRAMES};
-use super::clock::{whole_steps_per_period, ClockMode};
+use super::clock::whole_steps_per_period;
 use super::fault_control::{fault_control_cob_id, FaultControl};
 use super::fault_spec::FaultSpec;
-use super::nmt::nmt_name;
 use super::schedule::{ActiveFaults, FaultSchedule};
-use super::summary::NodeSummary;
+use super::settings::NodeSettings;
+use super::summary::{nmt_name, NodeSummary};
 use super::NS_PER_S;
 use crate::plant::{Plant, PlantState};
 use crate::rng::Xoshiro256pp;
@@ -22,40 +29,6 @@ use crate::sensors::SensorModel;
 
 /// Stream separation of the TPDO-drop generator from the sensor noise (any odd constant).
 const DROP_STREAM: u64 = 0x9E37_79B9_7F4A_7C15;
-
-/// The node's settings (the `[daq]` table of the serve config; see `serve.example.toml`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NodeSettings {
-    /// CANopen node id, 1..=127 (default 0x10).
-    pub node_id: NodeId,
-    /// Clock mode.
-    pub clock: ClockMode,
-    /// Nominal SYNC period T, s (default 1 ms): the plant step per SYNC in sync-stepped mode,
-    /// and the unit of the RPDO deadline.
-    pub period_s: f64,
-    /// Missing RPDO cycles tolerated before the safe state (default 3).
-    pub rpdo_deadline_periods: u32,
-    /// Heartbeat interval, s of wall time (default 0.1).
-    pub heartbeat_interval_s: f64,
-    /// Go operational after boot without waiting for NMT start.
-    pub start_operational: bool,
-    /// Seed of the sensor noise and of the TPDO-drop fault.
-    pub seed: u64,
-}
-
-impl Default for NodeSettings {
-    fn default() -> Self {
-        NodeSettings {
-            node_id: NodeId::default(),
-            clock: ClockMode::SyncStepped,
-            period_s: 1e-3,
-            rpdo_deadline_periods: 3,
-            heartbeat_interval_s: 0.1,
-            start_operational: false,
-            seed: 0,
-        }
-    }
-}
 
 /// The DAQ node. See the [module docs](super).
 pub struct DaqNode {

@@ -6,12 +6,12 @@
 use io_drivers::protocol::{Heartbeat, NmtCommand, NmtState};
 use io_drivers::E2eChecker;
 
-use super::actions::Actions;
-use super::node::DaqNode;
+use super::super::actions::Actions;
+use super::DaqNode;
 
 impl DaqNode {
     /// Boot-up (after power-on or an NMT reset): boot-up message, then pre-operational.
-    pub(super) fn restart(&mut self, now_ns: u64, out: &mut Actions) {
+    pub(in crate::daq) fn restart(&mut self, now_ns: u64, out: &mut Actions) {
         self.disable();
         self.safe_latched = false;
         self.checker = E2eChecker::new(self.node());
@@ -34,7 +34,7 @@ impl DaqNode {
     }
 
     /// Valve disabled (u = 0), counted when it was enabled.
-    pub(super) fn disable(&mut self) {
+    pub(in crate::daq) fn disable(&mut self) {
         if self.enabled {
             self.summary.nmt_disables += 1;
         }
@@ -43,7 +43,7 @@ impl DaqNode {
     }
 
     /// An NMT command for this node (or for all).
-    pub(super) fn on_nmt(&mut self, command: NmtCommand, now_ns: u64, out: &mut Actions) {
+    pub(in crate::daq) fn on_nmt(&mut self, command: NmtCommand, now_ns: u64, out: &mut Actions) {
         self.summary.nmt_commands += 1;
         match command {
             NmtCommand::Start => self.nmt = NmtState::Operational,
@@ -60,16 +60,5 @@ impl DaqNode {
                 tracing::debug!(command = byte, "ignored an unknown NMT command");
             }
         }
-    }
-}
-
-/// The NMT state's name in summaries.
-pub fn nmt_name(state: NmtState) -> &'static str {
-    match state {
-        NmtState::BootUp => "boot-up",
-        NmtState::Stopped => "stopped",
-        NmtState::Operational => "operational",
-        NmtState::PreOperational => "pre-operational",
-        NmtState::Other(_) => "other",
     }
 }

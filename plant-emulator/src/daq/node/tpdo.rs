@@ -12,13 +12,13 @@ use io_drivers::protocol::{
 };
 use io_drivers::CanFrame;
 
-use super::actions::{Actions, MAX_DELAYED_FRAMES};
-use super::node::DaqNode;
+use super::super::actions::{Actions, MAX_DELAYED_FRAMES};
+use super::DaqNode;
 use crate::sensors::{SensorChannel, SensorCounts, SensorFault, FULL_SCALE_COUNTS};
 
 impl DaqNode {
     /// Samples the sensors and sends TPDO1 and TPDO2 through the frame faults in force.
-    pub(super) fn send_tpdos(&mut self, sync_counter: u8, now_ns: u64, out: &mut Actions) {
+    pub(in crate::daq) fn send_tpdos(&mut self, sync_counter: u8, now_ns: u64, out: &mut Actions) {
         let counts = self.sample_sensors();
         let sensor_mask = sensor_fault_mask(&counts);
         self.report_sensor_fault(sensor_mask, out);

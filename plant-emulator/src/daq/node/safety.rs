@@ -16,9 +16,9 @@ use io_drivers::protocol::{
     CheckError, NmtState, Rpdo1, EMCY_NO_ERROR, EMCY_PDO_LENGTH, EMCY_RPDO_TIMEOUT,
 };
 
-use super::actions::Actions;
-use super::node::DaqNode;
-use super::NS_PER_S;
+use super::super::actions::Actions;
+use super::super::NS_PER_S;
+use super::DaqNode;
 
 impl DaqNode {
     /// Node time (ns) at which the RPDO deadline expires if no valid RPDO comes, while enabled.
@@ -30,7 +30,7 @@ impl DaqNode {
     }
 
     /// The deadline at the current node time: expired while enabled, the safe state latches.
-    pub(super) fn check_rpdo_deadline(&mut self, out: &mut Actions) {
+    pub(in crate::daq) fn check_rpdo_deadline(&mut self, out: &mut Actions) {
         let limit_ns = u64::from(self.settings.rpdo_deadline_periods + 1) * self.period_ns;
         if self.enabled
             && self
@@ -57,14 +57,14 @@ impl DaqNode {
     }
 
     /// EMCY 0x0000 when no error is left (safe state released, sensors healthy).
-    pub(super) fn emit_error_reset_if_clear(&mut self, out: &mut Actions) {
+    pub(in crate::daq) fn emit_error_reset_if_clear(&mut self, out: &mut Actions) {
         if !self.safe_latched && !self.sensor_fault_reported {
             self.emit_emcy(out, EMCY_NO_ERROR, 0x00, 0);
         }
     }
 
     /// A valid RPDO1: applied in operational (see the module docs), ignored elsewhere.
-    pub(super) fn on_rpdo(&mut self, rpdo: Rpdo1, out: &mut Actions) {
+    pub(in crate::daq) fn on_rpdo(&mut self, rpdo: Rpdo1, out: &mut Actions) {
         if self.nmt != NmtState::Operational {
             self.summary.rpdo_ignored_not_operational += 1;
             return;
@@ -94,7 +94,7 @@ impl DaqNode {
     }
 
     /// An RPDO1 that failed its E2E check: counted by reason, never applied.
-    pub(super) fn on_bad_rpdo(&mut self, error: &CheckError, out: &mut Actions) {
+    pub(in crate::daq) fn on_bad_rpdo(&mut self, error: &CheckError, out: &mut Actions) {
         self.summary.rpdo_rejected.record(error);
         tracing::debug!(%error, "rejected an RPDO");
         if matches!(error, CheckError::WrongLength { .. }) && !self.length_error_reported {
