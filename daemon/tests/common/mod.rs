@@ -1,15 +1,20 @@
-//! Test helpers: an in-test DAQ node on cannelloni UDP loopback ([`Responder`]), written against
-//! io-drivers and the plant library, independent of the `pneuma-plant` binary.
+//! Test helpers: an in-test DAQ on cannelloni UDP loopback (or any [`Bus`]), [`Responder`]: a
+//! thin shell around the reference DAQ firmware, `plant_emulator::DaqNode` (the node of
+//! `pneuma-plant serve`), in process and independent of the binary.
 //!
-//! It behaves as the DAQ of docs/design.md#the-can-protocol on the SYNC-counted clock
-//! (docs/design.md#clocks): boots pre-operational, sends a
-//! heartbeat every 100 ms of wall time, goes operational on NMT start, and on each SYNC advances
-//! the plant by exactly one period under the valve command in force, samples the sensors
-//! (16-bit counts, noise from the plant config) and answers TPDO1 + TPDO2 with the SYNC's
-//! counter. RPDO1 is E2E-checked; a valid one with enable applies its command, an invalid one is
-//! counted and never applied. No valid RPDO for 3 SYNCs while enabled: the valve goes to the
-//! safe command (u = 0), an EMCY 0x8250 goes out and a new enable edge is needed.
-//! [`Behaviour`] injects faults.
+//! The node decides every frame (docs/design.md#the-can-protocol, on the sync-stepped clock of
+//! docs/design.md#clocks): boot-up then pre-operational, a heartbeat every 100 ms of wall time,
+//! operational on NMT start; the first valid SYNC samples t = 0 and each later one advances the
+//! plant by exactly one period under the valve command in force, then samples the sensors
+//! (16-bit counts, noise from the plant config) and, in operational, answers TPDO1 + TPDO2 with
+//! the SYNC's counter. RPDO1 is E2E-checked; a valid one with enable applies its command, an
+//! invalid one is counted and never applied. No valid RPDO for 3 SYNCs while enabled: the valve
+//! goes to the safe command (u = 0), an EMCY 0x8250 goes out and a new enable edge is needed.
+//!
+//! The shell's thread receives frames from its bus, hands them and the wall clock to the node,
+//! sends the node's frames, switches the [`Behaviour`]'s faults on at their SYNC
+//! (`DaqNode::switch_fault_on`), and keeps the [`Report`] from the node's summary and what it
+//! sees.
 
 #![allow(dead_code)]
 
@@ -19,40 +24,37 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use io_drivers::cannelloni_udp::CannelloniUdpBus;
-use io_drivers::protocol::{
-    DaqMessage, Emcy, Heartbeat, MessageKind, NmtCommand, NmtState, Tpdo1, Tpdo2,
-    EMCY_RPDO_TIMEOUT, STATUS_ENABLED, STATUS_SAFE_STATE,
-};
-use io_drivers::{Bus, E2eChecker, NodeId};
-use plant_emulator::{Plant, PlantConfig};
+use io_drivers::protocol::{NmtState, EMCY_SENSOR};
+use io_drivers::Bus;
+use plant_emulator::{Actions, ClockMode, DaqNode, FaultKind, NodeSettings, Plant, PlantConfig};
 
-/// Faults the responder injects, counted in SYNCs answered since it went operational.
+/// Faults the responder injects, counted in valid SYNCs since the node went operational.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Behaviour {
-    /// Stop answering anything (TPDOs and heartbeats) after this many SYNCs.
+    /// Stop answering anything (TPDOs, heartbeats, EMCYs) after this many SYNCs (`silent`).
     pub silent_after: Option<u64>,
-    /// Send TPDO1 with a wrong CRC from this SYNC on.
+    /// Send TPDOs with a wrong CRC from this SYNC on (`corrupt-crc`: TPDO1 and TPDO2).
     pub corrupt_tpdo_from: Option<u64>,
-    /// Send an EMCY (0x7300 sensor) at this SYNC.
+    /// Send an EMCY (0x7300 sensor) with the answer to this SYNC (`emcy:0x7300`).
     pub emergency_at: Option<u64>,
-    /// Stop the heartbeat (keep answering SYNCs) after this many SYNCs.
+    /// Stop the heartbeat (keep answering SYNCs) after this many SYNCs (`no-heartbeat`).
     pub heartbeat_stop_after: Option<u64>,
 }
 
-/// What the responder saw.
+/// What the responder saw. SYNC numbers count valid SYNCs since the node went operational.
 #[derive(Debug, Clone, Default)]
 pub struct Report {
-    /// SYNC frames seen in any NMT state.
+    /// Valid SYNC frames in any NMT state.
     pub sync_frames: u64,
-    /// SYNCs answered (operational).
+    /// Valid SYNCs in operational.
     pub syncs: u64,
+    /// E2E-valid RPDOs (in any NMT state; only operational ones can apply).
     pub rpdo_valid: u64,
     pub rpdo_rejected: u64,
     pub rpdo_applied: u64,
-    /// Valid RPDOs with enable off received after one with enable on.
+    /// Valid RPDOs with enable off that disabled an enabled valve.
     pub safe_after_enabled: u64,
-    /// SYNC number (since operational) of the first valid RPDO with enable off after an
-    /// enabled one.
+    /// SYNC number of the first valid RPDO with enable off that disabled an enabled valve.
     pub first_disable_at_sync: Option<u64>,
     /// With [`Behaviour::silent_after`]: SYNC number of the first valid RPDO with enable off
     /// for a SYNC the DAQ left unanswered, whatever the loop did before the silence.
@@ -60,11 +62,13 @@ pub struct Report {
     /// With [`Behaviour::silent_after`]: whether the valve was enabled (the loop Running) at
     /// the first SYNC left unanswered.
     pub enabled_at_silence: Option<bool>,
+    /// RPDO deadline expiries (safe command + EMCY 0x8250).
     pub valve_safe_events: u64,
     /// Position of the plant at the last SYNC, m.
     pub position_m: f64,
-    /// The last valve command applied.
+    /// The valve opening applied now (0 when disabled or safe).
     pub applied_command: f64,
+    /// NMT commands that left the node operational (the daemon sends only start).
     pub nmt_starts: u64,
 }
 
@@ -112,7 +116,7 @@ impl Responder {
 
     /// Starts a DAQ on `bus`; `daemon_address` is the bus address the daemon must open.
     pub fn start_on(
-        mut bus: Box<dyn Bus>,
+        bus: Box<dyn Bus>,
         daemon_address: String,
         plant_config: PlantConfig,
         period_s: f64,
@@ -121,10 +125,26 @@ impl Responder {
     ) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let report = Arc::new(Mutex::new(Report::default()));
-        let thread_stop = Arc::clone(&stop);
         let emergency_request = Arc::new(AtomicBool::new(false));
-        let thread_emergency_request = Arc::clone(&emergency_request);
-        let thread_report = Arc::clone(&report);
+        let settings = NodeSettings {
+            clock: ClockMode::SyncStepped,
+            period_s,
+            rpdo_deadline_periods: 3,
+            heartbeat_interval_s: 0.1,
+            start_operational: false,
+            seed,
+            ..NodeSettings::default()
+        };
+        let node = DaqNode::new(Plant::new(plant_config).unwrap(), settings, &[]);
+        let mut shell = Shell {
+            bus,
+            node,
+            behaviour,
+            emergency_request: Arc::clone(&emergency_request),
+            report: Arc::clone(&report),
+            seen: Seen::default(),
+        };
+        let thread_stop = Arc::clone(&stop);
         let thread = std::thread::spawn(move || {
             // a DAQ answers within microseconds: SCHED_FIFO below the daemon's loop (when allowed)
             let _ = pneuma_rt::apply(&pneuma_rt::RtConfig {
@@ -134,168 +154,7 @@ impl Responder {
                 hold_cpu_dma_latency: false,
                 ..Default::default()
             });
-            let node = NodeId::default();
-            let plant = Plant::new(plant_config).unwrap();
-            let mut state = plant.initial_state();
-            let mut sensors = plant.sensor_model(seed);
-            let supply = plant_config.cylinder.supply_pressure_pa;
-            let mut checker = E2eChecker::new(node);
-            let mut nmt = NmtState::PreOperational;
-            let mut next_heartbeat = Instant::now();
-            let mut syncs = 0u64;
-            let mut enabled = false;
-            let mut safe_latched = false;
-            let mut last_valid_rpdo_sync = 0u64;
-            let mut command = 0.0f64;
-            // the plant was already advanced to the next SYNC's time
-            let mut advanced = false;
-            let _ = bus.send(
-                &Heartbeat {
-                    state: NmtState::BootUp,
-                }
-                .encode(node),
-            );
-            while !thread_stop.load(Ordering::Relaxed) {
-                let silent = behaviour.silent_after.is_some_and(|n| syncs >= n);
-                let heartbeat_on =
-                    !silent && behaviour.heartbeat_stop_after.is_none_or(|n| syncs < n);
-                if Instant::now() >= next_heartbeat {
-                    next_heartbeat += Duration::from_millis(100);
-                    if heartbeat_on {
-                        let _ = bus.send(&Heartbeat { state: nmt }.encode(node));
-                    }
-                }
-                let Ok(Some(frame)) = bus.recv_timeout(Duration::from_millis(5)) else {
-                    continue;
-                };
-                let checked = checker.check(&frame);
-                let mut r = thread_report.lock().unwrap();
-                if matches!(checked, Ok(DaqMessage::Sync(_))) {
-                    r.sync_frames += 1;
-                }
-                match checked {
-                    Ok(DaqMessage::Nmt(m))
-                        if (m.target_node == 0 || m.target_node == node.get())
-                            && m.command == NmtCommand::Start =>
-                    {
-                        nmt = NmtState::Operational;
-                        r.nmt_starts += 1;
-                    }
-                    Ok(DaqMessage::Sync(sync)) if nmt == NmtState::Operational => {
-                        // DAQ deadline: no valid RPDO for 3 SYNCs while enabled -> safe + EMCY
-                        if enabled && syncs.saturating_sub(last_valid_rpdo_sync) >= 3 {
-                            enabled = false;
-                            safe_latched = true;
-                            command = 0.0;
-                            r.valve_safe_events += 1;
-                            let _ = bus.send(
-                                &Emcy {
-                                    error_code: EMCY_RPDO_TIMEOUT,
-                                    error_register: 0x11,
-                                    detail: [0; 5],
-                                }
-                                .encode(node),
-                            );
-                        }
-                        syncs += 1;
-                        r.syncs = syncs;
-                        // the plant reaches t_k: already, if the RPDO of the previous cycle
-                        // advanced it, else now under the held command
-                        if !advanced {
-                            plant.advance(&mut state, command, period_s);
-                        }
-                        advanced = false;
-                        r.position_m = state.position_m;
-                        if silent {
-                            if r.enabled_at_silence.is_none() {
-                                r.enabled_at_silence = Some(enabled);
-                            }
-                            continue;
-                        }
-                        let counts = sensors.sample(&state, supply);
-                        let mut tpdo1 = Tpdo1 {
-                            position_raw: counts.position,
-                            p1_raw: counts.p1,
-                            p2_raw: counts.p2,
-                            counter: sync.counter,
-                        }
-                        .encode(node);
-                        if behaviour.corrupt_tpdo_from.is_some_and(|n| syncs >= n) {
-                            let mut data = [0u8; 8];
-                            data.copy_from_slice(tpdo1.data());
-                            data[7] ^= 0x5A;
-                            tpdo1 = io_drivers::CanFrame::new_standard(tpdo1.id(), &data).unwrap();
-                        }
-                        let status = if enabled { STATUS_ENABLED } else { 0 }
-                            | if safe_latched { STATUS_SAFE_STATE } else { 0 };
-                        let tpdo2 = Tpdo2 {
-                            supply_raw: counts.supply,
-                            temperature_raw: counts.temperature_raw,
-                            status,
-                            counter: sync.counter,
-                        }
-                        .encode(node);
-                        let _ = bus.send(&tpdo1);
-                        let _ = bus.send(&tpdo2);
-                        if behaviour.emergency_at == Some(syncs)
-                            || thread_emergency_request.swap(false, Ordering::Relaxed)
-                        {
-                            let _ = bus.send(
-                                &Emcy {
-                                    error_code: 0x7300,
-                                    error_register: 0x01,
-                                    detail: [0; 5],
-                                }
-                                .encode(node),
-                            );
-                        }
-                    }
-                    Ok(DaqMessage::Rpdo1(rpdo)) => {
-                        r.rpdo_valid += 1;
-                        last_valid_rpdo_sync = syncs;
-                        if !rpdo.enable
-                            && behaviour.silent_after.is_some_and(|n| syncs > n)
-                            && r.first_safe_rpdo_after_silence.is_none()
-                        {
-                            r.first_safe_rpdo_after_silence = Some(syncs);
-                        }
-                        if rpdo.enable {
-                            // after a safe-state latch only a new enable edge (an enable off
-                            // first) re-enables
-                            if !safe_latched {
-                                enabled = true;
-                            }
-                        } else {
-                            if enabled {
-                                r.safe_after_enabled += 1;
-                                if r.first_disable_at_sync.is_none() {
-                                    r.first_disable_at_sync = Some(syncs);
-                                }
-                            }
-                            enabled = false;
-                            safe_latched = false;
-                        }
-                        command = if enabled && nmt == NmtState::Operational {
-                            r.rpdo_applied += 1;
-                            rpdo.valve_command()
-                        } else {
-                            0.0
-                        };
-                        r.applied_command = command;
-                        // sync-stepped: the command of period k is known now; advance the plant
-                        // to t_(k+1) at once, so the next SYNC is answered without delay
-                        if !advanced && syncs > 0 {
-                            drop(r);
-                            plant.advance(&mut state, command, period_s);
-                            advanced = true;
-                        }
-                    }
-                    Err(_) if frame.id() == MessageKind::Rpdo1.cob_id(node) => {
-                        r.rpdo_rejected += 1;
-                    }
-                    _ => {}
-                }
-            }
+            shell.run(&thread_stop);
         });
         Self {
             daemon_address,
@@ -337,6 +196,148 @@ impl Drop for Responder {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(thread) = self.thread.take() {
             let _ = thread.join();
+        }
+    }
+}
+
+/// The responder thread: the bus, the node, and what it saw of the node.
+struct Shell {
+    bus: Box<dyn Bus>,
+    node: DaqNode,
+    behaviour: Behaviour,
+    emergency_request: Arc<AtomicBool>,
+    report: Arc<Mutex<Report>>,
+    seen: Seen,
+}
+
+/// The shell's own observations (the rest of the [`Report`] is the node's summary).
+#[derive(Debug, Default)]
+struct Seen {
+    /// Valid SYNCs in operational.
+    syncs: u64,
+    /// The node has been operational (the SYNC count runs).
+    operational: bool,
+    /// Summary counters after the previous frame.
+    summary_syncs: u64,
+    rpdo_disables: u64,
+    rpdo_enable_clear: u64,
+    nmt_commands: u64,
+    nmt_starts: u64,
+    first_disable_at_sync: Option<u64>,
+    first_safe_rpdo_after_silence: Option<u64>,
+    enabled_at_silence: Option<bool>,
+}
+
+/// Longest wait for a frame (the stop flag is checked at least this often).
+const LONGEST_WAIT: Duration = Duration::from_millis(5);
+
+impl Shell {
+    fn run(&mut self, stop: &AtomicBool) {
+        let started = Instant::now();
+        let now_ns = || started.elapsed().as_nanos() as u64;
+        let boot = self.node.boot(now_ns());
+        self.send(&boot);
+        while !stop.load(Ordering::Relaxed) {
+            let until_wake =
+                Duration::from_nanos(self.node.next_wakeup_ns().saturating_sub(now_ns()));
+            match self
+                .bus
+                .recv_deadline(Instant::now() + until_wake.min(LONGEST_WAIT))
+            {
+                Ok(Some(frame)) => {
+                    let actions = self.node.on_frame(&frame, now_ns());
+                    self.send(&actions);
+                    self.observe();
+                }
+                Ok(None) => {}
+                // e.g. the daemon's port not open yet (ICMP unreachable on loopback UDP)
+                Err(_) => std::thread::sleep(Duration::from_millis(1)),
+            }
+            let timed = self.node.on_tick(now_ns());
+            self.send(&timed);
+        }
+    }
+
+    fn send(&mut self, actions: &Actions) {
+        for frame in actions.frames() {
+            let _ = self.bus.send(frame);
+        }
+    }
+
+    /// After a frame: counts the operational SYNCs, switches the behaviour's faults on at
+    /// theirs, notes the RPDO observations, refreshes the report.
+    fn observe(&mut self) {
+        let summary = self.node.summary();
+        let operational = self.node.nmt_state() == NmtState::Operational;
+        if operational && !self.seen.operational {
+            self.seen.operational = true;
+            self.after_syncs(0);
+        }
+        if summary.nmt_commands > self.seen.nmt_commands && operational {
+            self.seen.nmt_starts += 1;
+        }
+        if summary.syncs > self.seen.summary_syncs && operational {
+            self.seen.syncs += 1;
+            self.after_syncs(self.seen.syncs);
+        }
+        let syncs = self.seen.syncs;
+        if summary.rpdo_disables > self.seen.rpdo_disables {
+            self.seen.first_disable_at_sync.get_or_insert(syncs);
+        }
+        if summary.rpdo_enable_clear > self.seen.rpdo_enable_clear
+            && self.behaviour.silent_after.is_some_and(|n| syncs > n)
+        {
+            self.seen.first_safe_rpdo_after_silence.get_or_insert(syncs);
+        }
+        self.seen.summary_syncs = summary.syncs;
+        self.seen.rpdo_disables = summary.rpdo_disables;
+        self.seen.rpdo_enable_clear = summary.rpdo_enable_clear;
+        self.seen.nmt_commands = summary.nmt_commands;
+
+        let mut r = self.report.lock().unwrap();
+        r.sync_frames = summary.syncs;
+        r.syncs = syncs;
+        r.rpdo_valid = summary.rpdo_valid + summary.rpdo_ignored_not_operational;
+        r.rpdo_rejected = summary.rpdo_rejected.total();
+        r.rpdo_applied = summary.rpdo_applied;
+        r.safe_after_enabled = summary.rpdo_disables;
+        r.first_disable_at_sync = self.seen.first_disable_at_sync;
+        r.first_safe_rpdo_after_silence = self.seen.first_safe_rpdo_after_silence;
+        r.enabled_at_silence = self.seen.enabled_at_silence;
+        r.valve_safe_events = summary.safe_state_events;
+        r.position_m = self.node.plant_state().position_m;
+        r.applied_command = self.node.valve_opening();
+        r.nmt_starts = self.seen.nmt_starts;
+    }
+
+    /// Once `k` SYNCs in operational have been handled (k = 0: on going operational): the
+    /// faults of the behaviour due now, and an EMCY requested by the test.
+    fn after_syncs(&mut self, k: u64) {
+        let b = self.behaviour;
+        let due = [
+            (b.silent_after == Some(k), FaultKind::Silent),
+            (b.heartbeat_stop_after == Some(k), FaultKind::NoHeartbeat),
+            // from SYNC n on: on once n - 1 have been answered
+            (
+                b.corrupt_tpdo_from
+                    .is_some_and(|n| n.saturating_sub(1) == k),
+                FaultKind::CorruptCrc,
+            ),
+            (
+                k > 0 && b.emergency_at == Some(k),
+                FaultKind::Emcy { code: EMCY_SENSOR },
+            ),
+            (
+                k > 0 && self.emergency_request.swap(false, Ordering::Relaxed),
+                FaultKind::Emcy { code: EMCY_SENSOR },
+            ),
+        ];
+        for (_, kind) in due.into_iter().filter(|(on, _)| *on) {
+            let actions = self.node.switch_fault_on(kind);
+            self.send(&actions);
+        }
+        if b.silent_after.is_some_and(|n| k == n + 1) {
+            self.seen.enabled_at_silence = Some(self.node.enabled());
         }
     }
 }

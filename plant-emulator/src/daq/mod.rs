@@ -14,7 +14,7 @@
 //!   operational the node answers TPDO1 and TPDO2 ([`tpdo`]).
 //! - RPDO1 and its deadline, the safe state ([`safety`], docs/design.md#safety-state-machine).
 //! - Faults ([`fault_spec`], [`fault_control`], [`schedule`]) switch on at their start in node
-//!   time, or at run time by the fault control frame.
+//!   time, or at run time by the fault control frame or [`DaqNode::switch_fault_on`].
 //!
 //! # Trace
 //! Each valid SYNC's sampled state becomes a [`TraceRow`] (the columns of

@@ -78,6 +78,10 @@ impl DaqNode {
                 self.summary.enable_edges += 1;
             }
         } else {
+            self.summary.rpdo_enable_clear += 1;
+            if self.enabled {
+                self.summary.rpdo_disables += 1;
+            }
             self.enabled = false;
             if self.safe_latched {
                 self.safe_latched = false;

@@ -79,6 +79,15 @@ impl DaqNode {
         }
     }
 
+    /// Switches `kind` on now, as the fault control frame does, for a caller that drives the
+    /// node directly (a test's DAQ switching faults at its own trigger). Returns the frames
+    /// it causes (the EMCY of `emcy:CODE`). Recorded with source "api".
+    pub fn switch_fault_on(&mut self, kind: FaultKind) -> Actions {
+        let mut out = Actions::default();
+        self.switch_on(kind, "api", &mut out);
+        out
+    }
+
     fn switch_on(&mut self, kind: FaultKind, source: &'static str, out: &mut Actions) {
         let node_time_s = self.node_time_ns as f64 / NS_PER_S;
         tracing::info!(fault = %kind.spec(), node_time_s, source, "fault switched on");

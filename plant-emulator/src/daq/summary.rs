@@ -77,7 +77,7 @@ pub struct FaultActivation {
     pub spec: String,
     /// Node time when it switched on, s.
     pub node_time_s: f64,
-    /// "schedule" (`--fault`) or "control-frame".
+    /// "schedule" (`--fault`), "control-frame" or "api" ([`super::DaqNode::switch_fault_on`]).
     pub source: &'static str,
 }
 
@@ -116,6 +116,10 @@ pub struct NodeSummary {
     pub emcy_sent: u64,
     /// Disabled -> enabled transitions.
     pub enable_edges: u64,
+    /// Valid RPDOs (in operational) with the enable bit clear: the master's safe command.
+    pub rpdo_enable_clear: u64,
+    /// Enabled valve disabled by a valid RPDO with the enable bit clear (the master let go).
+    pub rpdo_disables: u64,
     /// RPDO deadline expiries: the valve went to the safe command (EMCY 0x8250).
     pub safe_state_events: u64,
     /// Enabled valve disabled by an NMT state change.
@@ -156,6 +160,8 @@ impl NodeSummary {
             heartbeats_sent: 0,
             emcy_sent: 0,
             enable_edges: 0,
+            rpdo_enable_clear: 0,
+            rpdo_disables: 0,
             safe_state_events: 0,
             nmt_disables: 0,
             faults_injected: 0,

@@ -237,3 +237,47 @@ fn faults_act_on_frames_and_switch_by_control_frame() {
     assert_eq!(summary.faults_injected, 4);
     assert_eq!(summary.fault_effects.frames_suppressed_silent, 4 + 1);
 }
+
+#[test]
+fn faults_switched_by_the_caller_act_at_once() {
+    let mut node = operational(NodeSettings::default(), &[]);
+    assert_eq!(ids(&sync(&mut node, 1)), [0x190, 0x290]);
+    // one EMCY now, nothing left on
+    let emcy = node.switch_fault_on(FaultKind::Emcy { code: 0x7300 });
+    assert_eq!(ids(&emcy), [0x090]);
+    assert_eq!(emcy.frames().next().unwrap().data()[..2], [0x00, 0x73]);
+    assert_eq!(ids(&sync(&mut node, 2)), [0x190, 0x290]);
+    // silent from the next SYNC on; the node still listens
+    assert_eq!(node.switch_fault_on(FaultKind::Silent).frame_count(), 0);
+    assert_eq!(sync(&mut node, 3).frame_count(), 0);
+    rpdo(&mut node, 3, 0.4, true);
+    assert!(node.enabled());
+    let summary = node.summary();
+    assert_eq!(summary.faults_injected, 2);
+    let sources: Vec<&str> = summary.fault_activations.iter().map(|a| a.source).collect();
+    assert_eq!(sources, ["api", "api"]);
+    assert_eq!(summary.fault_activations[1].spec, "silent");
+}
+
+#[test]
+fn rpdos_with_enable_clear_are_counted_and_disables_told_apart() {
+    let mut node = operational(NodeSettings::default(), &[]);
+    sync(&mut node, 1);
+    rpdo(&mut node, 1, 0.0, false); // disabled already: safe command, no disable
+    sync(&mut node, 2);
+    rpdo(&mut node, 2, 0.3, true);
+    sync(&mut node, 3);
+    rpdo(&mut node, 3, 0.0, false); // the master lets go
+    let summary = node.summary();
+    assert_eq!((summary.rpdo_enable_clear, summary.rpdo_disables), (2, 1));
+    // after the deadline latched, the release is not a disable (the valve was already safe)
+    sync(&mut node, 4);
+    rpdo(&mut node, 4, 0.3, true);
+    for counter in 5..=8 {
+        sync(&mut node, counter);
+    }
+    assert!(node.safe_latched());
+    rpdo(&mut node, 8, 0.0, false);
+    let summary = node.summary();
+    assert_eq!((summary.rpdo_enable_clear, summary.rpdo_disables), (3, 1));
+}
