@@ -26,7 +26,9 @@ use std::time::{Duration, Instant};
 use io_drivers::cannelloni_udp::CannelloniUdpBus;
 use io_drivers::protocol::{NmtState, EMCY_SENSOR};
 use io_drivers::Bus;
-use plant_emulator::{Actions, ClockMode, DaqNode, FaultKind, NodeSettings, Plant, PlantConfig};
+use plant_emulator::{
+    Actions, ClockMode, DaqNode, FaultKind, NodeSettings, NodeSummary, Plant, PlantConfig,
+};
 
 /// Faults the responder injects, counted in valid SYNCs since the node went operational.
 #[derive(Debug, Clone, Copy, Default)]
@@ -136,13 +138,16 @@ impl Responder {
             ..NodeSettings::default()
         };
         let node = DaqNode::new(Plant::new(plant_config).unwrap(), settings, &[]);
+        let last = node.summary();
         let mut shell = Shell {
             bus,
             node,
             behaviour,
             emergency_request: Arc::clone(&emergency_request),
-            report: Arc::clone(&report),
-            seen: Seen::default(),
+            shared: Arc::clone(&report),
+            report: Report::default(),
+            last,
+            operational: false,
         };
         let thread_stop = Arc::clone(&stop);
         let thread = std::thread::spawn(move || {
@@ -206,26 +211,13 @@ struct Shell {
     node: DaqNode,
     behaviour: Behaviour,
     emergency_request: Arc<AtomicBool>,
-    report: Arc<Mutex<Report>>,
-    seen: Seen,
-}
-
-/// The shell's own observations (the rest of the [`Report`] is the node's summary).
-#[derive(Debug, Default)]
-struct Seen {
-    /// Valid SYNCs in operational.
-    syncs: u64,
-    /// The node has been operational (the SYNC count runs).
+    /// The report as the test reads it, refreshed after every frame.
+    shared: Arc<Mutex<Report>>,
+    report: Report,
+    /// The node's summary after the previous frame.
+    last: NodeSummary,
+    /// The node has gone operational (the SYNC count runs).
     operational: bool,
-    /// Summary counters after the previous frame.
-    summary_syncs: u64,
-    rpdo_disables: u64,
-    rpdo_enable_clear: u64,
-    nmt_commands: u64,
-    nmt_starts: u64,
-    first_disable_at_sync: Option<u64>,
-    first_safe_rpdo_after_silence: Option<u64>,
-    enabled_at_silence: Option<bool>,
 }
 
 /// Longest wait for a frame (the stop flag is checked at least this often).
@@ -265,49 +257,40 @@ impl Shell {
     }
 
     /// After a frame: counts the operational SYNCs, switches the behaviour's faults on at
-    /// theirs, notes the RPDO observations, refreshes the report.
+    /// theirs, notes the RPDO observations, publishes the report.
     fn observe(&mut self) {
         let summary = self.node.summary();
+        let last = std::mem::replace(&mut self.last, summary.clone());
         let operational = self.node.nmt_state() == NmtState::Operational;
-        if operational && !self.seen.operational {
-            self.seen.operational = true;
+        if operational && !self.operational {
+            self.operational = true;
             self.after_syncs(0);
         }
-        if summary.nmt_commands > self.seen.nmt_commands && operational {
-            self.seen.nmt_starts += 1;
+        if operational && summary.nmt_commands > last.nmt_commands {
+            self.report.nmt_starts += 1;
         }
-        if summary.syncs > self.seen.summary_syncs && operational {
-            self.seen.syncs += 1;
-            self.after_syncs(self.seen.syncs);
+        if operational && summary.syncs > last.syncs {
+            self.report.syncs += 1;
+            self.after_syncs(self.report.syncs);
         }
-        let syncs = self.seen.syncs;
-        if summary.rpdo_disables > self.seen.rpdo_disables {
-            self.seen.first_disable_at_sync.get_or_insert(syncs);
+        let r = &mut self.report;
+        if summary.rpdo_disables > last.rpdo_disables {
+            r.first_disable_at_sync.get_or_insert(r.syncs);
         }
-        if summary.rpdo_enable_clear > self.seen.rpdo_enable_clear
-            && self.behaviour.silent_after.is_some_and(|n| syncs > n)
+        if summary.rpdo_enable_clear > last.rpdo_enable_clear
+            && self.behaviour.silent_after.is_some_and(|n| r.syncs > n)
         {
-            self.seen.first_safe_rpdo_after_silence.get_or_insert(syncs);
+            r.first_safe_rpdo_after_silence.get_or_insert(r.syncs);
         }
-        self.seen.summary_syncs = summary.syncs;
-        self.seen.rpdo_disables = summary.rpdo_disables;
-        self.seen.rpdo_enable_clear = summary.rpdo_enable_clear;
-        self.seen.nmt_commands = summary.nmt_commands;
-
-        let mut r = self.report.lock().unwrap();
         r.sync_frames = summary.syncs;
-        r.syncs = syncs;
         r.rpdo_valid = summary.rpdo_valid + summary.rpdo_ignored_not_operational;
         r.rpdo_rejected = summary.rpdo_rejected.total();
         r.rpdo_applied = summary.rpdo_applied;
         r.safe_after_enabled = summary.rpdo_disables;
-        r.first_disable_at_sync = self.seen.first_disable_at_sync;
-        r.first_safe_rpdo_after_silence = self.seen.first_safe_rpdo_after_silence;
-        r.enabled_at_silence = self.seen.enabled_at_silence;
         r.valve_safe_events = summary.safe_state_events;
         r.position_m = self.node.plant_state().position_m;
         r.applied_command = self.node.valve_opening();
-        r.nmt_starts = self.seen.nmt_starts;
+        *self.shared.lock().unwrap() = r.clone();
     }
 
     /// Once `k` SYNCs in operational have been handled (k = 0: on going operational): the
@@ -337,7 +320,7 @@ impl Shell {
             self.send(&actions);
         }
         if b.silent_after.is_some_and(|n| k == n + 1) {
-            self.seen.enabled_at_silence = Some(self.node.enabled());
+            self.report.enabled_at_silence = Some(self.node.enabled());
         }
     }
 }
