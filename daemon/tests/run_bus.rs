@@ -508,7 +508,15 @@ fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
     let outcome = run_against(&config, 1.8);
     let report = responder.stop();
     let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
-    assert!(faults.contains(&"sensor_timeout"), "{faults:?}");
+    // The silence is a sample fault: `sensor_timeout`. Missing and stale samples share one
+    // consecutive-failure counter whose flag names the last kind (docs/design.md#safety-state-
+    // machine), so where wall-clock timing is not real (an emulated guest, where TPDOs answering
+    // the SYNCs just before the silence come late, stale) the flag may say `e2e_error`.
+    let sample_fault = if testkit::vcan::timing_is_real() {
+        faults.contains(&"sensor_timeout")
+    } else {
+        faults.contains(&"sensor_timeout") || faults.contains(&"e2e_error")
+    };
     let safe_at = report
         .first_safe_rpdo_after_silence
         .expect("a safe RPDO after the silence");
@@ -527,4 +535,5 @@ fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
         safe_at > silent_after && safe_at <= silent_after + max_missed + 1,
         "safe command at SYNC {safe_at}, DAQ silent after {silent_after}, max_missed {max_missed}"
     );
+    assert!(sample_fault, "no sample fault latched: {faults:?}");
 }

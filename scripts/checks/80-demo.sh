@@ -13,14 +13,7 @@ for f in stats.json run.mcap run.png pneumad.log plant.log logger.log; do
 done
 grep -q 'pneuma demo summary' "$out/demo.log" || { echo "demo check: no summary printed"; exit 1; }
 grep -q 'tracking error after 2 s' "$out/demo.log" || { echo "demo check: summary lacks the tracking error"; exit 1; }
-python3 - "$out/run/stats.json" <<'PY'
-import json, sys
-s = json.load(open(sys.argv[1]))
-for key in ("cycles", "overruns", "missed_samples", "e2e_errors", "faults", "wake_latency_us", "exec_time_us", "tracking_error_mm", "realtime"):
-    assert key in s, f"stats.json lacks {key}"
-assert s["cycles"] > 1000, f"only {s['cycles']} cycles"
-print(f"demo check: {s['cycles']} cycles, faults {s['faults'] or 'none'}")
-PY
+python3 scripts/lib/demo_stats_check.py "$out/run/stats.json"
 sleep 0.5
 left=$(pgrep -af "$out/run" || true)
 [ -z "$left" ] || { echo "demo check: processes left behind:"; echo "$left"; exit 1; }
