@@ -408,6 +408,12 @@ fn vcan_iface_or_skip(name: &str) -> Option<String> {
 /// 5 ms the paper's setting tracks as at 1 ms (`pneumad simulate`: 7.07 vs 7.06 mm).
 const VCAN_PERIOD_US: u32 = 5000;
 
+/// The plant's integrator step in the `vcan_` tests (DAQ and simulate alike): in the emulated
+/// guest the DAQ's answer to a SYNC is mostly the plant's integration over the period (500 RK4
+/// steps of 10 us per 5 ms, 3-5 ms there, near the 0.9 T deadline); at 100 us (sub-stepped where
+/// stiff, as the plant does) it fits.
+const VCAN_PLANT_STEP_S: f64 = 1e-4;
+
 /// The closed loop on SocketCAN (vcan), the in-test DAQ on its own socket of the same bus, at
 /// [`VCAN_PERIOD_US`]: the TPDO deadline is 0.9 T and up to 50 missed samples in a row are
 /// held. The co-simulation's result must still match `pneumad simulate` (same config, same
@@ -419,7 +425,8 @@ fn vcan_closed_loop_tracks_like_simulate() {
     };
     let _serial = common::exclusive();
     let scenario = "paper-vsc-under50-estimated";
-    let (mut config, plant) = scenario_config(scenario);
+    let (mut config, mut plant) = scenario_config(scenario);
+    plant.integrator.step_s = VCAN_PLANT_STEP_S;
     config.loop_.period_us = VCAN_PERIOD_US;
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_missed_samples = 50;
@@ -439,6 +446,7 @@ fn vcan_closed_loop_tracks_like_simulate() {
     let outcome = run_against(&config, 4.2);
     let report = responder.stop();
     let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
+    file.plant.integrator.step_s = VCAN_PLANT_STEP_S;
     file.daemon.loop_.period_us = VCAN_PERIOD_US;
     file.simulation.duration_s = 4.0;
     let sim = pneuma_daemon::sim::run(&file, scenario).unwrap().summary;
@@ -479,7 +487,8 @@ fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
         return;
     };
     let _serial = common::exclusive();
-    let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
+    let (mut config, mut plant) = scenario_config("paper-vsc-under50-estimated");
+    plant.integrator.step_s = VCAN_PLANT_STEP_S;
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
     config.loop_.period_us = VCAN_PERIOD_US;
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;

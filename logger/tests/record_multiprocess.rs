@@ -23,6 +23,13 @@ fn unique_axis(tag: &str) -> String {
 
 use testkit::process::{finish, signal, spawn};
 
+/// `pneuma-logger record --axis AXIS --out OUT --wait 30 EXTRA...` (it waits for the daemon).
+fn record(axis: &str, out: &str, extra: &[&str]) -> std::process::Child {
+    let mut args = vec!["record", "--axis", axis, "--out", out, "--wait", "30"];
+    args.extend_from_slice(extra);
+    spawn(LOGGER, &args)
+}
+
 fn json_of(output: &Output) -> Value {
     let stdout = String::from_utf8_lossy(&output.stdout);
     let line = stdout.lines().last().unwrap_or_default();
@@ -84,18 +91,12 @@ fn ten_seconds_at_1khz_every_cycle_recorded_and_python_reads_it_back() {
     let out = dir.path().join("run.mcap");
     let summary_path = dir.path().join("summary.json");
     // The logger waits for the daemon; the daemon waits for the logger before cycle 0.
-    let logger = spawn(
-        LOGGER,
+    let logger = record(
+        &axis,
+        out.to_str().unwrap(),
         &[
-            "record",
-            "--axis",
-            &axis,
-            "--out",
-            out.to_str().unwrap(),
             "--duration",
             "11.5",
-            "--wait",
-            "30",
             "--summary-json",
             summary_path.to_str().unwrap(),
         ],
@@ -186,18 +187,7 @@ fn sigkill_of_the_logger_leaves_the_daemon_unaffected_and_a_new_logger_reattache
     let axis = unique_axis("kill");
     let dir = tempfile::tempdir().unwrap();
     let daemon = spawn(testpub(), &["--axis", &axis, "--duration", "7", "--armed"]);
-    let first = spawn(
-        LOGGER,
-        &[
-            "record",
-            "--axis",
-            &axis,
-            "--out",
-            dir.path().join("a.mcap").to_str().unwrap(),
-            "--wait",
-            "30",
-        ],
-    );
+    let first = record(&axis, dir.path().join("a.mcap").to_str().unwrap(), &[]);
     std::thread::sleep(Duration::from_millis(1500));
     // The daemon's cycle just before the kill, from its latest diagnostics record (kept for late
     // subscribers): the lower end of the window in which the dead logger can cost discards.
@@ -208,18 +198,12 @@ fn sigkill_of_the_logger_leaves_the_daemon_unaffected_and_a_new_logger_reattache
 
     let second_out = dir.path().join("b.mcap");
     let summary_path = dir.path().join("b.json");
-    let second = spawn(
-        LOGGER,
+    let second = record(
+        &axis,
+        second_out.to_str().unwrap(),
         &[
-            "record",
-            "--axis",
-            &axis,
-            "--out",
-            second_out.to_str().unwrap(),
             "--duration",
             "2",
-            "--wait",
-            "30",
             "--summary-json",
             summary_path.to_str().unwrap(),
         ],
@@ -266,21 +250,10 @@ fn sigint_and_sigterm_close_rotated_files_cleanly() {
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("rot.mcap");
         let daemon = spawn(testpub(), &["--axis", &axis, "--duration", "8", "--armed"]);
-        let logger = spawn(
-            LOGGER,
-            &[
-                "record",
-                "--axis",
-                &axis,
-                "--out",
-                out.to_str().unwrap(),
-                "--rotate-time",
-                "1",
-                "--compression",
-                "lz4",
-                "--wait",
-                "30",
-            ],
+        let logger = record(
+            &axis,
+            out.to_str().unwrap(),
+            &["--rotate-time", "1", "--compression", "lz4"],
         );
         // Wait until the second file exists (recording runs), then half a second more.
         let deadline = Instant::now() + Duration::from_secs(20);
@@ -338,20 +311,7 @@ fn export_and_plot_a_recording() {
     let axis = unique_axis("exp");
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("e.mcap");
-    let logger = spawn(
-        LOGGER,
-        &[
-            "record",
-            "--axis",
-            &axis,
-            "--out",
-            out.to_str().unwrap(),
-            "--duration",
-            "1.5",
-            "--wait",
-            "30",
-        ],
-    );
+    let logger = record(&axis, out.to_str().unwrap(), &["--duration", "1.5"]);
     let daemon = spawn(
         testpub(),
         &[
@@ -417,18 +377,12 @@ fn a_daemon_restart_is_counted_and_recording_continues() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("r.mcap");
     let summary_path = dir.path().join("r.json");
-    let logger = spawn(
-        LOGGER,
+    let logger = record(
+        &axis,
+        out.to_str().unwrap(),
         &[
-            "record",
-            "--axis",
-            &axis,
-            "--out",
-            out.to_str().unwrap(),
             "--duration",
             "5",
-            "--wait",
-            "30",
             "--summary-json",
             summary_path.to_str().unwrap(),
         ],

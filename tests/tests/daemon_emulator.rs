@@ -70,10 +70,15 @@ fn scenario_files(
     let daemon_path = dir.join("pneumad.toml");
     std::fs::write(&daemon_path, toml::to_string(&config).unwrap()).unwrap();
     let plant_path = dir.join("plant.toml");
-    let mut plant_text = toml::to_string(&file.plant).unwrap();
-    plant_text.push_str("\n[daq]\n[daq.realtime]\nlock_memory = false\n");
-    std::fs::write(&plant_path, plant_text).unwrap();
+    write_plant(&file.plant, &plant_path);
     (config, daemon_path, plant_path)
+}
+
+/// The emulator's config file: `plant` and a `[daq]` table without mlockall.
+fn write_plant(plant: &plant_emulator::PlantConfig, path: &Path) {
+    let mut plant_text = toml::to_string(plant).unwrap();
+    plant_text.push_str("\n[daq]\n[daq.realtime]\nlock_memory = false\n");
+    std::fs::write(path, plant_text).unwrap();
 }
 
 fn write_config(config: &DaemonConfig, path: &Path) {
@@ -171,9 +176,16 @@ fn sync_stepped_matches_simulate(
     emulator_bus: &str,
     tpdo_fraction: f64,
     period_us: u32,
+    plant_step_s: Option<f64>,
 ) {
     for attempt in 1..=3 {
-        let faults = sync_stepped_attempt(daemon_bus, emulator_bus, tpdo_fraction, period_us);
+        let faults = sync_stepped_attempt(
+            daemon_bus,
+            emulator_bus,
+            tpdo_fraction,
+            period_us,
+            plant_step_s,
+        );
         if faults.is_empty() {
             return;
         }
@@ -199,15 +211,22 @@ fn sync_stepped_matches_simulate(
 }
 
 /// One run; asserts the tracking against simulate and returns the daemon's faults.
+/// `plant_step_s` replaces the plant's integrator step in the emulator and in simulate alike.
 fn sync_stepped_attempt(
     daemon_bus: &str,
     emulator_bus: &str,
     tpdo_fraction: f64,
     period_us: u32,
+    plant_step_s: Option<f64>,
 ) -> Vec<String> {
     let dir = tempfile::tempdir().unwrap();
     let scenario = "paper-vsc-under50-estimated";
     let (mut config, daemon_path, plant_path) = scenario_files(scenario, dir.path(), daemon_bus);
+    let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
+    if let Some(step_s) = plant_step_s {
+        file.plant.integrator.step_s = step_s;
+        write_plant(&file.plant, &plant_path);
+    }
     config.loop_.period_us = period_us;
     // co-simulation: every deadline runs (catch-up), VM stalls are held through
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
@@ -227,7 +246,6 @@ fn sync_stepped_attempt(
     std::thread::sleep(Duration::from_millis(200));
     let run = pneumad(&daemon_path, 6.2, dir.path());
     stop(&mut plant);
-    let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
     file.daemon.loop_.period_us = period_us;
     file.simulation.duration_s = 6.0;
     let sim = pneuma_daemon::sim::run(&file, scenario).unwrap().summary;
@@ -257,6 +275,7 @@ fn closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
         &emulator_bus,
         0.4,
         1000,
+        None,
     );
 }
 
@@ -278,6 +297,11 @@ fn vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
         &bus,
         0.9,
         VCAN_PERIOD_US,
+        // the emulated guest: the plant's integration is most of the emulator's answer to a
+        // SYNC (500 RK4 steps of 10 us per 5 ms period, 3-5 ms there, near the 0.9 T
+        // deadline); at 100 us (sub-stepped where stiff, as the plant does) it fits, and
+        // simulate integrates the same plant
+        Some(1e-4),
     );
 }
 
