@@ -133,12 +133,10 @@ fn tcp_client_without_a_server_waits_exactly_to_the_deadline() {
 
 #[test]
 fn vcan_recv_deadline_is_exact_and_frames_before_it_arrive() {
-    let iface = match std::env::var("PNEUMA_VCAN_IFACE") {
-        Ok(iface) if !iface.is_empty() => iface,
-        _ => {
-            eprintln!("SKIPPED (no vcan): vcan_recv_deadline_is_exact_and_frames_before_it_arrive");
-            return;
-        }
+    let Some(iface) =
+        testkit::vcan::iface_or_skip("vcan_recv_deadline_is_exact_and_frames_before_it_arrive")
+    else {
+        return;
     };
     let mut sender = SocketCanBus::open(&iface).unwrap();
     let mut receiver = SocketCanBus::open(&iface).unwrap();

@@ -16,13 +16,7 @@ use io_drivers::{open_bus, Bus, BusAddress, BusState, CanFilter, CanFrame, NodeI
 const PNEUMA_CAN: &str = env!("CARGO_BIN_EXE_pneuma-can");
 
 fn vcan_iface(test: &str) -> Option<String> {
-    match std::env::var("PNEUMA_VCAN_IFACE") {
-        Ok(iface) if !iface.is_empty() => Some(iface),
-        _ => {
-            eprintln!("SKIPPED (no vcan): {test}");
-            None
-        }
-    }
+    testkit::vcan::iface_or_skip(test)
 }
 
 /// Receives until a frame with `id` arrives (other traffic on the shared bus is skipped).

@@ -51,16 +51,7 @@ pub fn udp() -> Transport {
 
 /// The vcan interface of the suite, or `None` after the loud skip line.
 pub fn vcan(test_name: &str) -> Option<Transport> {
-    let iface = std::env::var("PNEUMA_VCAN_IFACE")
-        .ok()
-        .filter(|s| !s.trim().is_empty());
-    let Some(iface) = iface else {
-        use std::io::Write;
-        let line = format!("SKIPPED (no vcan): {test_name} (set PNEUMA_VCAN_IFACE=vcan0, or run scripts/vcan-suite)");
-        println!("{line}");
-        let _ = writeln!(std::io::stderr().lock(), "{line}");
-        return None;
-    };
+    let iface = testkit::vcan::iface_or_skip(test_name)?;
     let master = SocketCanBus::open(&iface).unwrap();
     Some(Transport {
         node_bus: format!("socketcan:{iface}"),
