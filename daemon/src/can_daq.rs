@@ -347,21 +347,25 @@ mod tests {
     use super::*;
     use io_drivers::{BusCounters, CanFrame};
 
-    /// A bus that answers nothing and refuses sends while `refuse` is set.
-    struct QuietBus {
+    /// A test bus: delivers the frames of `inbox`, then nothing; records what is sent; refuses
+    /// sends while `refuse` is set.
+    #[derive(Default)]
+    struct TestBus {
+        inbox: std::collections::VecDeque<CanFrame>,
+        sent: std::sync::Arc<std::sync::Mutex<Vec<CanFrame>>>,
         refuse: bool,
     }
 
-    impl Bus for QuietBus {
-        fn send(&mut self, _frame: &CanFrame) -> Result<(), BusError> {
+    impl Bus for TestBus {
+        fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
             if self.refuse {
-                Err(BusError::NotConnected)
-            } else {
-                Ok(())
+                return Err(BusError::NotConnected);
             }
+            self.sent.lock().unwrap().push(*frame);
+            Ok(())
         }
         fn recv_deadline(&mut self, _deadline: Instant) -> Result<Option<CanFrame>, BusError> {
-            Ok(None)
+            Ok(self.inbox.pop_front())
         }
         fn set_filters(&mut self, _filters: &[CanFilter]) -> Result<(), BusError> {
             Ok(())
@@ -373,7 +377,7 @@ mod tests {
             BusCounters::default()
         }
         fn name(&self) -> &str {
-            "quiet"
+            "test"
         }
     }
 
@@ -382,7 +386,7 @@ mod tests {
         config.loop_.period_us = 2000;
         config.bus.sample_time = sample_time;
         config.bus.tpdo_deadline_fraction = 0.01; // a 20 us in-cycle deadline
-        CanDaq::new(Box::new(QuietBus { refuse: false }), &config).unwrap()
+        CanDaq::new(Box::new(TestBus::default()), &config).unwrap()
     }
 
     #[test]
@@ -408,37 +412,12 @@ mod tests {
         let _ = daq.read(1);
         assert_eq!(daq.sample_time_ns(), Some(4_000_000));
         // a SYNC the bus refused stepped nothing
-        daq.bus = Box::new(QuietBus { refuse: true });
+        daq.bus = Box::new(TestBus {
+            refuse: true,
+            ..TestBus::default()
+        });
         let _ = daq.read(2);
         assert_eq!(daq.sample_time_ns(), Some(4_000_000));
-    }
-
-    /// A bus that delivers the frames of `inbox`, then nothing, and records what is sent.
-    struct RecordingBus {
-        inbox: std::collections::VecDeque<CanFrame>,
-        sent: std::sync::Arc<std::sync::Mutex<Vec<CanFrame>>>,
-    }
-
-    impl Bus for RecordingBus {
-        fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
-            self.sent.lock().unwrap().push(*frame);
-            Ok(())
-        }
-        fn recv_deadline(&mut self, _deadline: Instant) -> Result<Option<CanFrame>, BusError> {
-            Ok(self.inbox.pop_front())
-        }
-        fn set_filters(&mut self, _filters: &[CanFilter]) -> Result<(), BusError> {
-            Ok(())
-        }
-        fn bus_state(&self) -> BusState {
-            BusState::Active
-        }
-        fn counters(&self) -> BusCounters {
-            BusCounters::default()
-        }
-        fn name(&self) -> &str {
-            "recording"
-        }
     }
 
     #[test]
@@ -448,13 +427,14 @@ mod tests {
         assert!(config.bus.nmt_start);
         let node = config.bus.node_id;
         let sent = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
-        let bus = RecordingBus {
+        let bus = TestBus {
             inbox: [Heartbeat {
                 state: NmtState::PreOperational,
             }
             .encode(node)]
             .into(),
             sent: sent.clone(),
+            refuse: false,
         };
         let mut daq = CanDaq::new(Box::new(bus), &config).unwrap();
         let kinds = || -> Vec<Option<MessageKind>> {

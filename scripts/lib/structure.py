@@ -6,8 +6,10 @@
    `crate::a::b` path in code; an edge from a module to one of its own descendants is
    containment (it declares them), not an import, and is left out;
 2. no file in a crate's src/ over MAX_LINES lines, except those in LONG_FILES with the reason;
-3. no citation of files outside the repository (the starting design and model documents, the
-   paper's path under ../shared/): docs/design.md and docs/model.md hold those facts.
+3. no citation of files outside the repository: an upper-case Markdown file name that
+   no file of the repository has, or a `../` path whose folder is neither a top-level folder of
+   the repository nor one beside the citing file; docs/design.md and docs/model.md hold the
+   facts of the project's starting documents.
 
 usage: structure.py [ROOT]      prints what it found; exit 1 when a rule is broken
 """
@@ -22,7 +24,20 @@ LONG_FILES = {
 }
 CRATES = ["pneumatics", "plant-emulator", "io-drivers", "realtime", "shm-schema", "daemon",
           "logger", "supervisor", "tests", "testkit", "testpub", "cli"]
-OUTSIDE = re.compile(r"\.\./shared/|shared/seed|\bDESIGN\.md\b|\bMODEL\.md\b")
+DOC_NAME = re.compile(r"\b([A-Z][A-Z0-9_-]*\.md)\b")
+UP_PATH = re.compile(r"((?:\.\./)+)([A-Za-z0-9_][\w.-]*)")
+
+
+def outside_citations(root: pathlib.Path, path: pathlib.Path, line: str, doc_names: set):
+    """The citations in `line` of `path` that point outside the repository."""
+    found = [name for name in DOC_NAME.findall(line) if name not in doc_names]
+    top = {entry.name for entry in root.iterdir()} | {"target"}
+    for ups, folder in UP_PATH.findall(line):
+        beside = (path.parent / ups / folder).resolve()
+        inside = beside == root or root in beside.parents
+        if folder not in top and not (inside and beside.exists()):
+            found.append(ups + folder)
+    return found
 
 
 def module_of(src: pathlib.Path, path: pathlib.Path):
@@ -181,15 +196,16 @@ def main():
     broken += bool(long_files)
 
     outside = []
-    for path in sorted(root.rglob("*")):
-        rel = path.relative_to(root)
-        if (not path.is_file() or rel.parts[0] in ("target", ".git")
-                or path.suffix not in (".rs", ".md", ".toml", ".sh", ".py")
-                or str(rel) == "scripts/lib/structure.py"):
+    files = [p for p in sorted(root.rglob("*"))
+             if p.is_file() and p.relative_to(root).parts[0] not in ("target", ".git")]
+    doc_names = {p.name for p in files if p.suffix == ".md"}
+    for path in files:
+        if path.suffix not in (".rs", ".md", ".toml", ".sh", ".py"):
             continue
+        rel = path.relative_to(root)
         for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
-            if OUTSIDE.search(line):
-                outside.append(f"{rel}:{number}: {line.strip()[:100]}")
+            for cited in outside_citations(root, path, line, doc_names):
+                outside.append(f"{rel}:{number}: {cited}: {line.strip()[:100]}")
     for entry in outside:
         print(f"cites a file outside the repository: {entry}")
     print(f"citations outside the repository: {len(outside)}")
