@@ -13,13 +13,12 @@
 //! to 10-20 missed samples and 50 consecutive overruns instead of the defaults 3 and 10.
 
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use pneuma_daemon::config::SampleTime;
 use pneuma_daemon::DaemonConfig;
-use pneuma_tests::binaries::workspace_binary;
+use testkit::stack::{fault_names, stop, DaemonRun, EmulatorClock, Stack};
 
 /// One test at a time: each runs real-time processes, and two cores cannot host two pairs.
 fn exclusive() -> std::sync::MutexGuard<'static, ()> {
@@ -37,127 +36,60 @@ const VCAN_PERIOD_US: u32 = 5000;
 /// vCPUs) stalls a process for 3-20 ms now and then, beyond the rig default of 3.
 const STALL_TOLERANT_MAX_MISSED: u32 = 10;
 
-fn binary(name: &str) -> PathBuf {
-    workspace_binary(name)
-        .unwrap_or_else(|| panic!("{name} not built: run `cargo build --release --bins` first"))
+/// `max_consecutive_overruns` of a co-simulation (catch-up against the sync-stepped emulator):
+/// every deadline runs, so a stall of either process is a run of late cycles, not a fault.
+const CO_SIMULATION_MAX_OVERRUNS: u32 = 100_000;
+
+/// Where a test's daemon and emulator meet.
+#[derive(Debug, Clone)]
+enum Link {
+    /// Cannelloni UDP on loopback, fresh ports per run.
+    Udp,
+    /// One SocketCAN bus address both use (the vcan suite's interface).
+    Can(String),
 }
 
-/// Two UDP endpoints: (daemon's bus address, emulator's bus address).
-fn udp_pair() -> (String, String) {
-    testkit::ports::cannelloni_udp_pair()
+impl Link {
+    /// A stack of one run on this link.
+    fn stack(&self, axis: &str) -> Stack {
+        match self {
+            Link::Udp => Stack::udp(axis),
+            Link::Can(bus) => Stack::on_bus(axis, bus, bus),
+        }
+    }
 }
 
-/// The vcan interface of the vcan suite as a bus address, or `None` (printing the skip).
-fn vcan_or_skip(name: &str) -> Option<String> {
-    testkit::vcan::iface_or_skip(name).map(|iface| format!("socketcan:{iface}"))
+/// The vcan interface of the vcan suite as a link, or `None` (printing the skip).
+fn vcan_or_skip(name: &str) -> Option<Link> {
+    testkit::vcan::iface_or_skip(name).map(|iface| Link::Can(format!("socketcan:{iface}")))
 }
 
-/// A scenario's daemon config (no shm, no mlockall of the test machine) and its plant as an
-/// emulator config file.
-fn scenario_files(
-    scenario: &str,
-    dir: &Path,
-    daemon_bus: &str,
-) -> (DaemonConfig, PathBuf, PathBuf) {
+/// A scenario's daemon config on the stack's bus (no shm, no mlockall of the test machine) and
+/// its plant as the emulator's config file: (config, `pneumad.toml`, `plant.toml`).
+fn scenario_files(stack: &Stack, scenario: &str) -> (DaemonConfig, PathBuf, PathBuf) {
     let file = pneuma_daemon::sim::scenario(scenario).unwrap();
     let mut config = file.daemon.clone();
-    config.bus.address = daemon_bus.parse().unwrap();
+    config.bus.address = stack.daemon_bus().parse().unwrap();
     config.shm.enabled = false;
     config.realtime.lock_memory = false;
     // most cases run the sync-stepped emulator (one period per SYNC); the wall-clock ones
     // switch back to "sync-sent"
     config.bus.sample_time = SampleTime::SyncStepped;
-    let daemon_path = dir.join("pneumad.toml");
-    std::fs::write(&daemon_path, toml::to_string(&config).unwrap()).unwrap();
-    let plant_path = dir.join("plant.toml");
-    write_plant(&file.plant, &plant_path);
+    let daemon_path = write_config(stack, &config);
+    let plant_path = write_plant(stack, &file.plant);
     (config, daemon_path, plant_path)
 }
 
-/// The emulator's config file: `plant` and a `[daq]` table without mlockall.
-fn write_plant(plant: &plant_emulator::PlantConfig, path: &Path) {
+/// The emulator's config file `plant.toml`: `plant` and a `[daq]` table without mlockall.
+fn write_plant(stack: &Stack, plant: &plant_emulator::PlantConfig) -> PathBuf {
     let mut plant_text = toml::to_string(plant).unwrap();
     plant_text.push_str("\n[daq]\n[daq.realtime]\nlock_memory = false\n");
-    std::fs::write(path, plant_text).unwrap();
+    stack.write("plant.toml", &plant_text)
 }
 
-fn write_config(config: &DaemonConfig, path: &Path) {
-    std::fs::write(path, toml::to_string(config).unwrap()).unwrap();
-}
-
-fn emulator(bus: &str, plant: &Path, clock: &str, extra: &[&str], summary: &Path) -> Child {
-    Command::new(binary("pneuma-plant"))
-        .args([
-            "serve", "--bus", bus, "--clock", clock, "--seed", "7", "--config",
-        ])
-        .arg(plant)
-        .arg("--summary-json")
-        .arg(summary)
-        .args(extra)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
-}
-
-fn stop(child: &mut Child) {
-    // SAFETY: kill(2) on our own child.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while Instant::now() < deadline {
-        if let Ok(Some(_)) = child.try_wait() {
-            return;
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-}
-
-struct DaemonRun {
-    stats: serde_json::Value,
-    stderr: String,
-    success: bool,
-}
-
-fn pneumad(config: &Path, duration_s: f64, dir: &Path) -> DaemonRun {
-    let stats_path = dir.join("stats.json");
-    let _ = std::fs::remove_file(&stats_path);
-    let out = Command::new(binary("pneumad"))
-        .args([
-            "run",
-            "--arm",
-            "--duration",
-            &duration_s.to_string(),
-            "--config",
-        ])
-        .arg(config)
-        .arg("--stats-json")
-        .arg(&stats_path)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    let stats = std::fs::read_to_string(&stats_path)
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(serde_json::Value::Null);
-    DaemonRun {
-        stats,
-        stderr,
-        success: out.status.success(),
-    }
-}
-
-fn fault_names(stats: &serde_json::Value) -> Vec<String> {
-    stats["faults"]
-        .as_array()
-        .map(|faults| {
-            faults
-                .iter()
-                .filter_map(|f| f["fault"].as_str().map(str::to_string))
-                .collect()
-        })
-        .unwrap_or_default()
+/// The daemon's config file `pneumad.toml`.
+fn write_config(stack: &Stack, config: &DaemonConfig) -> PathBuf {
+    stack.write("pneumad.toml", &toml::to_string(config).unwrap())
 }
 
 /// The faults a host stall causes in a run where the emulator answers every SYNC: samples past
@@ -172,20 +104,13 @@ const STALL_FAULTS: [&str; 3] = ["sensor_timeout", "e2e_error", "overruns"];
 /// elsewhere it fails.
 fn sync_stepped_matches_simulate(
     test: &str,
-    daemon_bus: &str,
-    emulator_bus: &str,
+    link: &Link,
     tpdo_fraction: f64,
     period_us: u32,
     plant_step_s: Option<f64>,
 ) {
     for attempt in 1..=3 {
-        let faults = sync_stepped_attempt(
-            daemon_bus,
-            emulator_bus,
-            tpdo_fraction,
-            period_us,
-            plant_step_s,
-        );
+        let faults = sync_stepped_attempt(link, tpdo_fraction, period_us, plant_step_s);
         if faults.is_empty() {
             return;
         }
@@ -213,39 +138,34 @@ fn sync_stepped_matches_simulate(
 /// One run; asserts the tracking against simulate and returns the daemon's faults.
 /// `plant_step_s` replaces the plant's integrator step in the emulator and in simulate alike.
 fn sync_stepped_attempt(
-    daemon_bus: &str,
-    emulator_bus: &str,
+    link: &Link,
     tpdo_fraction: f64,
     period_us: u32,
     plant_step_s: Option<f64>,
 ) -> Vec<String> {
-    let dir = tempfile::tempdir().unwrap();
+    let stack = link.stack("sync-stepped");
     let scenario = "paper-vsc-under50-estimated";
-    let (mut config, daemon_path, plant_path) = scenario_files(scenario, dir.path(), daemon_bus);
+    let (mut config, daemon_path, mut plant_path) = scenario_files(&stack, scenario);
     let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
     if let Some(step_s) = plant_step_s {
         file.plant.integrator.step_s = step_s;
-        write_plant(&file.plant, &plant_path);
+        plant_path = write_plant(&stack, &file.plant);
     }
     config.loop_.period_us = period_us;
     // co-simulation: every deadline runs (catch-up), VM stalls are held through
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_missed_samples = 20;
-    config.loop_.max_consecutive_overruns = 100_000;
+    config.loop_.max_consecutive_overruns = CO_SIMULATION_MAX_OVERRUNS;
     config.bus.tpdo_deadline_fraction = tpdo_fraction;
-    write_config(&config, &daemon_path);
-    let summary = dir.path().join("plant.json");
-    let period = period_us.to_string();
-    let mut plant = emulator(
-        emulator_bus,
-        &plant_path,
-        "sync-stepped",
-        &["--period-us", &period],
-        &summary,
-    );
+    write_config(&stack, &config);
+    let plant = stack
+        .emulator(EmulatorClock::SyncStepped)
+        .config(&plant_path)
+        .args(["--period-us".to_owned(), period_us.to_string()])
+        .spawn();
     std::thread::sleep(Duration::from_millis(200));
-    let run = pneumad(&daemon_path, 6.2, dir.path());
-    stop(&mut plant);
+    let run = stack.daemon(&daemon_path).duration_s(6.2).run();
+    stop(plant, libc::SIGTERM);
     file.daemon.loop_.period_us = period_us;
     file.simulation.duration_s = 6.0;
     let sim = pneuma_daemon::sim::run(&file, scenario).unwrap().summary;
@@ -253,8 +173,10 @@ fn sync_stepped_attempt(
         .as_f64()
         .unwrap_or(f64::NAN);
     eprintln!(
-        "{daemon_bus}: max after 2 s {bus_max:.3} mm vs simulate {:.3} mm; stats {}",
-        sim.max_abs_err_mm_after_2s, run.stats
+        "{}: max after 2 s {bus_max:.3} mm vs simulate {:.3} mm; stats {}",
+        stack.daemon_bus(),
+        sim.max_abs_err_mm_after_2s,
+        run.stats
     );
     assert!(run.success, "{}", run.stderr);
     assert!(
@@ -268,11 +190,9 @@ fn sync_stepped_attempt(
 #[test]
 fn closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
     let _serial = exclusive();
-    let (daemon_bus, emulator_bus) = udp_pair();
     sync_stepped_matches_simulate(
         "closed_loop_against_the_sync_stepped_emulator_matches_simulate",
-        &daemon_bus,
-        &emulator_bus,
+        &Link::Udp,
         0.4,
         1000,
         None,
@@ -286,15 +206,14 @@ fn closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
 #[test]
 fn vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate() {
     let _serial = exclusive();
-    let Some(bus) =
+    let Some(link) =
         vcan_or_skip("vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate")
     else {
         return;
     };
     sync_stepped_matches_simulate(
         "vcan_closed_loop_against_the_sync_stepped_emulator_matches_simulate",
-        &bus,
-        &bus,
+        &link,
         0.9,
         VCAN_PERIOD_US,
         // the emulated guest: the plant's integration is most of the emulator's answer to a
@@ -321,9 +240,9 @@ struct RealtimeCase {
 /// samples with 2088 late TPDOs while another job scanned the disk) or `overruns` (another
 /// ran 51 late cycles in a row, with one 33 ms cycle) - runs again; any other failure fails
 /// at once, and a third starved run fails too.
-fn realtime_20s(test: &str, daemon_bus: &str, emulator_bus: &str, case: RealtimeCase) {
+fn realtime_20s(test: &str, link: &Link, case: RealtimeCase) {
     for attempt in 1..=3 {
-        match realtime_20s_attempt(daemon_bus, emulator_bus, case, attempt == 3) {
+        match realtime_20s_attempt(link, case, attempt == 3) {
             None => return,
             Some(stats) => testkit::report::rerun(
                 test,
@@ -337,48 +256,32 @@ fn realtime_20s(test: &str, daemon_bus: &str, emulator_bus: &str, case: Realtime
 
 /// The daemon against the wall-clock emulator for 20 s with `case`'s tolerances: the daemon's
 /// run and the emulator's summary JSON (text).
-fn realtime_20s_run(
-    daemon_bus: &str,
-    emulator_bus: &str,
-    case: RealtimeCase,
-) -> (DaemonRun, String) {
-    let dir = tempfile::tempdir().unwrap();
+fn realtime_20s_run(link: &Link, case: RealtimeCase) -> (DaemonRun, String) {
+    let stack = link.stack("realtime");
     let (mut config, daemon_path, plant_path) =
-        scenario_files("paper-vsc-under50-estimated", dir.path(), daemon_bus);
+        scenario_files(&stack, "paper-vsc-under50-estimated");
     config.loop_.period_us = case.period_us;
     config.loop_.max_missed_samples = case.max_missed;
     config.bus.tpdo_deadline_fraction = case.tpdo_fraction;
     config.loop_.max_consecutive_overruns = 50;
     config.bus.sample_time = SampleTime::SyncSent;
-    write_config(&config, &daemon_path);
-    let summary = dir.path().join("plant.json");
+    write_config(&stack, &config);
     // the DAQ's RPDO deadline likewise: 3 periods is less than this VM's stalls
-    let mut plant = emulator(
-        emulator_bus,
-        &plant_path,
-        "realtime",
-        &[
-            "--rpdo-deadline-periods",
-            "20",
-            "--period-us",
-            &case.period_us.to_string(),
-        ],
-        &summary,
-    );
+    let plant = stack
+        .emulator(EmulatorClock::Realtime)
+        .config(&plant_path)
+        .args(["--rpdo-deadline-periods", "20", "--period-us"])
+        .args([case.period_us.to_string()])
+        .spawn();
     std::thread::sleep(Duration::from_millis(200));
-    let run = pneumad(&daemon_path, 20.0, dir.path());
-    stop(&mut plant);
-    (run, std::fs::read_to_string(&summary).unwrap_or_default())
+    let run = stack.daemon(&daemon_path).duration_s(20.0).run();
+    stop(plant, libc::SIGTERM);
+    (run, stack.read("plant.json"))
 }
 
 /// One 20 s run; returns the stats of a run that latched a starvation fault unless
 /// `last_attempt` (then that fails the test like every other check).
-fn realtime_20s_attempt(
-    daemon_bus: &str,
-    emulator_bus: &str,
-    case: RealtimeCase,
-    last_attempt: bool,
-) -> Option<String> {
+fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> Option<String> {
     let RealtimeCase {
         max_missed: _,
         bound_mm,
@@ -386,10 +289,10 @@ fn realtime_20s_attempt(
         tpdo_fraction: _,
         stall_allowance_mm_per_s,
     } = case;
-    let (run, plant_summary) = realtime_20s_run(daemon_bus, emulator_bus, case);
+    let (run, plant_summary) = realtime_20s_run(link, case);
     let fault_lines: Vec<&str> = run.stderr.lines().filter(|l| l.contains("fault")).collect();
     eprintln!(
-        "{daemon_bus} realtime 20 s: {}; emulator: {}; {fault_lines:?}",
+        "{link:?} realtime 20 s: {}; emulator: {}; {fault_lines:?}",
         run.stats, plant_summary
     );
     assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
@@ -435,7 +338,6 @@ fn realtime_20s_attempt(
 #[test]
 fn closed_loop_against_the_realtime_emulator_for_20s() {
     let _serial = exclusive();
-    let (daemon_bus, emulator_bus) = udp_pair();
     let case = RealtimeCase {
         max_missed: 10,
         bound_mm: 15.0,
@@ -445,8 +347,7 @@ fn closed_loop_against_the_realtime_emulator_for_20s() {
     };
     realtime_20s(
         "closed_loop_against_the_realtime_emulator_for_20s",
-        &daemon_bus,
-        &emulator_bus,
+        &Link::Udp,
         case,
     );
 }
@@ -462,7 +363,7 @@ const PEAK_SPEED_MM_PER_S: f64 = 900.0;
 #[test]
 fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
     let _serial = exclusive();
-    let Some(bus) = vcan_or_skip("vcan_closed_loop_against_the_realtime_emulator_for_20s") else {
+    let Some(link) = vcan_or_skip("vcan_closed_loop_against_the_realtime_emulator_for_20s") else {
         return;
     };
     let case = RealtimeCase {
@@ -477,17 +378,17 @@ fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
         // a software-emulated guest: 5 ms cycles take 3 ms to execute there, so the wall-clock
         // loop's tracking and faults measure the emulation; measured and printed, not asserted
         // (the same loop is asserted on the host over UDP, and on native vcan or under KVM)
-        let summary = realtime_20s_measured(&bus, &bus, case);
+        let summary = realtime_20s_measured(&link, case);
         testkit::report::measured(test, &summary);
         return;
     }
-    realtime_20s(test, &bus, &bus, case);
+    realtime_20s(test, &link, case);
 }
 
 /// One 20 s run of `case` whose figures are printed and returned, not asserted; only that the
 /// loop ran and reported is checked.
-fn realtime_20s_measured(daemon_bus: &str, emulator_bus: &str, case: RealtimeCase) -> String {
-    let (run, _) = realtime_20s_run(daemon_bus, emulator_bus, case);
+fn realtime_20s_measured(link: &Link, case: RealtimeCase) -> String {
+    let (run, _) = realtime_20s_run(link, case);
     assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
     assert!(
         run.stats["cycles"].as_u64().unwrap_or(0) > 0,
@@ -527,29 +428,32 @@ const FAULT_CASES: [(&str, &str); 11] = [
     ("emcy:0x7300@1s", "daq_emergency"),
 ];
 
-/// One fault case: the daemon's faults and the cycle of the first.
-fn fault_case(spec: &str) -> (Vec<String>, Option<u64>) {
-    let dir = tempfile::tempdir().unwrap();
-    let (daemon_bus, emulator_bus) = udp_pair();
+/// 2 s of the closed loop against the sync-stepped emulator with `--fault SPEC`: the daemon's
+/// run.
+fn fault_run(spec: &str) -> DaemonRun {
+    let stack = Stack::udp("fault-spec");
     let (mut config, daemon_path, plant_path) =
-        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+        scenario_files(&stack, "paper-vsc-under50-estimated");
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
-    config.loop_.max_consecutive_overruns = 100_000;
+    config.loop_.max_consecutive_overruns = CO_SIMULATION_MAX_OVERRUNS;
     // a stall of the emulator process (the CI VM's run up to ~20 ms) is not the case: held
     // through; every case that loses samples loses all of them
     config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
-    write_config(&config, &daemon_path);
-    let summary = dir.path().join("plant.json");
-    let mut plant = emulator(
-        &emulator_bus,
-        &plant_path,
-        "sync-stepped",
-        &["--fault", spec],
-        &summary,
-    );
+    write_config(&stack, &config);
+    let plant = stack
+        .emulator(EmulatorClock::SyncStepped)
+        .config(&plant_path)
+        .fault(spec)
+        .spawn();
     std::thread::sleep(Duration::from_millis(200));
-    let run = pneumad(&daemon_path, 2.0, dir.path());
-    stop(&mut plant);
+    let run = stack.daemon(&daemon_path).duration_s(2.0).run();
+    stop(plant, libc::SIGTERM);
+    run
+}
+
+/// One fault case: the daemon's faults and the cycle of the first.
+fn fault_case(spec: &str) -> (Vec<String>, Option<u64>) {
+    let run = fault_run(spec);
     (
         fault_names(&run.stats),
         run.stats["faults"][0]["cycle"].as_u64(),
@@ -592,23 +496,7 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
         }
     }
     // a duplicated TPDO is an E2E error (repeated counter) but the sample itself is good
-    let dir = tempfile::tempdir().unwrap();
-    let (daemon_bus, emulator_bus) = udp_pair();
-    let (mut config, daemon_path, plant_path) =
-        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
-    config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
-    write_config(&config, &daemon_path);
-    let summary = dir.path().join("plant.json");
-    let mut plant = emulator(
-        &emulator_bus,
-        &plant_path,
-        "sync-stepped",
-        &["--fault", "duplicate-tpdo@1s"],
-        &summary,
-    );
-    std::thread::sleep(Duration::from_millis(200));
-    let run = pneumad(&daemon_path, 2.0, dir.path());
-    stop(&mut plant);
+    let run = fault_run("duplicate-tpdo@1s");
     let e2e = run.stats["e2e_errors"].as_u64().unwrap_or(0);
     eprintln!(
         "--fault duplicate-tpdo: e2e_errors {e2e}, faults {:?}",
@@ -636,39 +524,28 @@ fn emulator_killed_fault_and_safe_command_within_max_missed_plus_one_cycles() {
 }
 
 /// One attempt; `false` when the loop faulted before the kill.
-// the emulator is waited for on every path (after the kill, or by `stop`)
-#[allow(clippy::zombie_processes)]
 fn emulator_killed_attempt(attempt: u32) -> bool {
     use shm_schema::{AxisName, ClientNode, MachineState};
-    let dir = tempfile::tempdir().unwrap();
-    let (daemon_bus, emulator_bus) = udp_pair();
+    let axis_name = format!("emukill{}a{attempt}", std::process::id());
+    let stack = Stack::udp(&axis_name);
     let (mut config, daemon_path, plant_path) =
-        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+        scenario_files(&stack, "paper-vsc-under50-estimated");
     config.shm.enabled = true;
-    config.shm.axis = format!("emukill{}a{attempt}", std::process::id());
+    config.shm.axis = axis_name;
     // stalls of either process (up to ~10 ms on the CI VM) are held through; the bound under
     // test scales with it (`max_missed_samples + 1`)
     config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
     config.loop_.max_consecutive_overruns = 50;
     config.bus.sample_time = SampleTime::SyncSent;
-    write_config(&config, &daemon_path);
+    write_config(&stack, &config);
     let axis = AxisName::new(&config.shm.axis).unwrap();
-    let summary = dir.path().join("plant.json");
-    let mut plant = emulator(
-        &emulator_bus,
-        &plant_path,
-        "realtime",
-        &["--rpdo-deadline-periods", "20"],
-        &summary,
-    );
+    let mut plant = stack
+        .emulator(EmulatorClock::Realtime)
+        .config(&plant_path)
+        .args(["--rpdo-deadline-periods", "20"])
+        .spawn();
     std::thread::sleep(Duration::from_millis(200));
-    let daemon = Command::new(binary("pneumad"))
-        .args(["run", "--arm", "--duration", "4", "--config"])
-        .arg(&daemon_path)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let daemon = stack.daemon(&daemon_path).duration_s(4.0).spawn();
     let deadline = Instant::now() + Duration::from_secs(5);
     let (_node, state) = loop {
         if let Ok(node) = ClientNode::new(&axis, "emukill") {
@@ -697,7 +574,7 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
         {
             let _ = plant.kill();
             let _ = plant.wait();
-            let _ = daemon.wait_with_output();
+            stack.wait_daemon(daemon, 4.0);
             testkit::report::rerun(
                 "emulator_killed_fault_and_safe_command_within_max_missed_plus_one_cycles",
                 attempt + 1,
@@ -719,10 +596,8 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    let out = daemon.wait_with_output().unwrap();
-    if !killed {
-        stop(&mut plant);
-    }
+    let run = stack.wait_daemon(daemon, 4.0);
+    stop(plant, libc::SIGTERM);
     assert!(killed, "never Running");
     let fault = samples
         .iter()
@@ -741,11 +616,7 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
         samples[fault].faults().names(),
         samples[fault].cycle
     );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(run.success, "{}", run.stderr);
     assert!(samples[fault]
         .faults()
         .contains(shm_schema::FaultFlags::SENSOR_TIMEOUT));
@@ -770,7 +641,6 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
     use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
     use std::sync::Arc;
 
-    let dir = tempfile::tempdir().unwrap();
     let (daemon_port, proxy_daemon_side, proxy_emulator_side, emulator_port) = (
         testkit::ports::free_udp_port(),
         testkit::ports::free_udp_port(),
@@ -780,14 +650,15 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
     let daemon_bus = format!("cannelloni:127.0.0.1:{daemon_port}:127.0.0.1:{proxy_daemon_side}");
     let emulator_bus =
         format!("cannelloni:127.0.0.1:{emulator_port}:127.0.0.1:{proxy_emulator_side}");
+    let stack = Stack::on_bus("corrupted-rpdo", &daemon_bus, &emulator_bus);
     let (mut config, daemon_path, plant_path) =
-        scenario_files("paper-vsc-under50-estimated", dir.path(), &daemon_bus);
+        scenario_files(&stack, "paper-vsc-under50-estimated");
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_missed_samples = 20;
-    config.loop_.max_consecutive_overruns = 100_000;
+    config.loop_.max_consecutive_overruns = CO_SIMULATION_MAX_OVERRUNS;
     // the proxy adds two hops each way
     config.bus.tpdo_deadline_fraction = 0.8;
-    write_config(&config, &daemon_path);
+    write_config(&stack, &config);
 
     let from_daemon = UdpSocket::bind(("127.0.0.1", proxy_daemon_side)).unwrap();
     let to_emulator = UdpSocket::bind(("127.0.0.1", proxy_emulator_side)).unwrap();
@@ -858,19 +729,21 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
     );
     let emulator_to_daemon = forward(to_emulator, from_daemon, daemon_port, false);
 
-    let summary = dir.path().join("plant.json");
-    let mut plant = emulator(&emulator_bus, &plant_path, "sync-stepped", &[], &summary);
+    let plant = stack
+        .emulator(EmulatorClock::SyncStepped)
+        .config(&plant_path)
+        .spawn();
     std::thread::sleep(Duration::from_millis(200));
-    let run = pneumad(&daemon_path, 3.0, dir.path());
+    let run = stack.daemon(&daemon_path).duration_s(3.0).run();
     // the daemon's last RPDOs may still be in the proxy or the emulator's socket: let them
     // drain before the emulator stops counting (a CI run once lost the last changed frame)
     std::thread::sleep(Duration::from_millis(500));
-    stop(&mut plant);
+    stop(plant, libc::SIGTERM);
     stop_proxy.store(true, Ordering::Relaxed);
     daemon_to_emulator.join().unwrap();
     emulator_to_daemon.join().unwrap();
-    let plant_summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary).unwrap()).unwrap();
+    let plant_summary = stack.read_json("plant.json");
+    assert!(plant_summary.is_object(), "no emulator summary");
     let changed = corrupted.load(Ordering::Relaxed);
     let rejected = &plant_summary["rpdo_rejected"];
     eprintln!(
