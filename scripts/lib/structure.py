@@ -9,7 +9,8 @@
 3. no citation of files outside the repository: an upper-case Markdown file name that
    no file of the repository has, or a `../` path whose folder is neither a top-level folder of
    the repository nor one beside the citing file; docs/design.md and docs/model.md hold the
-   facts of the project's starting documents.
+   facts of the project's starting documents;
+4. no Markdown link to a file of the repository that does not exist (a file moved or split).
 
 usage: structure.py [ROOT]      prints what it found; exit 1 when a rule is broken
 """
@@ -210,6 +211,22 @@ def main():
         print(f"cites a file outside the repository: {entry}")
     print(f"citations outside the repository: {len(outside)}")
     broken += bool(outside)
+
+    dead = []
+    for path in files:
+        if path.suffix != ".md":
+            continue
+        for number, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+            for link in re.findall(r"\]\(([^)\s]+)\)", line):
+                if re.match(r"^[a-z]+:", link) or link.startswith("#"):
+                    continue
+                target = (path.parent / link.split("#")[0]).resolve()
+                if not target.exists():
+                    dead.append(f"{path.relative_to(root)}:{number}: {link}")
+    for entry in dead:
+        print(f"link to a missing file: {entry}")
+    print(f"links to missing files in the docs: {len(dead)}")
+    broken += bool(dead)
     return 1 if broken else 0
 
 
