@@ -140,7 +140,7 @@ impl E2eChecker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::protocol::{next_counter, Sync, Tpdo1, Tpdo2};
+    use crate::protocol::{next_counter, Rpdo1, Sync, Tpdo1, Tpdo2};
 
     fn tpdo1(counter: u8) -> CanFrame {
         Tpdo1 {
@@ -225,5 +225,116 @@ mod tests {
             (1, 1, 1)
         );
         assert_eq!(counts.ok, 0);
+    }
+
+    fn tpdo2(counter: u8) -> CanFrame {
+        Tpdo2 {
+            supply_raw: 1,
+            temperature_raw: 2,
+            status: 0,
+            counter,
+        }
+        .encode(NodeId::default())
+    }
+
+    fn rpdo1(counter: u8) -> CanFrame {
+        Rpdo1 {
+            valve_raw: 0,
+            enable: true,
+            counter,
+        }
+        .encode(NodeId::default())
+    }
+
+    /// Each failure kind a different number of times: every counter is exact and `errors()` is
+    /// their sum (a counter that counted another kind, or a term missing from the sum, shows).
+    #[test]
+    fn every_kind_is_counted_in_its_own_counter_and_errors_sums_them() {
+        let mut checker = E2eChecker::new(NodeId::default());
+        let good = tpdo1(3);
+        let mut bad_crc = [0u8; 8];
+        bad_crc.copy_from_slice(good.data());
+        bad_crc[7] ^= 0xFF;
+        let times = |checker: &mut E2eChecker, n: usize, frame: &CanFrame| {
+            for _ in 0..n {
+                assert!(checker.check(frame).is_err());
+            }
+        };
+        times(
+            &mut checker,
+            1,
+            &CanFrame::new_standard(0x555, &bad_crc).unwrap(),
+        );
+        times(
+            &mut checker,
+            2,
+            &CanFrame::new_remote(0x190, false, 8).unwrap(),
+        );
+        times(
+            &mut checker,
+            3,
+            &CanFrame::new_standard(0x190, &bad_crc[..6]).unwrap(),
+        );
+        times(
+            &mut checker,
+            4,
+            &CanFrame::new_standard(0x190, &bad_crc).unwrap(),
+        );
+        times(&mut checker, 5, &tpdo1(0)); // counters run 1..=240
+        checker.expect_counter(20);
+        assert!(checker.check(&tpdo1(20)).is_ok());
+        times(&mut checker, 6, &tpdo1(20));
+        times(&mut checker, 7, &tpdo1(19));
+        let counts = checker.counters();
+        assert_eq!(
+            counts,
+            E2eCounters {
+                ok: 1,
+                unknown_id: 1,
+                wrong_frame_type: 2,
+                wrong_length: 3,
+                wrong_crc: 4,
+                counter_out_of_range: 5,
+                repeated_counter: 6,
+                stale_counter: 7,
+            }
+        );
+        assert_eq!(counts.errors(), 28);
+    }
+
+    /// TPDO1, TPDO2 and RPDO1 each keep their own last counter: one SYNC's answer is accepted
+    /// once per message, and a repeat of any of them is caught.
+    #[test]
+    fn each_pdo_is_checked_for_repeats_on_its_own() {
+        let mut checker = E2eChecker::new(NodeId::default());
+        checker.expect_counter(10);
+        for frame in [tpdo1(10), tpdo2(10), rpdo1(10)] {
+            assert!(checker.check(&frame).is_ok(), "{frame:?}");
+        }
+        for (frame, message) in [
+            (tpdo1(10), MessageKind::Tpdo1),
+            (tpdo2(10), MessageKind::Tpdo2),
+            (rpdo1(10), MessageKind::Rpdo1),
+        ] {
+            assert_eq!(
+                checker.check(&frame),
+                Err(CheckError::RepeatedCounter {
+                    message,
+                    counter: 10
+                })
+            );
+        }
+    }
+
+    #[test]
+    fn the_checker_reports_its_node_and_the_counter_it_expects() {
+        let node = NodeId::new(0x22).unwrap();
+        let mut checker = E2eChecker::new(node);
+        assert_eq!(checker.node(), node);
+        assert_eq!(checker.expected_counter(), None);
+        checker.expect_counter(17);
+        assert_eq!(checker.expected_counter(), Some(17));
+        assert!(checker.check(&Sync { counter: 37 }.encode()).is_ok());
+        assert_eq!(checker.expected_counter(), Some(37));
     }
 }
