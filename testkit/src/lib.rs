@@ -7,6 +7,7 @@
 //!   whether wall-clock timing is real where the suite runs.
 //! - [`binaries`]: paths of the workspace's built binaries.
 //! - [`process`]: starting, signalling and stopping the binaries of a multi-process test.
+//! - [`stall`]: a host-stall watcher, so a wall-clock test tells a host stall from a fault.
 //! - [`stack`]: the one launcher of an axis's processes (emulator, daemon, logger) on one bus.
 //! - [`report`]: every rerun and skip of a test, printed and appended to the run's report,
 //!   which `scripts/test` prints at its end.
@@ -19,4 +20,5 @@ pub mod ports;
 pub mod process;
 pub mod report;
 pub mod stack;
+pub mod stall;
 pub mod vcan;

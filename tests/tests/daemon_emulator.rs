@@ -36,6 +36,10 @@ const VCAN_PERIOD_US: u32 = 5000;
 /// vCPUs) stalls a process for 3-20 ms now and then, beyond the rig default of 3.
 const STALL_TOLERANT_MAX_MISSED: u32 = 10;
 
+/// `max_missed_samples` of the sync-stepped co-simulations: a stall of either process up to
+/// 20 periods is held through.
+const SYNC_STEPPED_MAX_MISSED: u32 = 20;
+
 /// `max_consecutive_overruns` of a co-simulation (catch-up against the sync-stepped emulator):
 /// every deadline runs, so a stall of either process is a run of late cycles, not a fault.
 const CO_SIMULATION_MAX_OVERRUNS: u32 = 100_000;
@@ -98,7 +102,8 @@ const STALL_FAULTS: [&str; 3] = ["sensor_timeout", "e2e_error", "overruns"];
 
 /// The closed loop against the sync-stepped emulator, up to 3 runs: a run whose only faults are
 /// [`STALL_FAULTS`] (the emulator answered every SYNC, so only the host's timing can lose a
-/// sample) is run again and noted. Its tracking must match `pneumad simulate` within 1 mm in
+/// sample) and where a host stall long enough was measured ([`host_stall_explains`]) is run
+/// again and noted; the same faults without such a stall fail at once. Its tracking must match `pneumad simulate` within 1 mm in
 /// every run: that is the timing-free verdict. Where wall-clock timing is not real (the vcan
 /// suite's software-emulated guest), a third stalled run is noted as measured instead of failed;
 /// elsewhere it fails.
@@ -110,12 +115,22 @@ fn sync_stepped_matches_simulate(
     plant_step_s: Option<f64>,
 ) {
     for attempt in 1..=3 {
-        let faults = sync_stepped_attempt(link, tpdo_fraction, period_us, plant_step_s);
+        let (faults, stats, host_stall_us) =
+            sync_stepped_attempt(link, tpdo_fraction, period_us, plant_step_s);
         if faults.is_empty() {
             return;
         }
         let stalled = faults.iter().all(|f| STALL_FAULTS.contains(&f.as_str()));
         assert!(stalled, "faults no host stall explains: {faults:?}");
+        if let Err(why) = host_stall_explains(
+            &faults[0],
+            &stats,
+            host_stall_us,
+            SYNC_STEPPED_MAX_MISSED,
+            period_us,
+        ) {
+            panic!("{faults:?} with every SYNC answered and no host stall to explain them: {why}");
+        }
         if attempt < 3 {
             testkit::report::rerun(
                 test,
@@ -135,14 +150,15 @@ fn sync_stepped_matches_simulate(
     }
 }
 
-/// One run; asserts the tracking against simulate and returns the daemon's faults.
-/// `plant_step_s` replaces the plant's integrator step in the emulator and in simulate alike.
+/// One run; asserts the tracking against simulate and returns the daemon's faults, its stats
+/// and the longest host stall seen meanwhile (us). `plant_step_s` replaces the plant's
+/// integrator step in the emulator and in simulate alike.
 fn sync_stepped_attempt(
     link: &Link,
     tpdo_fraction: f64,
     period_us: u32,
     plant_step_s: Option<f64>,
-) -> Vec<String> {
+) -> (Vec<String>, serde_json::Value, f64) {
     let stack = link.stack("sync-stepped");
     let scenario = "paper-vsc-under50-estimated";
     let (mut config, daemon_path, mut plant_path) = scenario_files(&stack, scenario);
@@ -154,7 +170,7 @@ fn sync_stepped_attempt(
     config.loop_.period_us = period_us;
     // co-simulation: every deadline runs (catch-up), VM stalls are held through
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
-    config.loop_.max_missed_samples = 20;
+    config.loop_.max_missed_samples = SYNC_STEPPED_MAX_MISSED;
     config.loop_.max_consecutive_overruns = CO_SIMULATION_MAX_OVERRUNS;
     config.bus.tpdo_deadline_fraction = tpdo_fraction;
     write_config(&stack, &config);
@@ -164,7 +180,9 @@ fn sync_stepped_attempt(
         .args(["--period-us".to_owned(), period_us.to_string()])
         .spawn();
     std::thread::sleep(Duration::from_millis(200));
+    let watcher = testkit::stall::Watcher::start();
     let run = stack.daemon(&daemon_path).duration_s(6.2).run();
+    let host_stall_us = watcher.stop();
     stop(plant, libc::SIGTERM);
     file.daemon.loop_.period_us = period_us;
     file.simulation.duration_s = 6.0;
@@ -184,7 +202,7 @@ fn sync_stepped_attempt(
         "bus {bus_max} mm vs simulate {} mm",
         sim.max_abs_err_mm_after_2s
     );
-    fault_names(&run.stats)
+    (fault_names(&run.stats), run.stats, host_stall_us)
 }
 
 #[test]
@@ -238,8 +256,9 @@ struct RealtimeCase {
 /// Runs [`realtime_20s_attempt`] up to 3 times: a run that latched a fault of CPU starvation
 /// on this shared 2-vCPU VM - sample loss (sensor_timeout, e2e_error: a CI run once missed 128
 /// samples with 2088 late TPDOs while another job scanned the disk) or `overruns` (another
-/// ran 51 late cycles in a row, with one 33 ms cycle) - runs again; any other failure fails
-/// at once, and a third starved run fails too.
+/// ran 51 late cycles in a row, with one 33 ms cycle) - runs again when a host stall long
+/// enough to cause it was measured ([`host_stall_explains`]), and is noted; the same fault
+/// without such a stall, any other failure and a third starved run fail.
 fn realtime_20s(test: &str, link: &Link, case: RealtimeCase) {
     for attempt in 1..=3 {
         match realtime_20s_attempt(link, case, attempt == 3) {
@@ -254,9 +273,16 @@ fn realtime_20s(test: &str, link: &Link, case: RealtimeCase) {
     }
 }
 
-/// The daemon against the wall-clock emulator for 20 s with `case`'s tolerances: the daemon's
-/// run and the emulator's summary JSON (text).
-fn realtime_20s_run(link: &Link, case: RealtimeCase) -> (DaemonRun, String) {
+/// What a wall-clock run left: the daemon's run, the emulator's summary JSON (text) and the
+/// longest host stall a watcher thread saw meanwhile, us.
+struct RealtimeRun {
+    daemon: DaemonRun,
+    plant_summary: String,
+    host_stall_us: f64,
+}
+
+/// The daemon against the wall-clock emulator for 20 s with `case`'s tolerances.
+fn realtime_20s_run(link: &Link, case: RealtimeCase) -> RealtimeRun {
     let stack = link.stack("realtime");
     let (mut config, daemon_path, plant_path) =
         scenario_files(&stack, "paper-vsc-under50-estimated");
@@ -274,9 +300,15 @@ fn realtime_20s_run(link: &Link, case: RealtimeCase) -> (DaemonRun, String) {
         .args([case.period_us.to_string()])
         .spawn();
     std::thread::sleep(Duration::from_millis(200));
-    let run = stack.daemon(&daemon_path).duration_s(20.0).run();
+    let watcher = testkit::stall::Watcher::start();
+    let daemon = stack.daemon(&daemon_path).duration_s(20.0).run();
+    let host_stall_us = watcher.stop();
     stop(plant, libc::SIGTERM);
-    (run, stack.read("plant.json"))
+    RealtimeRun {
+        daemon,
+        plant_summary: stack.read("plant.json"),
+        host_stall_us,
+    }
 }
 
 /// One 20 s run; returns the stats of a run that latched a starvation fault unless
@@ -289,7 +321,11 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
         tpdo_fraction: _,
         stall_allowance_mm_per_s,
     } = case;
-    let (run, plant_summary) = realtime_20s_run(link, case);
+    let RealtimeRun {
+        daemon: run,
+        plant_summary,
+        host_stall_us,
+    } = realtime_20s_run(link, case);
     let fault_lines: Vec<&str> = run.stderr.lines().filter(|l| l.contains("fault")).collect();
     eprintln!(
         "{link:?} realtime 20 s: {}; emulator: {}; {fault_lines:?}",
@@ -297,11 +333,20 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
     );
     assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
     let faults = fault_names(&run.stats);
-    let starved = faults
+    if let Some(first) = faults
         .first()
-        .is_some_and(|f| ["sensor_timeout", "e2e_error", "overruns"].contains(&f.as_str()));
-    if starved && !last_attempt {
-        return Some(run.stats.to_string());
+        .filter(|f| STALL_FAULTS.contains(&f.as_str()))
+    {
+        // a rerun only where a host stall explains the fault; a loss no stall explains is the
+        // very regression these faults signal, and fails at once
+        match host_stall_explains(first, &run.stats, host_stall_us, case.max_missed, period_us) {
+            Ok(stall) if !last_attempt => return Some(format!("{first}: {stall}")),
+            Ok(stall) => panic!("3 runs ended in {first}, each after a host stall ({stall})"),
+            Err(why) => panic!(
+                "{first} with no host stall to explain it: {why}; {}",
+                run.stats
+            ),
+        }
     }
     assert!(run.success, "{}", run.stderr);
     assert!(faults.is_empty(), "{}", run.stats);
@@ -333,6 +378,48 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
         longest_stall_s * 1e3
     );
     None
+}
+
+/// Whether a host stall explains the sample-loss or overrun fault `first` of a wall-clock run:
+/// `Ok(the stall)` or `Err(why not)`. Losing `max_missed + 1` samples in a row takes a stall of
+/// at least `max_missed` periods: of the daemon (its wake-up latency or one cycle's execution)
+/// or of the machine (the test's watcher thread, `host_stall_us`, which also covers the
+/// emulator); `overruns` take a stall beyond one period while the loop itself stays fast
+/// (execution p99 under the period).
+fn host_stall_explains(
+    first: &str,
+    stats: &serde_json::Value,
+    host_stall_us: f64,
+    max_missed: u32,
+    period_us: u32,
+) -> Result<String, String> {
+    let us = |value: &serde_json::Value| value.as_f64().unwrap_or(0.0);
+    let period_us = f64::from(period_us);
+    let daemon_wake = us(&stats["wake_latency_us"]["max"]);
+    let daemon_exec = us(&stats["exec_time_us"]["max"]);
+    let longest = daemon_wake.max(daemon_exec).max(host_stall_us);
+    let figures = format!(
+        "longest stall {longest:.0} us (daemon wake-up {daemon_wake:.0}, cycle {daemon_exec:.0}, \
+         host {host_stall_us:.0}) at a {period_us:.0} us period"
+    );
+    let needed_us = if first == "overruns" {
+        let exec_p99 = us(&stats["exec_time_us"]["p99"]);
+        if exec_p99 >= period_us {
+            return Err(format!(
+                "the loop itself is slow: execution p99 {exec_p99:.0} us; {figures}"
+            ));
+        }
+        period_us
+    } else {
+        f64::from(max_missed) * period_us
+    };
+    if longest >= needed_us {
+        Ok(figures)
+    } else {
+        Err(format!(
+            "{figures}, below the {needed_us:.0} us a stall would need"
+        ))
+    }
 }
 
 #[test]
@@ -388,7 +475,7 @@ fn vcan_closed_loop_against_the_realtime_emulator_for_20s() {
 /// One 20 s run of `case` whose figures are printed and returned, not asserted; only that the
 /// loop ran and reported is checked.
 fn realtime_20s_measured(link: &Link, case: RealtimeCase) -> String {
-    let (run, _) = realtime_20s_run(link, case);
+    let run = realtime_20s_run(link, case).daemon;
     assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
     assert!(
         run.stats["cycles"].as_u64().unwrap_or(0) > 0,
