@@ -29,21 +29,26 @@
 use std::time::{Duration, Instant};
 
 use io_drivers::protocol::{
-    next_counter, DaqMessage, MessageKind, Nmt, NmtCommand, NmtState, Rpdo1, Sync,
-    STATUS_SENSOR_FAULT,
+    next_counter, DaqMessage, MessageKind, Nmt, NmtCommand, NmtState, Rpdo1, Sync, EMCY_NO_ERROR,
+    EMCY_PDO_LENGTH, STATUS_ENABLED, STATUS_SAFE_STATE, STATUS_SENSOR_FAULT,
 };
 use io_drivers::{Bus, BusError, BusState, CanFilter, E2eChecker, NodeId, SensorScaling};
 use pneuma_rt::monotonic_now_ns;
 use pneumatics::Measurement;
 
 use crate::config::{BusConfig, DaemonConfig, SampleTime};
-use crate::port::{DaqCounters, DaqHealth, DaqPort, SampleFault, ValveCommand};
+use crate::port::{DaqCounters, DaqHealth, DaqPort, OutputStatus, SampleFault, ValveCommand};
 
 // The old path `can_daq::RtClock` stays valid.
 pub use crate::clock::RtClock;
 
 /// Shortest interval between two NMT start requests, ns.
 const NMT_START_INTERVAL_NS: u64 = 100_000_000;
+
+/// At most this many frames are taken in per read: a babbling node cannot hold a cycle past
+/// its in-cycle deadline (the deadline is also checked before every frame). One cycle brings
+/// TPDO1, TPDO2 and now and then a heartbeat, an EMCY or an error frame.
+pub const MAX_FRAMES_PER_READ: u32 = 32;
 
 /// The DAQ node on a CAN bus. See the module docs.
 pub struct CanDaq {
@@ -68,9 +73,23 @@ pub struct CanDaq {
     last_nmt_start_ns: Option<u64>,
     /// EMCY (non-zero) received in the current read, not yet in a health snapshot.
     pending_emergency: Option<u16>,
+    /// A DAQ error reported by EMCY is active (latched at a non-zero code in any state,
+    /// cleared by EMCY 0x0000).
+    emergency_active: bool,
+    /// The output status of this read's TPDO2.
+    output_status: Option<OutputStatus>,
+    /// An RPDO1 was received in this read (another master).
+    foreign_rpdo: bool,
+    /// NMT start may go out this cycle (the loop allows it in Boot and PreOperational only).
+    nmt_start_allowed: bool,
+    /// The transport's bus state at the last snapshot (to count its changes).
+    last_bus_state: BusState,
     last_emergency_code: u16,
     counters: DaqCounters,
+    /// Bus-off at the last health snapshot (to count bus-off events).
     bus_off: bool,
+    /// A send was refused as bus-off since the last snapshot.
+    send_bus_off: bool,
     /// The DAQ's heartbeat was fresh at the last health snapshot.
     heartbeat_fresh: bool,
     /// The health snapshot of the last read ([`DaqPort::health`]).
@@ -94,6 +113,10 @@ impl CanDaq {
             MessageKind::Tpdo2,
             MessageKind::Emcy,
             MessageKind::Heartbeat,
+            // RPDO1 too: this daemon never receives its own frames back (SocketCAN delivers a
+            // socket's own frames only with CAN_RAW_RECV_OWN_MSGS, off by default; cannelloni
+            // does not echo), so an RPDO1 that arrives was sent by another master.
+            MessageKind::Rpdo1,
         ]
         .map(|kind| CanFilter::standard(kind.cob_id(node_id)));
         bus.set_filters(&ids)?;
@@ -115,9 +138,15 @@ impl CanDaq {
             nmt_state: None,
             last_nmt_start_ns: None,
             pending_emergency: None,
+            emergency_active: false,
+            output_status: None,
+            foreign_rpdo: false,
+            nmt_start_allowed: true,
+            last_bus_state: BusState::Active,
             last_emergency_code: 0,
             counters: DaqCounters::default(),
             bus_off: false,
+            send_bus_off: false,
             heartbeat_fresh: false,
             health: DaqHealth::default(),
         })
@@ -142,7 +171,7 @@ impl CanDaq {
             Err(error) => {
                 self.counters.tx_errors += 1;
                 if matches!(error, BusError::BusOff) {
-                    self.bus_off = true;
+                    self.send_bus_off = true;
                 }
                 false
             }
@@ -168,7 +197,16 @@ impl CanDaq {
         self.heartbeat_fresh = self
             .last_heartbeat_ns
             .is_some_and(|t| now.saturating_sub(t) <= self.heartbeat_timeout_ns);
-        let bus_off = self.bus_off || self.bus.bus_state() == BusState::BusOff;
+        let bus_state = self.bus.bus_state();
+        if bus_state != self.last_bus_state {
+            // counted here, logged by the service thread (no logging on the RT thread)
+            self.counters.bus_state_changes += 1;
+            self.last_bus_state = bus_state;
+        }
+        // Bus-off as the adapter reports it: set by its error frames (or a send refused as
+        // bus-off), cleared once the controller is back on the bus after its restart. The
+        // fault itself latches in the state machine until a reset.
+        let bus_off = bus_state == BusState::BusOff || std::mem::take(&mut self.send_bus_off);
         if bus_off && !self.bus_off {
             self.counters.bus_off_events += 1;
         }
@@ -178,6 +216,9 @@ impl CanDaq {
             heartbeat_lost: self.last_heartbeat_ns.is_some() && !self.heartbeat_fresh,
             bus_off,
             emergency_code: self.pending_emergency.take(),
+            emergency_active: self.emergency_active,
+            output_status: self.output_status.take(),
+            foreign_rpdo: std::mem::take(&mut self.foreign_rpdo),
         };
     }
 
@@ -185,6 +226,7 @@ impl CanDaq {
     /// snapshot, says pre-operational or boot-up (`bus.nmt_start`), at most every 100 ms.
     fn send_due_nmt_start(&mut self) {
         if !(self.nmt_start
+            && self.nmt_start_allowed
             && self.heartbeat_fresh
             && matches!(
                 self.nmt_state,
@@ -239,7 +281,14 @@ impl DaqPort for CanDaq {
         let mut tpdo1 = None;
         let mut tpdo2 = None;
         let mut corrupt = false;
+        let mut frames = 0u32;
         while tpdo1.is_none() || tpdo2.is_none() {
+            // The deadline and the cap are checked before every frame: a transport returns a
+            // queued frame without waiting, so a babbling node would otherwise hold the cycle.
+            if frames >= MAX_FRAMES_PER_READ || (frames > 0 && Instant::now() >= deadline) {
+                break;
+            }
+            frames += 1;
             // One wait per frame, up to the in-cycle deadline: as fine as the transport's own
             // (ppoll: microseconds).
             let frame = match self.bus.recv_deadline(deadline) {
@@ -250,9 +299,22 @@ impl DaqPort for CanDaq {
             if frame.is_error() {
                 continue; // the transport updates its bus state from error frames
             }
+            if !frame.is_extended()
+                && MessageKind::of_cob_id(frame.id(), self.node) == Some(MessageKind::Rpdo1)
+            {
+                self.counters.foreign_rpdos += 1;
+                self.foreign_rpdo = true;
+                continue;
+            }
             match self.checker.check(&frame) {
                 Ok(DaqMessage::Tpdo1(t)) => tpdo1 = Some(t),
-                Ok(DaqMessage::Tpdo2(t)) => tpdo2 = Some(t),
+                Ok(DaqMessage::Tpdo2(t)) => {
+                    self.output_status = Some(OutputStatus {
+                        enabled: t.status & STATUS_ENABLED != 0,
+                        safe_state: t.status & STATUS_SAFE_STATE != 0,
+                    });
+                    tpdo2 = Some(t);
+                }
                 Ok(DaqMessage::Heartbeat(h)) => {
                     self.counters.heartbeats += 1;
                     self.last_heartbeat_ns = Some(monotonic_now_ns());
@@ -262,8 +324,14 @@ impl DaqPort for CanDaq {
                     self.counters.emergencies += 1;
                     self.counters.last_emergency_code = e.error_code;
                     self.last_emergency_code = e.error_code;
-                    if e.error_code != io_drivers::protocol::EMCY_NO_ERROR {
-                        self.pending_emergency = Some(e.error_code);
+                    match e.error_code {
+                        EMCY_NO_ERROR => self.emergency_active = false,
+                        // a rejected RPDO: a report, counted; the DAQ's deadline covers more
+                        EMCY_PDO_LENGTH => self.counters.rpdo_rejected_reports += 1,
+                        code => {
+                            self.pending_emergency = Some(code);
+                            self.emergency_active = true;
+                        }
                     }
                 }
                 Ok(_) => {}
@@ -321,6 +389,10 @@ impl DaqPort for CanDaq {
     fn safe(&mut self) {
         self.send_rpdo(ValveCommand::default());
         self.send_due_nmt_start();
+    }
+
+    fn allow_nmt_start(&mut self, allowed: bool) {
+        self.nmt_start_allowed = allowed;
     }
 
     /// The snapshot the last `read` took: a pure read, no frame goes out here.

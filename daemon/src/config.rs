@@ -62,6 +62,10 @@ pub struct LoopConfig {
     pub overrun_policy: OverrunPolicy,
     /// Consecutive overrunning cycles tolerated before Fault (`overruns`). Default 10.
     pub max_consecutive_overruns: u32,
+    /// Largest interval the controller integrates over in one step, in periods (1..=1000):
+    /// a longer gap between two good samples (sample loss, a stall) is clamped to this, so the
+    /// estimators and the adaptation never integrate over a stall. Default 10.
+    pub max_dt_periods: u32,
 }
 
 impl Default for LoopConfig {
@@ -71,6 +75,7 @@ impl Default for LoopConfig {
             max_missed_samples: 3,
             overrun_policy: OverrunPolicy::SkipMissed,
             max_consecutive_overruns: 10,
+            max_dt_periods: 10,
         }
     }
 }
@@ -103,6 +108,10 @@ pub struct BusConfig {
     /// SYNC-counted clock, docs/design.md#clocks). The old spelling "sync-count" is accepted
     /// for one release, with a deprecation warning ([`deprecations`]).
     pub sample_time: SampleTime,
+    /// The DAQ's RPDO deadline, in periods (1..=1000): it goes safe when the RPDOs of this
+    /// many consecutive cycles are missing (must match the DAQ's; the emulator's
+    /// `--rpdo-deadline-periods`). A loop stall that long latches `stall`. Default 3.
+    pub daq_rpdo_deadline_periods: u32,
 }
 
 /// How the DAQ's sample instants are known (`bus.sample_time`).
@@ -152,6 +161,7 @@ impl Default for BusConfig {
             heartbeat_timeout_ms: 350,
             nmt_start: true,
             sample_time: SampleTime::SyncSent,
+            daq_rpdo_deadline_periods: 3,
         }
     }
 }
@@ -172,6 +182,15 @@ impl BusConfig {
                 format!(
                     "must be in 150..=60000 (above the DAQ's 100 ms heartbeat), got {}",
                     self.heartbeat_timeout_ms
+                ),
+            ));
+        }
+        if !(1..=1000).contains(&self.daq_rpdo_deadline_periods) {
+            problems.push(InvalidParam::new(
+                "daq_rpdo_deadline_periods",
+                format!(
+                    "must be in 1..=1000 (the DAQ's RPDO deadline), got {}",
+                    self.daq_rpdo_deadline_periods
                 ),
             ));
         }
@@ -224,6 +243,11 @@ pub struct LimitsConfig {
     /// Lowest allowed chamber pressure, Pa absolute (below atmosphere: a broken sensor or wire).
     /// Default 5e4.
     pub min_pressure_pa: f64,
+    /// Lowest allowed measured supply pressure while Running, Pa absolute (`supply_pressure`).
+    /// Default 5e5 (the reference plant's supply is 7e5).
+    pub min_supply_pa: f64,
+    /// Highest allowed measured supply pressure while Running, Pa absolute. Default 9e5.
+    pub max_supply_pa: f64,
 }
 
 impl Default for LimitsConfig {
@@ -235,6 +259,8 @@ impl Default for LimitsConfig {
             following_error_grace_s: 0.5,
             max_pressure_pa: 9.5e5,
             min_pressure_pa: 5e4,
+            min_supply_pa: 5e5,
+            max_supply_pa: 9e5,
         }
     }
 }
@@ -269,6 +295,19 @@ impl LimitsConfig {
                 format!(
                     "must be finite, >= 0 and below max_pressure_pa ({}), got {}",
                     self.max_pressure_pa, self.min_pressure_pa
+                ),
+            ));
+        }
+        if !(self.min_supply_pa.is_finite()
+            && self.min_supply_pa > 0.0
+            && self.max_supply_pa.is_finite()
+            && self.min_supply_pa < self.max_supply_pa)
+        {
+            return Err(InvalidParam::new(
+                "min_supply_pa",
+                format!(
+                    "must be finite, > 0 and below max_supply_pa ({}), got {}",
+                    self.max_supply_pa, self.min_supply_pa
                 ),
             ));
         }
@@ -356,6 +395,12 @@ impl DaemonConfig {
             problems.push(ConfigError::Invalid(InvalidParam::new(
                 "loop.max_consecutive_overruns",
                 "must be at least 1".to_string(),
+            )));
+        }
+        if !(1..=1000).contains(&self.loop_.max_dt_periods) {
+            problems.push(ConfigError::Invalid(InvalidParam::new(
+                "loop.max_dt_periods",
+                format!("must be in 1..=1000, got {}", self.loop_.max_dt_periods),
             )));
         }
         if period_ok {

@@ -39,6 +39,7 @@ use shm_schema::{
 
 use crate::config::{ConfigError, DaemonConfig, LimitsConfig};
 use crate::state_machine::{RequestRefused, SafetyInputs, SafetyMachine, StateRequest};
+use supervision::{CycleView, Supervision};
 
 // The old paths (`control_loop::DaqPort`, `control_loop::SimulatedClock`, ...) stay valid.
 pub use crate::clock::SimulatedClock;
@@ -74,8 +75,13 @@ pub fn first_fault_name(faults: FaultFlags) -> &'static str {
 /// - |y - y_d| above `limits.max_following_error_m`, in Running after
 ///   `limits.following_error_grace_s` since the arm;
 /// - the DAQ's heartbeat lost (PreOperational, Ready, Running), bus-off (any state but
-///   Boot), an EMCY from the DAQ (Ready, Running);
-/// - more than `loop.max_consecutive_overruns` consecutive late cycles (any state but Boot).
+///   Boot), an EMCY from the DAQ or a DAQ error still active (Ready, Running; an active one
+///   also keeps the machine out of Ready);
+/// - more than `loop.max_consecutive_overruns` consecutive late cycles (any state but Boot);
+/// - the DAQ not following, another master, a stall and the supply window
+///   (`control_loop/supervision.rs`).
+///
+/// The controller integrates over at most `loop.max_dt_periods` periods per step.
 pub struct ControlLoop<D: DaqPort, C: CycleClock> {
     controller: Controller,
     trajectory: Trajectory,
@@ -104,6 +110,9 @@ pub struct ControlLoop<D: DaqPort, C: CycleClock> {
     last_output: ControlOutput,
     /// Sample time of the last good sample the controller stepped on, ns (the DAQ's base).
     last_good_sample_ns: Option<u64>,
+    /// Largest interval of one controller step, s (`loop.max_dt_periods`).
+    max_dt_s: f64,
+    supervision: Supervision,
 }
 
 impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
@@ -158,6 +167,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             last_measurement: Measurement::default(),
             last_output: ControlOutput::default(),
             last_good_sample_ns: None,
+            max_dt_s: f64::from(config.loop_.max_dt_periods) * period_s,
+            supervision: Supervision::new(config),
         })
     }
 
@@ -397,12 +408,19 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 faults = faults.union(FaultFlags::OVERRUNS);
             }
         }
-        if checking_samples && health.emergency_code.is_some() {
+        if checking_samples && (health.emergency_code.is_some() || health.emergency_active) {
             faults = faults.union(FaultFlags::DAQ_EMERGENCY);
         }
+        faults = faults.union(self.supervision.check(&CycleView {
+            state: state_before,
+            health: &health,
+            woke_ns,
+            measurement: read.as_ref().ok(),
+        }));
 
         let inputs = SafetyInputs {
             daq_alive: health.alive,
+            daq_error_active: health.emergency_active,
             sample_valid: read.is_ok(),
             faults,
             request: None,
@@ -433,7 +451,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 let dt_s = match self.last_good_sample_ns {
                     Some(t) if sample_ns > t => (sample_ns - t) as f64 * 1e-9,
                     _ => self.period_s,
-                };
+                }
+                .min(self.max_dt_s);
                 self.last_output = self.controller.step(&m, &reference, dt_s);
                 self.last_good_sample_ns = Some(sample_ns);
                 sample_interval_s = dt_s;
@@ -443,12 +462,18 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 command: self.last_output.command,
                 enable: true,
             };
+            self.daq.allow_nmt_start(false);
             self.daq.write(cycle, c);
             c
         } else {
+            self.daq.allow_nmt_start(matches!(
+                self.machine.state(),
+                MachineState::Boot | MachineState::PreOperational
+            ));
             self.daq.safe();
             ValveCommand::default()
         };
+        self.supervision.note_write(command.enable);
 
         let end_ns = self.clock.now_ns();
         let execution_ns = end_ns.saturating_sub(woke_ns);
@@ -495,5 +520,6 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
     }
 }
 
+mod supervision;
 #[cfg(test)]
 mod tests;

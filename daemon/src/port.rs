@@ -37,6 +37,22 @@ pub struct ValveCommand {
     pub enable: bool,
 }
 
+/// The DAQ's output stage as its TPDO2 status bits report it (docs/design.md#the-can-protocol).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct OutputStatus {
+    /// `status_enabled`: the DAQ applies the enabled RPDOs.
+    pub enabled: bool,
+    /// `status_safe_state`: the DAQ holds the safe command after an RPDO timeout.
+    pub safe_state: bool,
+}
+
+impl OutputStatus {
+    /// Whether the output follows an enabled RPDO stream (enabled and not in the safe state).
+    pub fn following(self) -> bool {
+        self.enabled && !self.safe_state
+    }
+}
+
 /// What the DAQ side knows beyond the sample: liveness, bus state, emergencies.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct DaqHealth {
@@ -49,6 +65,15 @@ pub struct DaqHealth {
     pub bus_off: bool,
     /// Error code of an EMCY (non-zero) received in this cycle's read.
     pub emergency_code: Option<u16>,
+    /// A DAQ error reported by EMCY is active: latched at a non-zero EMCY (in any state),
+    /// cleared only by the DAQ's EMCY 0x0000 ("error reset"). Blocks Ready.
+    pub emergency_active: bool,
+    /// The output status of this cycle's TPDO2 (`None`: no valid TPDO2 this cycle, or a DAQ
+    /// without one).
+    pub output_status: Option<OutputStatus>,
+    /// An RPDO1 was received in this read: this daemon's own frames are never delivered back
+    /// to it, so another master is on the bus.
+    pub foreign_rpdo: bool,
 }
 
 impl DaqHealth {
@@ -58,6 +83,9 @@ impl DaqHealth {
         heartbeat_lost: false,
         bus_off: false,
         emergency_code: None,
+        emergency_active: false,
+        output_status: None,
+        foreign_rpdo: false,
     };
 }
 
@@ -88,6 +116,13 @@ pub struct DaqCounters {
     pub last_emergency_code: u16,
     /// Heartbeats received.
     pub heartbeats: u64,
+    /// EMCY 0x8210 received: the DAQ rejected RPDOs (E2E failure, wrong length); counted, not
+    /// a fault (the DAQ's RPDO deadline covers a stream of them).
+    pub rpdo_rejected_reports: u64,
+    /// RPDO1 frames received that this daemon did not send (another master).
+    pub foreign_rpdos: u64,
+    /// Changes of the transport's bus state seen (logged by the service thread, not the RT one).
+    pub bus_state_changes: u64,
     /// Time from sending SYNC to sending the valve command in the last cycle, ns (0: none).
     pub sync_to_command_ns: u64,
 }
@@ -116,6 +151,10 @@ pub trait DaqPort {
     fn health(&self) -> DaqHealth {
         DaqHealth::ALWAYS_ALIVE
     }
+    /// Whether the write phase may send NMT start to a pre-operational DAQ: the loop allows
+    /// it in Boot and PreOperational only, never over the DAQ's own error reaction in Ready,
+    /// Running or Fault. Called every cycle before the write phase. Default: ignored.
+    fn allow_nmt_start(&mut self, _allowed: bool) {}
     /// Counters since open. Default: zeros.
     fn counters(&self) -> DaqCounters {
         DaqCounters::default()

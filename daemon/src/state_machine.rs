@@ -12,7 +12,7 @@
 //!
 //! - Boot: the loop runs, the bus is open, no DAQ heartbeat seen yet. Faults are not checked.
 //! - PreOperational: the DAQ's heartbeat is seen (the daemon sends NMT start); sensors not yet
-//!   valid. Goes to Ready on the first valid sample.
+//!   valid. Goes to Ready on the first valid sample while no DAQ error (EMCY) is active.
 //! - Ready: sensors valid, the valve gets the safe command (u = 0, enable off) every cycle.
 //! - Running: control active; only an explicit arm gets here (`--arm` or the command).
 //! - Fault: latched; the valve gets the safe command; the fault flags accumulate until a reset.
@@ -53,12 +53,21 @@ pub struct SafetyInputs {
     /// The DAQ's heartbeat was seen within its timeout and says operational (or, for the
     /// simulated DAQ, always).
     pub daq_alive: bool,
+    /// A DAQ error reported by EMCY is still active (not cleared by EMCY 0x0000): no Ready.
+    pub daq_error_active: bool,
     /// This cycle's sample arrived in time and passed its checks.
     pub sample_valid: bool,
     /// Faults detected this cycle (empty: none).
     pub faults: FaultFlags,
     /// An operator request to apply this cycle.
     pub request: Option<StateRequest>,
+}
+
+impl SafetyInputs {
+    /// Ready can be entered: the DAQ alive, the sample valid, no DAQ error active.
+    pub fn ready_possible(&self) -> bool {
+        self.daq_alive && self.sample_valid && !self.daq_error_active
+    }
 }
 
 /// What one [`SafetyMachine::step`] did.
@@ -157,7 +166,7 @@ impl SafetyMachine {
                     StateRequest::Reset => {
                         cleared_faults = self.latched;
                         self.latched = FaultFlags::NONE;
-                        self.state = if inputs.daq_alive && inputs.sample_valid {
+                        self.state = if inputs.ready_possible() {
                             MachineState::Ready
                         } else {
                             MachineState::PreOperational
@@ -178,11 +187,11 @@ impl SafetyMachine {
         match self.state {
             MachineState::Boot if inputs.daq_alive => {
                 self.state = MachineState::PreOperational;
-                if inputs.sample_valid {
+                if inputs.ready_possible() {
                     self.state = MachineState::Ready;
                 }
             }
-            MachineState::PreOperational if inputs.daq_alive && inputs.sample_valid => {
+            MachineState::PreOperational if inputs.ready_possible() => {
                 self.state = MachineState::Ready;
             }
             _ => {}

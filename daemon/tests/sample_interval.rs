@@ -89,7 +89,12 @@ struct Outcome {
 
 fn run(report_sample_time: bool, stalls: bool) -> Outcome {
     let file = pneuma_daemon::sim::scenario("paper-vsc-under50-estimated").unwrap();
-    let config = file.daemon.clone();
+    let mut config = file.daemon.clone();
+    // a 12 ms stall is 13 periods between two samples: the DAQ's RPDO deadline (else a
+    // `stall`) and the controller's dt clamp (`loop.max_dt_periods`) set above it, since this
+    // test is about integrating over the true interval
+    config.bus.daq_rpdo_deadline_periods = 20;
+    config.loop_.max_dt_periods = 20;
     let plant = Plant::new(file.plant).unwrap();
     let true_q = file.plant.valve.flow_maxima();
     let now_ns = Rc::new(Cell::new(0));

@@ -60,6 +60,9 @@ pub struct BusCounters {
     pub bus_off_events: u64,
     /// Error-passive events seen in error frames.
     pub error_passive_events: u64,
+    /// Changes of [`Bus::bus_state`] reported by error frames (the transport does not log
+    /// them: it may run on a real-time thread).
+    pub bus_state_changes: u64,
 }
 
 /// A receive filter with SocketCAN semantics: a frame passes if

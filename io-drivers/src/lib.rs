@@ -19,6 +19,7 @@
 
 pub mod address;
 pub mod bus;
+pub mod bus_state;
 pub mod cannelloni;
 pub mod cannelloni_tcp;
 pub mod cannelloni_udp;

@@ -12,7 +12,7 @@ use socketcan::frame::{can_frame_default, canfd_frame_default};
 use socketcan::{CanFdSocket, CanRawFrame, Socket, SocketOptions};
 
 use crate::bus::{Bus, BusCounters, BusError, BusState, CanFilter};
-use crate::error_frame::decode_error_frame;
+use crate::bus_state::BusStateTracker;
 use crate::frame::CanFrame;
 use crate::readiness::wait_readable;
 
@@ -23,7 +23,7 @@ const ERROR_MASK_ALL: u32 = 0x1FFF_FFFF;
 pub struct SocketCanBus {
     socket: CanFdSocket,
     interface: String,
-    state: BusState,
+    state: BusStateTracker,
     counters: BusCounters,
 }
 
@@ -38,10 +38,15 @@ impl SocketCanBus {
         socket
             .set_nonblocking(true)
             .map_err(|e| BusError::io("make the CAN socket non-blocking", e))?;
+        // Never our own frames back (the kernel's default, made explicit): the daemon takes
+        // any RPDO1 it receives for another master's.
+        socket
+            .set_recv_own_msgs(false)
+            .map_err(|e| BusError::io("clear CAN_RAW_RECV_OWN_MSGS", e))?;
         Ok(SocketCanBus {
             socket,
             interface: interface.to_string(),
-            state: BusState::Active,
+            state: BusStateTracker::default(),
             counters: BusCounters::default(),
         })
     }
@@ -74,22 +79,10 @@ impl SocketCanBus {
         }
     }
 
+    /// An error frame moves the bus state ([`BusStateTracker`]); counted, never logged here
+    /// (this runs on the daemon's real-time thread).
     fn note_error_frame(&mut self, frame: &CanFrame) {
-        self.counters.rx_error_frames += 1;
-        if let Some(report) = decode_error_frame(frame) {
-            if report.is_bus_off() {
-                self.counters.bus_off_events += 1;
-            }
-            if report.is_error_passive() {
-                self.counters.error_passive_events += 1;
-            }
-            if let Some(state) = report.new_state {
-                if state != self.state {
-                    tracing::warn!(interface = %self.interface, from = %self.state, to = %state, "CAN bus state changed");
-                }
-                self.state = state;
-            }
-        }
+        self.state.note(frame, &mut self.counters);
     }
 }
 
@@ -116,7 +109,7 @@ impl Bus for SocketCanBus {
             }
             Err(error) => {
                 self.counters.tx_errors += 1;
-                if self.state == BusState::BusOff {
+                if self.state.state() == BusState::BusOff {
                     return Err(BusError::BusOff);
                 }
                 Err(BusError::io("send a CAN frame", error))
@@ -166,7 +159,7 @@ impl Bus for SocketCanBus {
     }
 
     fn bus_state(&self) -> BusState {
-        self.state
+        self.state.state()
     }
 
     fn counters(&self) -> BusCounters {

@@ -36,7 +36,7 @@ pub fn state_schema() -> Value {
             "cycle": integer("cycle number, consecutive"),
             "monotonic_ns": integer("CLOCK_MONOTONIC of the sample [ns]"),
             "t_s": number("controller time [s]"),
-            "fault_flags": integer("bitmask: 1 sensor_timeout, 2 e2e_error, 4 heartbeat_lost, 8 position_limit, 16 pressure_limit, 32 following_error, 64 overruns, 128 bus_off, 256 daq_emergency, 512 internal"),
+            "fault_flags": integer("bitmask: 1 sensor_timeout, 2 e2e_error, 4 heartbeat_lost, 8 position_limit, 16 pressure_limit, 32 following_error, 64 overruns, 128 bus_off, 256 daq_emergency, 512 internal, 1024 daq_not_following, 2048 second_master, 4096 stall, 8192 supply_pressure"),
             "law": integer("1 proportional (eq. 14), 2 variable structure (eqs. 15-16)"),
             "y_d": number("desired position [m]"),
             "y_d_dot": number("desired velocity [m/s]"),

@@ -116,9 +116,18 @@ impl FaultFlags {
     pub const DAQ_EMERGENCY: Self = Self(1 << 8);
     /// Operator-requested stop or other internal fault.
     pub const INTERNAL: Self = Self(1 << 9);
+    /// The DAQ's TPDO2 status says its output is not following the enabled RPDOs (safe state
+    /// set or enable clear) for longer than one cycle while Running.
+    pub const DAQ_NOT_FOLLOWING: Self = Self(1 << 10);
+    /// An RPDO1 on the bus that this daemon did not send (another master).
+    pub const SECOND_MASTER: Self = Self(1 << 11);
+    /// The loop stalled past the DAQ's RPDO deadline (a late wake-up or skipped deadlines).
+    pub const STALL: Self = Self(1 << 12);
+    /// The measured supply pressure left its configured window while Running.
+    pub const SUPPLY_PRESSURE: Self = Self(1 << 13);
 
     /// Every named flag with its name, in bit order.
-    pub const NAMED: [(Self, &'static str); 10] = [
+    pub const NAMED: [(Self, &'static str); 14] = [
         (Self::SENSOR_TIMEOUT, "sensor_timeout"),
         (Self::E2E_ERROR, "e2e_error"),
         (Self::HEARTBEAT_LOST, "heartbeat_lost"),
@@ -129,6 +138,10 @@ impl FaultFlags {
         (Self::BUS_OFF, "bus_off"),
         (Self::DAQ_EMERGENCY, "daq_emergency"),
         (Self::INTERNAL, "internal"),
+        (Self::DAQ_NOT_FOLLOWING, "daq_not_following"),
+        (Self::SECOND_MASTER, "second_master"),
+        (Self::STALL, "stall"),
+        (Self::SUPPLY_PRESSURE, "supply_pressure"),
     ];
 
     /// No fault.

@@ -18,6 +18,8 @@
 
 #![allow(dead_code)]
 
+pub mod node_bus;
+
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};

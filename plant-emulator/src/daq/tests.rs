@@ -184,12 +184,14 @@ fn bad_rpdos_are_counted_and_never_applied() {
     let mut data = [0u8; 6];
     data.copy_from_slice(good.data());
     data[5] ^= 1;
-    node.on_frame(&CanFrame::new_standard(0x210, &data).unwrap(), 0);
+    // the first of a run of rejected RPDOs is reported: EMCY 0x8210, detail 2 (wrong CRC)
+    let crc = node.on_frame(&CanFrame::new_standard(0x210, &data).unwrap(), 0);
+    let emcy = crc.frames().next().unwrap().data().to_vec();
+    assert_eq!(emcy[..2], EMCY_PDO_LENGTH.to_le_bytes());
+    assert_eq!(emcy[3], 2);
+    // the rest of the run is only counted
     let short = node.on_frame(&CanFrame::new_standard(0x210, &data[..4]).unwrap(), 0);
-    assert_eq!(
-        short.frames().next().unwrap().data()[..2],
-        EMCY_PDO_LENGTH.to_le_bytes()
-    );
+    assert_eq!(short.frame_count(), 0);
     rpdo(&mut node, 9, 1.0, true); // stale
     assert_eq!(node.valve_opening(), 0.0);
     let rejected = node.summary().rpdo_rejected;

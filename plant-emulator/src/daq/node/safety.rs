@@ -4,7 +4,9 @@
 //! - RPDO1 (E2E-checked: length, CRC, counter = the latest SYNC's, not repeated): enable bit
 //!   set: enabled (unless the safe state is latched), the valve follows the command; enable
 //!   bit clear: disabled (u = 0) and the latch released. Invalid RPDOs are counted by reason
-//!   and never applied; a wrong length also sends EMCY 0x8210 once per run of bad frames.
+//!   and never applied; each run of rejected RPDOs (wrong length, CRC or counter) is reported
+//!   once with EMCY 0x8210 (CiA 301 "PDO not processed", detail byte 0 = the reason code
+//!   below), so the master can count what its RPDOs suffer on the way.
 //! - Deadline: while enabled, when `rpdo_deadline_periods + 1` periods have passed since the
 //!   SYNC that the last valid RPDO answered (the RPDOs of `rpdo_deadline_periods` consecutive
 //!   cycles are missing; default 3), the valve goes to the safe command (u = 0), EMCY 0x8250
@@ -70,7 +72,7 @@ impl DaqNode {
             return;
         }
         self.summary.rpdo_valid += 1;
-        self.length_error_reported = false;
+        self.rpdo_error_reported = false;
         self.last_valid_rpdo_sync_ns = self.last_sync_node_ns;
         if rpdo.enable {
             if !self.enabled && !self.safe_latched {
@@ -97,13 +99,27 @@ impl DaqNode {
         };
     }
 
-    /// An RPDO1 that failed its E2E check: counted by reason, never applied.
+    /// An RPDO1 that failed its E2E check: counted by reason, never applied; the first of a
+    /// run of them is reported with EMCY 0x8210.
     pub(in crate::daq) fn on_bad_rpdo(&mut self, error: &CheckError, out: &mut Actions) {
         self.summary.rpdo_rejected.record(error);
         tracing::debug!(%error, "rejected an RPDO");
-        if matches!(error, CheckError::WrongLength { .. }) && !self.length_error_reported {
-            self.length_error_reported = true;
-            self.emit_emcy(out, EMCY_PDO_LENGTH, 0x11, 0);
+        if !self.rpdo_error_reported {
+            self.rpdo_error_reported = true;
+            self.emit_emcy(out, EMCY_PDO_LENGTH, 0x11, rejected_rpdo_detail(error));
         }
+    }
+}
+
+/// The detail byte of the EMCY 0x8210 reporting a rejected RPDO: 1 wrong length or frame
+/// type, 2 wrong CRC, 3 counter (out of range, repeated, stale), 0 anything else.
+fn rejected_rpdo_detail(error: &CheckError) -> u8 {
+    match error {
+        CheckError::WrongLength { .. } | CheckError::WrongFrameType { .. } => 1,
+        CheckError::WrongCrc { .. } => 2,
+        CheckError::CounterOutOfRange { .. }
+        | CheckError::RepeatedCounter { .. }
+        | CheckError::StaleCounter { .. } => 3,
+        CheckError::UnknownId { .. } => 0,
     }
 }
