@@ -39,6 +39,7 @@ pub mod sim;
 pub mod sim_trace;
 pub mod state_machine;
 pub mod stats;
+pub mod stop;
 
 pub use clock::SimulatedClock;
 pub use config::{ConfigError, DaemonConfig, MeasurementMode, SimulationFile};

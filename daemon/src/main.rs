@@ -23,7 +23,7 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run the control loop in real time against the DAQ on the CAN bus of [bus], publishing
-    /// over shared memory and serving commands; stops on SIGTERM/SIGINT or after --duration,
+    /// over shared memory and serving commands; stops on SIGTERM/SIGINT/SIGHUP/SIGQUIT/SIGABRT or after --duration,
     /// with the valve at the safe command.
     Run(RunArgs),
     /// Check a config file: exit 0 and a summary when valid, exit 2 and one line per problem
@@ -39,7 +39,7 @@ struct RunArgs {
     /// The config file (see daemon/pneumad.example.toml; [plant] and [simulation] are ignored).
     #[arg(long)]
     config: PathBuf,
-    /// Stop after this many seconds of loop time (default: until SIGTERM/SIGINT).
+    /// Stop after this many seconds of loop time (default: until a stop signal: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGABRT).
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
     /// Arm as soon as the axis is Ready (else wait for an `arm` command).
@@ -257,11 +257,10 @@ fn run(args: RunArgs) -> Result<(), Failure> {
         stall_after: seconds("--debug-stall-after", args.debug_stall_after)?,
     };
     let status = std::sync::Arc::new(SharedStatus::default());
-    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-        signal_hook::flag::register(signal, std::sync::Arc::clone(&status.stop))
-            .context("installing the SIGTERM/SIGINT handler")
-            .map_err(Failure::runtime)?;
-    }
+    pneuma_daemon::stop::install_stop_signals(&status.stop)
+        .context("installing the SIGTERM/SIGINT/SIGHUP/SIGQUIT/SIGABRT handlers")
+        .map_err(Failure::runtime)?;
+    pneuma_daemon::stop::stop_on_any_panic(std::sync::Arc::clone(&status.stop));
     tracing::info!(config = %args.config.display(), duration_s = ?args.duration, arm = args.arm, "pneumad run");
     let outcome = pneuma_daemon::run::run(&config, &options, status).map_err(|e| match e {
         RunError::RealtimeRefused(text) => Failure::runtime(anyhow::anyhow!("{text}")),

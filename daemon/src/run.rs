@@ -8,11 +8,12 @@
 //!   each it pushes the sample into a lock-free SPSC ring (never blocking: a full ring drops
 //!   and counts), bumps the cycle counter (an `AtomicU64` the watchdog reads) and applies the
 //!   validated commands waiting in another ring. The whole loop runs under `catch_unwind`: on a
-//!   panic, on a stop request (SIGTERM/SIGINT), at the end of `--duration`, the valve gets the
+//!   panic, on a stop request (a stop signal or a panic elsewhere, [`crate::stop`]), at the end of `--duration`, the valve gets the
 //!   safe command (a fresh SYNC, then RPDO1 u = 0, enable off) before the thread lets go of the
 //!   bus;
 //! - the **service thread** (the main thread, normal priority): [`crate::service::Service`]
-//!   (shm, commands, diagnostics, systemd notify).
+//!   (shm, commands, diagnostics, systemd notify), run under [`crate::stop::serve_guarded`]:
+//!   its panic stops the RT loop and waits for the safe command before it is reported.
 //!
 //! The shm services are created before the loop starts (a crashed earlier run's resources are
 //! cleaned up first; another daemon on the same axis is refused).
@@ -172,15 +173,7 @@ struct RtThreadResult {
     panic: Option<String>,
 }
 
-fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(text) = payload.downcast_ref::<&str>() {
-        (*text).to_string()
-    } else if let Some(text) = payload.downcast_ref::<String>() {
-        text.clone()
-    } else {
-        "unknown panic".to_string()
-    }
-}
+use crate::stop::{panic_text, serve_guarded};
 
 /// Runs the daemon until `status.stop` is set (signals) or the duration is over.
 /// `config` must be valid ([`DaemonConfig::problems`] empty).
@@ -323,7 +316,8 @@ pub fn run(
             result
         })
         .context("spawning the RT join thread")?;
-    service.run_until_rt_finished(SERVICE_INTERVAL);
+    // a panic of the service side stops the loop (safe RPDO) before it is reported
+    let service_panic = serve_guarded(&status, || service.run_until_rt_finished(SERVICE_INTERVAL));
     let result = finished
         .join()
         .map_err(|_| RunError::Panicked("RT join thread".to_string()))?;
@@ -334,6 +328,9 @@ pub fn run(
     };
     if let Some(text) = rt.panic {
         return Err(RunError::Panicked(text));
+    }
+    if let Some(text) = service_panic {
+        return Err(RunError::Panicked(format!("service thread: {text}")));
     }
     let stats = rt.accumulator.stats(rt.rt_report.realtime);
     let timing = rt.accumulator.timing(

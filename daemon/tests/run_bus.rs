@@ -388,9 +388,16 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
         reject(&mut commands, Command::Arm),
         RejectReason::ArmWhileFaulted
     );
+    // the DAQ's error is still active (no EMCY 0x0000 yet): the reset waits in PreOperational
     let answer = commands.send(&Command::Reset, timeout).unwrap();
     assert!(answer.is_accepted(), "{answer:?}");
-    assert_eq!(answer.machine_state, MachineState::Ready as u32);
+    assert_eq!(answer.machine_state, MachineState::PreOperational as u32);
+    // the DAQ clears its error: Ready
+    responder.clear_emergency();
+    let ready = wait_for_state(&state, Duration::from_secs(6), |s| {
+        s.machine_state() == Some(MachineState::Ready)
+    });
+    assert!(ready.is_some(), "Ready after the DAQ's EMCY 0x0000");
 
     status.stop.store(true, Ordering::Relaxed);
     let outcome = daemon.join().unwrap().unwrap();

@@ -91,6 +91,8 @@ pub struct Responder {
     stop: Arc<AtomicBool>,
     /// Set by [`Responder::send_emergency`]: an EMCY with the next SYNC's answer.
     emergency_request: Arc<AtomicBool>,
+    /// Set by [`Responder::clear_emergency`]: EMCY 0x0000 with the next SYNC's answer.
+    clear_request: Arc<AtomicBool>,
     report: Arc<Mutex<Report>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -130,6 +132,7 @@ impl Responder {
         let stop = Arc::new(AtomicBool::new(false));
         let report = Arc::new(Mutex::new(Report::default()));
         let emergency_request = Arc::new(AtomicBool::new(false));
+        let clear_request = Arc::new(AtomicBool::new(false));
         let settings = NodeSettings {
             clock: ClockMode::SyncStepped,
             period_s,
@@ -146,6 +149,7 @@ impl Responder {
             node,
             behaviour,
             emergency_request: Arc::clone(&emergency_request),
+            clear_request: Arc::clone(&clear_request),
             shared: Arc::clone(&report),
             report: Report::default(),
             last,
@@ -167,6 +171,7 @@ impl Responder {
             daemon_address,
             stop,
             emergency_request,
+            clear_request,
             report,
             thread: Some(thread),
         }
@@ -176,6 +181,12 @@ impl Responder {
     /// injects when it is ready for it, whatever the wall clock did meanwhile.
     pub fn send_emergency(&self) {
         self.emergency_request.store(true, Ordering::Relaxed);
+    }
+
+    /// Sends EMCY 0x0000 ("error reset": the DAQ's error is gone) with the answer to the
+    /// next SYNC.
+    pub fn clear_emergency(&self) {
+        self.clear_request.store(true, Ordering::Relaxed);
     }
 
     /// The daemon's bus address for this responder.
@@ -213,6 +224,7 @@ struct Shell {
     node: DaqNode,
     behaviour: Behaviour,
     emergency_request: Arc<AtomicBool>,
+    clear_request: Arc<AtomicBool>,
     /// The report as the test reads it, refreshed after every frame.
     shared: Arc<Mutex<Report>>,
     report: Report,
@@ -315,6 +327,10 @@ impl Shell {
             (
                 k > 0 && self.emergency_request.swap(false, Ordering::Relaxed),
                 FaultKind::Emcy { code: EMCY_SENSOR },
+            ),
+            (
+                k > 0 && self.clear_request.swap(false, Ordering::Relaxed),
+                FaultKind::Emcy { code: 0x0000 },
             ),
         ];
         for (_, kind) in due.into_iter().filter(|(on, _)| *on) {
