@@ -5,96 +5,45 @@
 //! As in cannelloni, frames are only sent once the peer's handshake has arrived; before that
 //! `send` returns [`BusError::NotConnected`]. The server serves one peer at a time and accepts
 //! the next one when it leaves; the client reconnects at most once per
-//! [`RECONNECT_INTERVAL`] (each attempt waits at most [`CONNECT_TIMEOUT`]).
+//! [`RECONNECT_INTERVAL`] (each attempt waits at most [`CONNECT_TIMEOUT`]). Accepting,
+//! connecting, the handshake we send, the connection's buffer and every log line are the
+//! connector thread's ([`crate::cannelloni_tcp_connector`]): `send` and `recv_deadline`, which
+//! the daemon calls on its real-time thread, only take a ready connection over and give a dead
+//! one back, and see "not connected" meanwhile (the loop keeps cycling, the valve safe).
 //!
 //! A stream cannot resynchronise after garbage, so malformed input (bad handshake, oversized or
 //! invalid frame) is counted and the connection dropped, as cannelloni does. A peer that closes
-//! in the middle of a frame is counted too. All buffers are allocated per connection, none per frame.
+//! in the middle of a frame is counted too. All buffers are allocated per connection (on the
+//! connector thread), none per frame.
 //! The receiving half is [`TcpStreamDecoder`] (pure state, fuzzed in `fuzz/`); this module adds the socket.
-//! Every wait (for bytes, for a peer to accept, for room to finish a frame) is
-//! [`crate::readiness::wait`] on the exact deadline; the client sleeps to its next connection
-//! attempt or the deadline, whichever comes first.
+//! Every wait for bytes or for room to finish a frame is [`crate::readiness::wait`] on the
+//! exact deadline; without a connection `recv_deadline` looks for one every
+//! [`DISCONNECTED_POLL`] until its deadline.
 
-use std::io::{ErrorKind, Read, Write};
+use std::io::{ErrorKind, Read};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::time::{Duration, Instant};
 
 use crate::bus::{passes_filters, Bus, BusCounters, BusError, BusState, CanFilter};
-use crate::cannelloni::{
-    encode_frame, Malformed, TcpStreamDecoder, MAX_FRAME_WIRE_LEN, TCP_HANDSHAKE,
+use crate::cannelloni::{encode_frame, Malformed, MAX_FRAME_WIRE_LEN};
+use crate::cannelloni_tcp_connector::{
+    set_up, write_all_within, Connection, Connector, Endpoint, Retired,
 };
+pub use crate::cannelloni_tcp_connector::{CONNECT_TIMEOUT, RECONNECT_INTERVAL, SEND_TIMEOUT};
 use crate::frame::CanFrame;
-use crate::readiness::{wait_readable, wait_writable};
+use crate::readiness::wait_readable;
 
-/// The client waits at least this long between connection attempts.
-pub const RECONNECT_INTERVAL: Duration = Duration::from_millis(500);
-/// One connection attempt of the client waits at most this long.
-pub const CONNECT_TIMEOUT: Duration = Duration::from_millis(200);
-/// A frame that has started to go out is finished within this time, or the connection is dropped
-/// (a half-written frame would corrupt the stream).
-pub const SEND_TIMEOUT: Duration = Duration::from_millis(100);
-
-enum Role {
-    Server {
-        listener: TcpListener,
-    },
-    Client {
-        server: SocketAddr,
-        next_attempt: Instant,
-    },
-}
-
-struct Connection {
-    stream: TcpStream,
-    /// The receiving half: handshake check and frame decoding over a buffer (pure state).
-    decoder: TcpStreamDecoder,
-}
-
-impl Connection {
-    fn negotiated(&self) -> bool {
-        self.decoder.is_negotiated()
-    }
-}
+/// Without a connection, `recv_deadline` looks for a new one this often until its deadline.
+pub const DISCONNECTED_POLL: Duration = Duration::from_micros(200);
 
 /// A cannelloni TCP peer (server or client side).
 pub struct CannelloniTcpBus {
-    role: Role,
+    connector: Connector,
+    local_addr: Option<SocketAddr>,
     connection: Option<Connection>,
     name: String,
     filters: Vec<CanFilter>,
     counters: BusCounters,
-}
-
-/// Writes all of `bytes` to a non-blocking stream within `timeout`. `Ok(false)` if not a single
-/// byte could be written (the stream is intact); an error if it stopped part-way.
-fn write_all_within(
-    stream: &mut TcpStream,
-    bytes: &[u8],
-    timeout: Duration,
-) -> std::io::Result<bool> {
-    let deadline = Instant::now() + timeout;
-    let mut written = 0;
-    while written < bytes.len() {
-        match stream.write(&bytes[written..]) {
-            Ok(0) => return Err(std::io::Error::new(ErrorKind::WriteZero, "peer closed")),
-            Ok(n) => written += n,
-            Err(e) if e.kind() == ErrorKind::WouldBlock => {
-                if written == 0 {
-                    return Ok(false);
-                }
-                if Instant::now() >= deadline {
-                    return Err(std::io::Error::new(
-                        ErrorKind::TimedOut,
-                        "frame only half sent",
-                    ));
-                }
-                wait_writable(&*stream, deadline)?;
-            }
-            Err(e) if e.kind() == ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(true)
 }
 
 impl CannelloniTcpBus {
@@ -105,8 +54,12 @@ impl CannelloniTcpBus {
         listener
             .set_nonblocking(true)
             .map_err(|e| BusError::io("make the TCP listener non-blocking", e))?;
+        let local_addr = listener.local_addr().ok();
+        let connector = Connector::start("cannelloni-tcp", Endpoint::Listen(listener), true)
+            .map_err(|e| BusError::io("start the TCP connector thread", e))?;
         Ok(CannelloniTcpBus {
-            role: Role::Server { listener },
+            connector,
+            local_addr,
             connection: None,
             name: "cannelloni-tcp".to_string(),
             filters: Vec::new(),
@@ -114,103 +67,68 @@ impl CannelloniTcpBus {
         })
     }
 
-    /// Connects to the server at `server`; if it is not up yet, retries later (in `send` and
-    /// `recv_deadline`).
+    /// Connects to the server at `server` (one attempt here, on the caller's thread, before
+    /// any real-time loop starts); if it is not up yet, the connector thread retries.
     pub fn connect(server: SocketAddr) -> Result<Self, BusError> {
-        let mut bus = CannelloniTcpBus {
-            role: Role::Client {
-                server,
-                next_attempt: Instant::now(),
-            },
-            connection: None,
-            name: "cannelloni-tcp".to_string(),
-            filters: Vec::new(),
-            counters: BusCounters::default(),
-        };
-        bus.ensure_connection();
-        if bus.connection.is_none() {
+        let first = TcpStream::connect_timeout(&server, CONNECT_TIMEOUT)
+            .ok()
+            .and_then(|stream| set_up(stream, server));
+        if first.is_none() {
             tracing::warn!(%server, "cannelloni TCP server not reachable yet; will retry");
         }
-        Ok(bus)
+        let endpoint = Endpoint::Connect {
+            server,
+            next_attempt: Instant::now()
+                + if first.is_some() {
+                    Duration::ZERO
+                } else {
+                    RECONNECT_INTERVAL
+                },
+        };
+        let connector = Connector::start("cannelloni-tcp", endpoint, first.is_none())
+            .map_err(|e| BusError::io("start the TCP connector thread", e))?;
+        let mut counters = BusCounters::default();
+        counters.connections += u64::from(first.is_some());
+        Ok(CannelloniTcpBus {
+            connector,
+            local_addr: None,
+            connection: first,
+            name: "cannelloni-tcp".to_string(),
+            filters: Vec::new(),
+            counters,
+        })
     }
 
     /// The listening address of a server (useful after binding port 0); `None` for a client.
     pub fn local_addr(&self) -> Option<SocketAddr> {
-        match &self.role {
-            Role::Server { listener } => listener.local_addr().ok(),
-            Role::Client { .. } => None,
-        }
+        self.local_addr
     }
 
     /// True once a peer is connected and its handshake has arrived.
     pub fn is_negotiated(&self) -> bool {
-        self.connection.as_ref().is_some_and(Connection::negotiated)
+        self.connection
+            .as_ref()
+            .is_some_and(|c| c.decoder.is_negotiated())
     }
 
-    fn adopt(&mut self, stream: TcpStream, peer: SocketAddr) {
-        let setup = stream
-            .set_nodelay(true)
-            .and_then(|_| stream.set_nonblocking(true));
-        if let Err(error) = setup {
-            tracing::warn!(%peer, %error, "could not set up the TCP connection");
-            return;
-        }
-        let mut stream = stream;
-        match write_all_within(&mut stream, TCP_HANDSHAKE, SEND_TIMEOUT) {
-            Ok(true) => {}
-            other => {
-                tracing::warn!(%peer, ?other, "could not send the cannelloni handshake");
-                return;
-            }
-        }
-        tracing::info!(%peer, "cannelloni TCP peer connected");
-        self.counters.connections += 1;
-        self.connection = Some(Connection {
-            stream,
-            decoder: TcpStreamDecoder::new(TcpStreamDecoder::DEFAULT_CAPACITY),
-        });
-    }
-
-    /// Accepts (server) or connects (client) if there is no connection.
+    /// Takes over a connection the connector thread has ready, if there is none. Lock- and
+    /// allocation-free.
     fn ensure_connection(&mut self) {
-        if self.connection.is_some() {
-            return;
-        }
-        match &mut self.role {
-            Role::Server { listener } => match listener.accept() {
-                Ok((stream, peer)) => self.adopt(stream, peer),
-                Err(e) if e.kind() == ErrorKind::WouldBlock => {}
-                Err(error) => tracing::warn!(%error, "accepting a TCP peer failed"),
-            },
-            Role::Client {
-                server,
-                next_attempt,
-            } => {
-                if Instant::now() < *next_attempt {
-                    return;
-                }
-                *next_attempt = Instant::now() + RECONNECT_INTERVAL;
-                let server = *server;
-                match TcpStream::connect_timeout(&server, CONNECT_TIMEOUT) {
-                    Ok(stream) => self.adopt(stream, server),
-                    Err(error) => {
-                        tracing::debug!(%server, %error, "connecting to the cannelloni server failed")
-                    }
-                }
+        if self.connection.is_none() {
+            if let Some(connection) = self.connector.take() {
+                self.counters.connections += 1;
+                self.connection = Some(connection);
             }
         }
     }
 
-    fn drop_connection(&mut self, reason: Option<Malformed>) {
-        if let Some(kind) = reason {
-            self.counters.malformed.record(kind);
-            tracing::warn!(bus = %self.name, %kind, "dropping the cannelloni TCP connection");
-        } else {
-            tracing::info!(bus = %self.name, "cannelloni TCP peer disconnected");
+    /// Gives the connection back to the connector thread (which logs why and makes the next).
+    fn drop_connection(&mut self, why: Retired) {
+        if let Retired::Malformed(kind) = &why {
+            self.counters.malformed.record(*kind);
         }
-        self.connection = None;
-        if let Role::Client { next_attempt, .. } = &mut self.role {
-            *next_attempt = Instant::now() + RECONNECT_INTERVAL;
+        if let Some(connection) = self.connection.take() {
+            self.connector.retire(connection, why);
         }
     }
 
@@ -233,8 +151,8 @@ impl CannelloniTcpBus {
             // Only if frames were left undecoded; `recv_deadline` drains before it reads.
             return Ok(false);
         }
-        let closed = match connection.stream.read(free) {
-            Ok(0) => true,
+        let error = match connection.stream.read(free) {
+            Ok(0) => None,
             Ok(n) => {
                 connection.decoder.filled(n);
                 return Ok(true);
@@ -242,35 +160,30 @@ impl CannelloniTcpBus {
             Err(e) if e.kind() == ErrorKind::WouldBlock || e.kind() == ErrorKind::Interrupted => {
                 return Ok(false)
             }
-            Err(error) => {
-                tracing::warn!(%error, "reading the TCP stream failed");
-                true
-            }
+            Err(error) => Some(error),
         };
-        if closed {
-            let reason = connection
-                .decoder
-                .is_mid_frame()
-                .then_some(Malformed::DisconnectedMidFrame);
-            self.drop_connection(reason);
-        }
+        let why = if connection.decoder.is_mid_frame() {
+            Retired::Malformed(Malformed::DisconnectedMidFrame)
+        } else {
+            Retired::Closed(error)
+        };
+        self.drop_connection(why);
         Ok(false)
     }
 
-    /// Waits until `deadline` for something to do while disconnected.
-    fn wait_disconnected(&mut self, deadline: Instant) -> Result<bool, BusError> {
-        match &self.role {
-            Role::Server { listener } => {
-                wait_readable(listener, deadline).map_err(|e| BusError::io("poll", e))
+    /// Without a connection: waits in [`DISCONNECTED_POLL`] slices until the connector thread
+    /// has one or `deadline` passes; `true` if one was taken over.
+    fn wait_for_connection(&mut self, deadline: Instant) -> bool {
+        loop {
+            self.ensure_connection();
+            if self.connection.is_some() {
+                return true;
             }
-            Role::Client { next_attempt, .. } => {
-                let until = (*next_attempt).min(deadline);
-                let now = Instant::now();
-                if until > now {
-                    std::thread::sleep(until - now);
-                }
-                Ok(Instant::now() < deadline)
+            let now = Instant::now();
+            if now >= deadline {
+                return false;
             }
+            std::thread::sleep((deadline - now).min(DISCONNECTED_POLL));
         }
     }
 }
@@ -286,10 +199,14 @@ impl Bus for CannelloniTcpBus {
                 None => Ok(()),
             };
             if let Err(kind) = checked {
-                self.drop_connection(Some(kind));
+                self.drop_connection(Retired::Malformed(kind));
             }
         }
-        let Some(connection) = self.connection.as_mut().filter(|c| c.negotiated()) else {
+        let Some(connection) = self
+            .connection
+            .as_mut()
+            .filter(|c| c.decoder.is_negotiated())
+        else {
             self.counters.tx_errors += 1;
             return Err(BusError::NotConnected);
         };
@@ -305,30 +222,28 @@ impl Bus for CannelloniTcpBus {
             }
             Ok(false) => {
                 self.counters.tx_errors += 1;
+                // a kind-only error: nothing allocated on the caller's (real-time) thread
                 Err(BusError::io(
-                    "send on the TCP stream",
-                    std::io::Error::new(
-                        ErrorKind::WouldBlock,
-                        "the peer is not reading; frame dropped",
-                    ),
+                    "send on the TCP stream (the peer is not reading; frame dropped)",
+                    std::io::Error::from(ErrorKind::WouldBlock),
                 ))
             }
             Err(error) => {
                 self.counters.tx_errors += 1;
-                self.drop_connection(None);
-                Err(BusError::io("send on the TCP stream", error))
+                let kind = error.kind();
+                self.drop_connection(Retired::Closed(Some(error)));
+                Err(BusError::io(
+                    "send on the TCP stream",
+                    std::io::Error::from(kind),
+                ))
             }
         }
     }
 
     fn recv_deadline(&mut self, deadline: Instant) -> Result<Option<CanFrame>, BusError> {
         loop {
-            self.ensure_connection();
-            if self.connection.is_none() {
-                if Instant::now() >= deadline || !self.wait_disconnected(deadline)? {
-                    return Ok(None);
-                }
-                continue;
+            if !self.wait_for_connection(deadline) {
+                return Ok(None);
             }
             match self.take_buffered() {
                 Ok(Some(frame)) => {
@@ -344,7 +259,7 @@ impl Bus for CannelloniTcpBus {
                 }
                 Ok(None) => {}
                 Err(kind) => {
-                    self.drop_connection(Some(kind));
+                    self.drop_connection(Retired::Malformed(kind));
                     continue;
                 }
             }

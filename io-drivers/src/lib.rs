@@ -22,6 +22,7 @@ pub mod bus;
 pub mod bus_state;
 pub mod cannelloni;
 pub mod cannelloni_tcp;
+pub mod cannelloni_tcp_connector;
 pub mod cannelloni_udp;
 pub mod e2e;
 pub mod error_frame;
