@@ -1,7 +1,9 @@
 //! The RT thread's steady-state work over the bus allocates nothing: a counting global
 //! allocator (counting on the loop's thread only) sees zero allocations in 10 000 cycles of
 //! `ControlLoop<CanDaq, RtClock>` over cannelloni UDP against the in-test DAQ, each cycle also
-//! recorded into the run statistics, pushed into the sample ring, with commands applied.
+//! recorded into the run statistics, pushed into the sample ring, with commands applied; and
+//! over cannelloni TCP with the connection cut and made again in the middle (the reconnect is
+//! the connector thread's, `io-drivers/src/cannelloni_tcp_connector.rs`).
 
 mod common;
 
@@ -89,4 +91,111 @@ fn ten_thousand_cycles_over_the_bus_allocate_nothing() {
         std::hint::black_box(&v);
     });
     assert!(n > 0);
+}
+
+/// A TCP proxy between the daemon (client) and the DAQ's server that can cut the connection:
+/// on `cut` it shuts both sides down and accepts the daemon's next connection.
+fn spawn_proxy(
+    listener: std::net::TcpListener,
+    upstream: std::net::SocketAddr,
+    cut: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) {
+    use std::sync::atomic::Ordering;
+    std::thread::spawn(move || {
+        for client in listener.incoming() {
+            let Ok(client) = client else { return };
+            let Ok(server) = std::net::TcpStream::connect(upstream) else {
+                return;
+            };
+            let _ = client.set_nodelay(true);
+            let _ = server.set_nodelay(true);
+            let pipe = |mut from: std::net::TcpStream, mut to: std::net::TcpStream| {
+                std::thread::spawn(move || {
+                    let _ = std::io::copy(&mut from, &mut to);
+                    let _ = to.shutdown(std::net::Shutdown::Both);
+                })
+            };
+            let a = pipe(client.try_clone().unwrap(), server.try_clone().unwrap());
+            let b = pipe(server.try_clone().unwrap(), client.try_clone().unwrap());
+            while !cut.swap(false, Ordering::SeqCst) && !a.is_finished() && !b.is_finished() {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            let _ = client.shutdown(std::net::Shutdown::Both);
+            let _ = server.shutdown(std::net::Shutdown::Both);
+            let _ = (a.join(), b.join());
+        }
+    });
+}
+
+#[test]
+fn cycles_over_tcp_with_a_reconnect_allocate_nothing() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+
+    let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
+    config.loop_.period_us = 500;
+    config.loop_.max_missed_samples = 100_000; // the cut loses samples: held, not a fault
+    config.loop_.max_consecutive_overruns = 100_000;
+    config.bus.heartbeat_timeout_ms = 60_000;
+    config.limits.max_following_error_m = 10.0;
+    // the DAQ: a TCP server on loopback; the daemon connects through the proxy
+    let server =
+        io_drivers::cannelloni_tcp::CannelloniTcpBus::listen("127.0.0.1:0".parse().unwrap())
+            .unwrap();
+    let upstream = server.local_addr().unwrap();
+    let responder = Responder::start_on(
+        Box::new(server),
+        String::new(),
+        plant,
+        config.loop_.period_s(),
+        11,
+        Behaviour::default(),
+    );
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let proxy = listener.local_addr().unwrap();
+    let cut = Arc::new(AtomicBool::new(false));
+    spawn_proxy(listener, upstream, Arc::clone(&cut));
+    config.bus.address = format!("cannelloni-tcp:{proxy}").parse().unwrap();
+
+    let bus = io_drivers::open_bus(&config.bus.address).unwrap();
+    let daq = CanDaq::new(bus, &config).unwrap();
+    let mut control =
+        ControlLoop::new(&config, daq, RtClock::starting_in(Duration::from_millis(1))).unwrap();
+    control.arm_when_ready(true);
+    let mut stats = RunAccumulator::new();
+    let (mut producer, mut consumer) = rtrb::RingBuffer::<RingSample>::new(64);
+    for _ in 0..2000 {
+        control.run_cycle();
+    }
+    assert_eq!(control.state(), MachineState::Running);
+    let connections_before = control.daq().bus().counters().connections;
+
+    let mut running_cycles = 0u64;
+    let counted = allocations_during(|| {
+        for sequence in 0..10_000u64 {
+            if sequence == 2000 {
+                cut.store(true, Ordering::SeqCst);
+            }
+            let sample = control.run_cycle();
+            stats.record(&sample);
+            let _ = producer.push(RingSample { sequence, sample });
+            let _ = consumer.pop();
+            running_cycles += u64::from(sample.state == MachineState::Running);
+        }
+    });
+    let connections = control.daq().bus().counters().connections;
+    let missed = control.run_cycle().missed_samples;
+    control.make_safe();
+    drop(responder);
+    eprintln!(
+        "{counted} allocations in 10 000 cycles over TCP ({running_cycles} running, \
+         connections {connections_before} -> {connections}, {missed} samples missed)"
+    );
+    assert_eq!(connections, connections_before + 1, "one reconnect");
+    assert!(missed > 0, "the cut lost samples");
+    assert_eq!(running_cycles, 10_000);
+    assert_eq!(
+        counted, 0,
+        "allocations in the cycle over TCP with a reconnect"
+    );
 }
