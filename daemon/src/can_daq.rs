@@ -9,17 +9,24 @@
 //!    per frame, so the wait is as fine as the transport's (microseconds with ppoll). Every
 //!    frame goes through the [`E2eChecker`] (ID, length, CRC-8, counter = this SYNC's); a
 //!    failed check is counted and the sample is `Corrupt` unless valid TPDOs still arrive in
-//!    time. Heartbeats and EMCYs met on the way are recorded. The read ends with the health
-//!    snapshot of the cycle: heartbeat age (alive = a heartbeat within
-//!    `bus.heartbeat_timeout_ms` saying operational), bus-off, the EMCY received in this read.
+//!    time. Heartbeats and EMCYs met on the way are recorded; an RPDO1 met on the way was sent
+//!    by another master (this daemon never receives its own frames). The deadline and a cap of
+//!    [`MAX_FRAMES_PER_READ`] frames are checked before every frame, so a babbling node cannot
+//!    hold the cycle. The read ends with the health snapshot of the cycle: heartbeat age
+//!    (alive = a heartbeat within `bus.heartbeat_timeout_ms` saying operational), bus-off (the
+//!    transport's state now: cleared once the adapter is back on the bus after its restart),
+//!    the EMCY received in this read, the DAQ error latched by EMCYs (any non-zero code but
+//!    0x8210, cleared by 0x0000; 0x8210, a rejected RPDO, is only counted), TPDO2's output
+//!    status bits and whether a foreign RPDO1 was seen.
 //!    The sample's time (`sample_time_ns`, `bus.sample_time`) is when the SYNC went out, or
 //!    one period per SYNC for a DAQ that steps its time by SYNCs.
 //! 2. update: `health` returns that snapshot; it sends nothing and changes nothing.
 //! 3. write, `write` or `safe` (one of them every cycle): RPDO1 with the valve command and
 //!    the enable bit (`safe`: u = 0, enable off, the closed centre), with this SYNC's counter;
-//!    then the NMT start, when it is due: the DAQ's heartbeat, fresh at the snapshot, says
-//!    pre-operational (or boot-up), `bus.nmt_start` is on and the last start went out at least
-//!    100 ms ago.
+//!    then the NMT start, when it is due: the loop allows it (Boot and PreOperational only,
+//!    [`DaqPort::allow_nmt_start`]: never over the DAQ's own error reaction), the DAQ's
+//!    heartbeat, fresh at the snapshot, says pre-operational (or boot-up), `bus.nmt_start` is
+//!    on and the last start went out at least 100 ms ago.
 //!
 //! `shutdown` (outside a cycle) sends a fresh SYNC, then the safe RPDO1.
 //!
@@ -426,6 +433,8 @@ mod tests {
         inbox: std::collections::VecDeque<CanFrame>,
         sent: std::sync::Arc<std::sync::Mutex<Vec<CanFrame>>>,
         refuse: bool,
+        /// Each receive takes this long (a slow transport).
+        recv_takes: Duration,
     }
 
     impl Bus for TestBus {
@@ -437,6 +446,7 @@ mod tests {
             Ok(())
         }
         fn recv_deadline(&mut self, _deadline: Instant) -> Result<Option<CanFrame>, BusError> {
+            std::thread::sleep(self.recv_takes);
             Ok(self.inbox.pop_front())
         }
         fn set_filters(&mut self, _filters: &[CanFilter]) -> Result<(), BusError> {
@@ -506,7 +516,7 @@ mod tests {
             .encode(node)]
             .into(),
             sent: sent.clone(),
-            refuse: false,
+            ..TestBus::default()
         };
         let mut daq = CanDaq::new(Box::new(bus), &config).unwrap();
         let kinds = || -> Vec<Option<MessageKind>> {
@@ -540,5 +550,37 @@ mod tests {
         daq.safe();
         assert_eq!(kinds().len(), 5);
         assert_eq!(daq.counters().tx_frames, 5);
+    }
+
+    /// A babbling node: frames queued without end (here heartbeats, valid ones).
+    fn babbling(recv_takes: Duration) -> (CanDaq, usize) {
+        use io_drivers::protocol::Heartbeat;
+        let mut config = DaemonConfig::default();
+        config.loop_.period_us = 2000;
+        config.bus.tpdo_deadline_fraction = 0.01; // a 20 us in-cycle deadline
+        let frame = Heartbeat {
+            state: NmtState::Operational,
+        }
+        .encode(config.bus.node_id);
+        let queued = 10 * MAX_FRAMES_PER_READ as usize;
+        let bus = TestBus {
+            inbox: std::iter::repeat_n(frame, queued).collect(),
+            recv_takes,
+            ..TestBus::default()
+        };
+        (CanDaq::new(Box::new(bus), &config).unwrap(), queued)
+    }
+
+    #[test]
+    fn a_babbling_node_cannot_hold_the_read_past_its_cap_or_its_deadline() {
+        // frames that come at once: the cap ends the read
+        let (mut daq, _) = babbling(Duration::ZERO);
+        assert_eq!(daq.read(0), Err(SampleFault::Timeout));
+        assert_eq!(daq.counters().rx_frames, u64::from(MAX_FRAMES_PER_READ));
+        // frames that come slower than the deadline: the deadline, checked before every
+        // frame, ends the read after the first (30 us > the 20 us deadline)
+        let (mut daq, _) = babbling(Duration::from_micros(30));
+        assert_eq!(daq.read(0), Err(SampleFault::Timeout));
+        assert_eq!(daq.counters().rx_frames, 1);
     }
 }
