@@ -8,7 +8,7 @@
 //! | byte | meaning |
 //! |---|---|
 //! | 0 | operation: 0x01 switch on, 0x00 switch this kind off, 0xFF switch every fault off |
-//! | 1 | kind code ([`FaultCode`]: 1 drop-tpdo, 2 duplicate-tpdo, 3 delay-tpdo, 4 corrupt-crc, 5 freeze-counter, 6 stuck-sensor, 7 offset-sensor, 8 dropout-sensor, 9 silent, 10 no-heartbeat, 11 stuck-valve, 12 emcy) |
+//! | 1 | kind code ([`FaultCode`]: 1 drop-tpdo, 2 duplicate-tpdo, 3 delay-tpdo, 4 corrupt-crc, 5 freeze-counter, 6 stuck-sensor, 7 offset-sensor, 8 dropout-sensor, 9 silent, 10 no-heartbeat, 11 stuck-valve, 12 emcy, 13 ignore-enable, 14 no-emcy, 15 safe-state, 16 second-master) |
 //! | 2 | channel (0 position, 1 p1, 2 p2, 3 supply) for the sensor kinds, else 0 |
 //! | 3 | reserved, 0 |
 //! | 4..8 | parameter, f32 little endian, SI (fraction, seconds, m or Pa, probability, opening, or the EMCY code) |
@@ -60,11 +60,19 @@ pub enum FaultCode {
     StuckValve = 11,
     /// `emcy`
     Emcy = 12,
+    /// `ignore-enable`
+    IgnoreEnable = 13,
+    /// `no-emcy`
+    NoEmcy = 14,
+    /// `safe-state`
+    SafeState = 15,
+    /// `second-master`
+    SecondMaster = 16,
 }
 
 impl FaultCode {
     /// Every code, in byte order.
-    pub const ALL: [FaultCode; 12] = [
+    pub const ALL: [FaultCode; 16] = [
         FaultCode::DropTpdo,
         FaultCode::DuplicateTpdo,
         FaultCode::DelayTpdo,
@@ -77,6 +85,10 @@ impl FaultCode {
         FaultCode::NoHeartbeat,
         FaultCode::StuckValve,
         FaultCode::Emcy,
+        FaultCode::IgnoreEnable,
+        FaultCode::NoEmcy,
+        FaultCode::SafeState,
+        FaultCode::SecondMaster,
     ];
 
     /// The byte on the wire.
@@ -104,6 +116,10 @@ impl FaultCode {
             FaultCode::NoHeartbeat => "no-heartbeat",
             FaultCode::StuckValve => "stuck-valve",
             FaultCode::Emcy => "emcy",
+            FaultCode::IgnoreEnable => "ignore-enable",
+            FaultCode::NoEmcy => "no-emcy",
+            FaultCode::SafeState => "safe-state",
+            FaultCode::SecondMaster => "second-master",
         }
     }
 
@@ -151,6 +167,10 @@ impl FaultKind {
             FaultKind::NoHeartbeat => FaultCode::NoHeartbeat,
             FaultKind::StuckValve { .. } => FaultCode::StuckValve,
             FaultKind::Emcy { .. } => FaultCode::Emcy,
+            FaultKind::IgnoreEnable => FaultCode::IgnoreEnable,
+            FaultKind::NoEmcy => FaultCode::NoEmcy,
+            FaultKind::SafeState => FaultCode::SafeState,
+            FaultKind::SecondMaster => FaultCode::SecondMaster,
         }
     }
 
@@ -227,6 +247,10 @@ impl FaultKind {
                     code: parameter as u16,
                 }
             }
+            FaultCode::IgnoreEnable => FaultKind::IgnoreEnable,
+            FaultCode::NoEmcy => FaultKind::NoEmcy,
+            FaultCode::SafeState => FaultKind::SafeState,
+            FaultCode::SecondMaster => FaultKind::SecondMaster,
         })
     }
 }
@@ -322,7 +346,7 @@ mod tests {
             assert_eq!(FaultCode::from_byte(code.byte()), Some(code));
         }
         assert_eq!(FaultCode::from_byte(0), None);
-        assert_eq!(FaultCode::from_byte(13), None);
+        assert_eq!(FaultCode::from_byte(17), None);
         assert_eq!(FaultCode::StuckValve.name(), "stuck-valve");
     }
 
@@ -350,6 +374,10 @@ mod tests {
             FaultKind::NoHeartbeat,
             FaultKind::StuckValve { opening: -0.5 },
             FaultKind::Emcy { code: 0x7300 },
+            FaultKind::IgnoreEnable,
+            FaultKind::NoEmcy,
+            FaultKind::SafeState,
+            FaultKind::SecondMaster,
         ];
         for kind in kinds {
             let frame = FaultControl::On(kind).encode(node);

@@ -25,6 +25,10 @@
 //! | `no-heartbeat` | heartbeats stop (TPDOs go on) |
 //! | `stuck-valve:OPENING` | the valve stays at OPENING (-1..=1) whatever the RPDOs or the safe state say |
 //! | `emcy:CODE` | one EMCY with this error code (e.g. `emcy:0x7300`) when the fault switches on |
+//! | `ignore-enable` | RPDO enable bits are taken as clear: the output stays disabled (u = 0, TPDO2 `status_enabled` clear) whatever the master sends |
+//! | `no-emcy` | EMCY frames are not sent (lost on the way: a gateway, UDP) |
+//! | `safe-state` | once: the node enters its safe state as on an expired RPDO deadline (u = 0, EMCY 0x8250 unless `no-emcy`, `status_safe_state` set until a new enable edge) |
+//! | `second-master` | once: the node puts an RPDO1 (u = 0, enable clear) on the bus as another master would |
 //!
 //! Examples: `drop-tpdo:0.1`, `delay-tpdo:300us`, `offset-sensor:p1:20000`,
 //! `corrupt-crc@1.5s`, `silent-after:2s`, `stuck-valve:0.3@0.5s`.
@@ -69,6 +73,14 @@ pub enum FaultKind {
     StuckValve { opening: f64 },
     /// One EMCY with `code` when switched on.
     Emcy { code: u16 },
+    /// Take every RPDO's enable bit as clear.
+    IgnoreEnable,
+    /// Send no EMCY.
+    NoEmcy,
+    /// Enter the RPDO-timeout safe state once, now.
+    SafeState,
+    /// Send one RPDO1 as another master.
+    SecondMaster,
 }
 
 /// A fault and when it switches on.
@@ -261,12 +273,17 @@ impl FaultSpec {
             "emcy" => FaultKind::Emcy {
                 code: parse_emcy_code(need("CODE")?)?,
             },
+            "ignore-enable" => no_args(FaultKind::IgnoreEnable)?,
+            "no-emcy" => no_args(FaultKind::NoEmcy)?,
+            "safe-state" => no_args(FaultKind::SafeState)?,
+            "second-master" => no_args(FaultKind::SecondMaster)?,
             "" => return Err("empty spec".into()),
             other => {
                 return Err(format!(
                     "unknown fault '{other}' (expected drop-tpdo, duplicate-tpdo, delay-tpdo, \
                      corrupt-crc, freeze-counter, stuck-sensor, offset-sensor, dropout-sensor, \
-                     silent, silent-after, no-heartbeat, stuck-valve or emcy)"
+                     silent, silent-after, no-heartbeat, stuck-valve, emcy, ignore-enable, \
+                     no-emcy, safe-state or second-master)"
                 ))
             }
         };
@@ -339,6 +356,10 @@ mod tests {
                 0.0,
             ),
             ("emcy:0x7300", FaultKind::Emcy { code: 0x7300 }, 0.0),
+            ("ignore-enable@1s", FaultKind::IgnoreEnable, 1.0),
+            ("no-emcy", FaultKind::NoEmcy, 0.0),
+            ("safe-state@1s", FaultKind::SafeState, 1.0),
+            ("second-master@0.5s", FaultKind::SecondMaster, 0.5),
         ];
         for (spec, kind, start_s) in cases {
             let parsed = FaultSpec::parse(spec).unwrap_or_else(|e| panic!("{spec}: {e}"));

@@ -18,6 +18,8 @@ pub(super) struct ActiveFaults {
     pub(super) silent: bool,
     pub(super) no_heartbeat: bool,
     pub(super) stuck_valve: Option<f64>,
+    pub(super) ignore_enable: bool,
+    pub(super) no_emcy: bool,
 }
 
 /// The `--fault` specs by their start in node time, each switched on once.

@@ -61,6 +61,12 @@ pub struct FaultEffects {
     pub frames_suppressed_silent: u64,
     /// Heartbeats not sent (`no-heartbeat`).
     pub heartbeats_suppressed: u64,
+    /// EMCY frames not sent (`no-emcy`).
+    pub emcy_suppressed: u64,
+    /// RPDOs whose enable bit was taken as clear (`ignore-enable`).
+    pub enable_ignored: u64,
+    /// RPDO1 frames sent as a second master (`second-master`).
+    pub second_master_rpdos: u64,
     /// Periods (sync-stepped) or ticks (realtime) integrated with a stuck valve.
     pub stuck_valve_steps: u64,
     /// SYNC answers whose sensor channels carried a stuck/offset/dropout fault.

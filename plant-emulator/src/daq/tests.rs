@@ -283,3 +283,44 @@ fn rpdos_with_enable_clear_are_counted_and_disables_told_apart() {
     let summary = node.summary();
     assert_eq!((summary.rpdo_enable_clear, summary.rpdo_disables), (3, 1));
 }
+
+#[test]
+fn ignore_enable_safe_state_no_emcy_and_second_master_act_on_the_bus() {
+    // ignore-enable: the enabled RPDO is applied as disabled; TPDO2 says not enabled
+    let mut node = operational(NodeSettings::default(), &["ignore-enable"]);
+    sync(&mut node, 1);
+    rpdo(&mut node, 1, 0.4, true);
+    assert!(!node.enabled());
+    assert_eq!(node.valve_opening(), 0.0);
+    assert_eq!(node.summary().fault_effects.enable_ignored, 1);
+
+    // safe-state: at once, with EMCY 0x8250; a new enable edge releases it
+    let mut node = operational(NodeSettings::default(), &[]);
+    sync(&mut node, 1);
+    rpdo(&mut node, 1, 0.4, true);
+    assert!(node.enabled());
+    let safe = node.switch_fault_on(FaultKind::SafeState);
+    assert_eq!(ids(&safe), [0x090]);
+    assert_eq!(
+        safe.frames().next().unwrap().data()[..2],
+        EMCY_RPDO_TIMEOUT.to_le_bytes()
+    );
+    assert!(node.safe_latched() && !node.enabled());
+    sync(&mut node, 2);
+    rpdo(&mut node, 2, 0.4, true);
+    assert!(!node.enabled(), "latched until an enable edge");
+
+    // no-emcy: the same safe state, its EMCY lost
+    let mut node = operational(NodeSettings::default(), &["no-emcy"]);
+    sync(&mut node, 1);
+    rpdo(&mut node, 1, 0.4, true);
+    assert_eq!(node.switch_fault_on(FaultKind::SafeState).frame_count(), 0);
+    assert!(node.safe_latched());
+    assert_eq!(node.summary().fault_effects.emcy_suppressed, 1);
+
+    // second-master: one RPDO1 on the bus from the node, not applied by it
+    let mut node = operational(NodeSettings::default(), &[]);
+    let foreign = node.switch_fault_on(FaultKind::SecondMaster);
+    assert_eq!(ids(&foreign), [0x210]);
+    assert_eq!(node.summary().fault_effects.second_master_rpdos, 1);
+}

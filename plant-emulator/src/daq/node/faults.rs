@@ -77,6 +77,10 @@ impl DaqNode {
             FaultKind::NoHeartbeat => f.no_heartbeat = true,
             FaultKind::StuckValve { opening } => f.stuck_valve = Some(opening),
             FaultKind::Emcy { code } => self.emit_emcy(out, code, 0x01, 0),
+            FaultKind::IgnoreEnable => f.ignore_enable = true,
+            FaultKind::NoEmcy => f.no_emcy = true,
+            FaultKind::SafeState => self.enter_safe_state(out),
+            FaultKind::SecondMaster => self.send_as_second_master(out),
         }
     }
 
@@ -96,8 +100,10 @@ impl DaqNode {
             FaultCode::Silent => f.silent = false,
             FaultCode::NoHeartbeat => f.no_heartbeat = false,
             FaultCode::StuckValve => f.stuck_valve = None,
+            FaultCode::IgnoreEnable => f.ignore_enable = false,
+            FaultCode::NoEmcy => f.no_emcy = false,
             // one-shot: nothing stays on
-            FaultCode::Emcy => {}
+            FaultCode::Emcy | FaultCode::SafeState | FaultCode::SecondMaster => {}
         }
     }
 }

@@ -280,6 +280,10 @@ impl DaqNode {
         error_register: u8,
         detail: u8,
     ) {
+        if self.faults.no_emcy {
+            self.summary.fault_effects.emcy_suppressed += 1;
+            return;
+        }
         let emcy = Emcy {
             error_code,
             error_register,

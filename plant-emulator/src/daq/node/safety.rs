@@ -40,21 +40,41 @@ impl DaqNode {
                 .saturating_sub(self.last_valid_rpdo_sync_ns)
                 >= limit_ns
         {
-            self.enabled = false;
-            self.command = 0.0;
-            self.safe_latched = true;
-            self.summary.safe_state_events += 1;
-            tracing::warn!(
-                node_time_s = self.node_time_ns as f64 / NS_PER_S,
-                "no valid RPDO within the deadline: valve to the safe command, EMCY 0x8250"
-            );
-            // error register: generic (bit 0) + communication (bit 4)
-            self.emit_emcy(
-                out,
-                EMCY_RPDO_TIMEOUT,
-                0x11,
-                self.settings.rpdo_deadline_periods.min(255) as u8,
-            );
+            self.enter_safe_state(out);
+        }
+    }
+
+    /// The safe state: valve to u = 0, the latch set (released by a new enable edge), EMCY
+    /// 0x8250. On an expired RPDO deadline, or at once by the `safe-state` fault.
+    pub(in crate::daq) fn enter_safe_state(&mut self, out: &mut Actions) {
+        self.enabled = false;
+        self.command = 0.0;
+        self.safe_latched = true;
+        self.summary.safe_state_events += 1;
+        tracing::warn!(
+            node_time_s = self.node_time_ns as f64 / NS_PER_S,
+            "safe state (no valid RPDO within the deadline, or injected): valve to the safe \
+             command, EMCY 0x8250"
+        );
+        // error register: generic (bit 0) + communication (bit 4)
+        self.emit_emcy(
+            out,
+            EMCY_RPDO_TIMEOUT,
+            0x11,
+            self.settings.rpdo_deadline_periods.min(255) as u8,
+        );
+    }
+
+    /// The `second-master` fault: an RPDO1 (u = 0, enable clear) on the bus from this node,
+    /// as another master would send it; the node itself does not apply it.
+    pub(in crate::daq) fn send_as_second_master(&mut self, out: &mut Actions) {
+        let rpdo = Rpdo1 {
+            valve_raw: 0,
+            enable: false,
+            counter: 1,
+        };
+        if self.emit(out, rpdo.encode(self.node())) {
+            self.summary.fault_effects.second_master_rpdos += 1;
         }
     }
 
@@ -74,7 +94,13 @@ impl DaqNode {
         self.summary.rpdo_valid += 1;
         self.rpdo_error_reported = false;
         self.last_valid_rpdo_sync_ns = self.last_sync_node_ns;
-        if rpdo.enable {
+        let enable = if rpdo.enable && self.faults.ignore_enable {
+            self.summary.fault_effects.enable_ignored += 1;
+            false
+        } else {
+            rpdo.enable
+        };
+        if enable {
             if !self.enabled && !self.safe_latched {
                 self.enabled = true;
                 self.summary.enable_edges += 1;
