@@ -325,10 +325,10 @@ fn corrupted_rpdos_never_reach_the_valve(transport: Transport) {
         master.bus.send(&bad).unwrap();
         bad_frames += 1;
     }
-    // EMCY 0x8210 for a wrong length (once per run of bad frames; a valid RPDO between them
-    // re-arms it, so each of the 10 here is reported)
-    let length_emcys = emcy.iter().filter(|c| **c == EMCY_PDO_LENGTH).count();
-    assert!(length_emcys >= 9, "{emcy:?}");
+    // EMCY 0x8210 for every rejected RPDO (once per run of bad frames; a valid RPDO between
+    // them re-arms it, so each of the 40 here is reported)
+    let rejected_emcys = emcy.iter().filter(|c| **c == EMCY_PDO_LENGTH).count();
+    assert!(rejected_emcys >= 36, "{emcy:?}");
     // only bad RPDOs now: the deadline still passes
     for _ in 0..6 {
         let answer = master.sync_cycle(Duration::from_secs(2));
@@ -370,7 +370,9 @@ fn corrupted_rpdos_never_reach_the_valve(transport: Transport) {
     .sum();
     assert_eq!(total, f64::from(bad_frames));
     assert_eq!(num(&summary, "/rpdo_valid"), 40.0);
-    assert_eq!(num(&summary, "/emcy_sent"), 1.0 + 10.0);
+    // 0x8250 once, 0x8210 for each of the 40 runs of one bad RPDO (the last run of 6 follows
+    // a bad one: already reported)
+    assert_eq!(num(&summary, "/emcy_sent"), 1.0 + 40.0);
 }
 
 // ---- the tests ------------------------------------------------------------------------------
