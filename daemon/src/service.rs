@@ -170,6 +170,8 @@ pub struct Service {
     exec_count: u64,
     last_state: MachineState,
     last_faults: FaultFlags,
+    /// The DAQ port's bus-state change count last logged.
+    last_bus_state_changes: u64,
     last_sample: Option<RingSample>,
     next_command_id: u64,
     gate: WatchdogGate,
@@ -212,6 +214,7 @@ impl Service {
             exec_count: 0,
             last_state: MachineState::Boot,
             last_faults: FaultFlags::NONE,
+            last_bus_state_changes: 0,
             last_sample: None,
             next_command_id: 1,
             gate: WatchdogGate::default(),
@@ -268,6 +271,16 @@ impl Service {
             if !cleared.is_empty() {
                 let text = format!("faults cleared: {}", cleared.names().join(", "));
                 self.publish_event(EventKind::FaultCleared, cleared.0, 0, &text);
+            }
+            if s.daq.bus_state_changes != self.last_bus_state_changes {
+                // counted on the RT thread, logged here (docs/design.md#the-can-protocol)
+                self.last_bus_state_changes = s.daq.bus_state_changes;
+                tracing::warn!(
+                    cycle = s.cycle,
+                    changes = s.daq.bus_state_changes,
+                    bus_off_events = s.daq.bus_off_events,
+                    "CAN bus state changed"
+                );
             }
             self.last_state = s.state;
             self.last_faults = s.faults;

@@ -48,6 +48,8 @@ pub struct RunAccumulator {
     overruns: u64,
     missed_samples: u64,
     e2e_errors: u64,
+    rpdo_rejected_reports: u64,
+    foreign_rpdos: u64,
     faults: Vec<FaultRecord>,
     faults_not_kept: u64,
     tracking_sq_sum_mm2: f64,
@@ -77,6 +79,8 @@ impl RunAccumulator {
             overruns: 0,
             missed_samples: 0,
             e2e_errors: 0,
+            rpdo_rejected_reports: 0,
+            foreign_rpdos: 0,
             faults: Vec::with_capacity(FAULTS_KEPT),
             faults_not_kept: 0,
             tracking_sq_sum_mm2: 0.0,
@@ -92,6 +96,8 @@ impl RunAccumulator {
         self.overruns = sample.overruns;
         self.missed_samples = sample.missed_samples;
         self.e2e_errors = sample.daq.e2e_errors;
+        self.rpdo_rejected_reports = sample.daq.rpdo_rejected_reports;
+        self.foreign_rpdos = sample.daq.foreign_rpdos;
         self.final_state = sample.state;
         self.wake_latency
             .record(sample.cycle, sample.wake_latency_ns);
@@ -143,6 +149,8 @@ impl RunAccumulator {
             overruns: self.overruns,
             missed_samples: self.missed_samples,
             e2e_errors: self.e2e_errors,
+            rpdo_rejected_reports: self.rpdo_rejected_reports,
+            foreign_rpdos: self.foreign_rpdos,
             faults: self.faults.clone(),
             wake_latency_us: WakeLatencyUs {
                 min: w.min_us,
@@ -232,6 +240,10 @@ pub struct RunStats {
     pub missed_samples: u64,
     /// Received frames that failed the E2E check.
     pub e2e_errors: u64,
+    /// EMCY 0x8210 received: runs of RPDOs the DAQ rejected (E2E failure, wrong length).
+    pub rpdo_rejected_reports: u64,
+    /// RPDO1 frames received that this daemon did not send (another master).
+    pub foreign_rpdos: u64,
     /// Faults latched, in order.
     pub faults: Vec<FaultRecord>,
     /// Wake-up latency (now - t_k, as cyclictest), us.

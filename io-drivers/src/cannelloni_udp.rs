@@ -176,8 +176,8 @@ impl CannelloniUdpBus {
                 Ok(true)
             }
             Err(kind) => {
+                // counted only: this runs on the daemon's real-time thread (no logging there)
                 self.counters.malformed.record(kind);
-                tracing::debug!(bus = %self.name, %kind, "rejected a UDP packet");
                 Ok(false)
             }
         }
