@@ -161,6 +161,9 @@ fn an_emcy_latches_the_daq_error_until_emcy_0000_and_keeps_ready_out() {
 fn nmt_start_goes_out_only_in_boot_and_pre_operational() {
     let (mut control, wire) = running();
     let node_id = lock(&wire).node.settings().node_id;
+    // NMT starts are at most one per 100 ms of wall time: let the boot's be that old, so
+    // only the daemon's state can hold the next one back
+    std::thread::sleep(std::time::Duration::from_millis(110));
     // the DAQ drops to pre-operational on its own (its error reaction): PDOs stop
     {
         let mut w = lock(&wire);
