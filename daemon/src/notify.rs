@@ -8,7 +8,7 @@
 //!   since the previous ping ([`WatchdogGate`]): a stalled loop stops the pings and systemd's
 //!   `WatchdogSec=` restarts the service;
 //! - `STATUS=...` on state changes and about once a second;
-//! - `STOPPING=1` when SIGTERM/SIGINT arrives.
+//! - `STOPPING=1` when a stop signal arrives (SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGABRT).
 
 use std::os::unix::net::{SocketAddr, UnixDatagram};
 use std::time::Duration;
