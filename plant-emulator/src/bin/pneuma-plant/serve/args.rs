@@ -26,6 +26,10 @@ DURATION: a number with us, ms or s (bare number = s). Kinds:
   no-heartbeat                stop the heartbeat
   stuck-valve:OPENING         the valve stays at OPENING (-1..1) whatever is commanded
   emcy:CODE                   send one EMCY with CODE (e.g. 0x7300)
+  ignore-enable               take RPDO enable bits as clear (the output stays disabled)
+  no-emcy                     send no EMCY (lost on the way)
+  safe-state                  once: the safe state, as on an expired RPDO deadline
+  second-master               once: an RPDO1 from this node, as another master would send
 Examples: drop-tpdo:0.1  delay-tpdo:300us  offset-sensor:p1:20000  corrupt-crc@1.5s
 At run time faults are switched by the fault control frame on 0x680+node id (0x690):
 `pneuma-plant fault-frame SPEC` prints it for `pneuma-can send`.";
