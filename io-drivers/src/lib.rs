@@ -19,8 +19,10 @@
 
 pub mod address;
 pub mod bus;
+pub mod bus_state;
 pub mod cannelloni;
 pub mod cannelloni_tcp;
+pub mod cannelloni_tcp_connector;
 pub mod cannelloni_udp;
 pub mod e2e;
 pub mod error_frame;

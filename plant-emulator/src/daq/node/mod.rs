@@ -57,7 +57,7 @@ pub struct DaqNode {
     pub(super) next_heartbeat_ns: u64,
     pub(super) booted: bool,
     pub(super) sensor_fault_reported: bool,
-    pub(super) length_error_reported: bool,
+    pub(super) rpdo_error_reported: bool,
     pub(super) faults: ActiveFaults,
     pub(super) schedule: FaultSchedule,
     pub(super) drop_rng: Xoshiro256pp,
@@ -97,7 +97,7 @@ impl DaqNode {
             next_heartbeat_ns: 0,
             booted: false,
             sensor_fault_reported: false,
-            length_error_reported: false,
+            rpdo_error_reported: false,
             faults: ActiveFaults::default(),
             schedule: FaultSchedule::new(faults),
             drop_rng: Xoshiro256pp::seed_from_u64(settings.seed ^ DROP_STREAM),
@@ -280,6 +280,10 @@ impl DaqNode {
         error_register: u8,
         detail: u8,
     ) {
+        if self.faults.no_emcy {
+            self.summary.fault_effects.emcy_suppressed += 1;
+            return;
+        }
         let emcy = Emcy {
             error_code,
             error_register,
