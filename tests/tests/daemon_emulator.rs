@@ -36,6 +36,11 @@ const VCAN_PERIOD_US: u32 = 5000;
 /// vCPUs) stalls a process for 3-20 ms now and then, beyond the rig default of 3.
 const STALL_TOLERANT_MAX_MISSED: u32 = 10;
 
+/// The DAQ's RPDO deadline in the wall-clock tests, periods (the emulator's
+/// `--rpdo-deadline-periods` and the daemon's `bus.daq_rpdo_deadline_periods`, which its
+/// `stall` fault follows): this VM stalls processes for more than the default 3 ms now and then.
+const WALL_CLOCK_RPDO_DEADLINE_PERIODS: u32 = 20;
+
 /// `max_missed_samples` of the sync-stepped co-simulations: a stall of either process up to
 /// 20 periods is held through.
 const SYNC_STEPPED_MAX_MISSED: u32 = 20;
@@ -98,7 +103,7 @@ fn write_config(stack: &Stack, config: &DaemonConfig) -> PathBuf {
 
 /// The faults a host stall causes in a run where the emulator answers every SYNC: samples past
 /// the wall-clock in-cycle deadline (missing, or stale when they come late) and overruns.
-const STALL_FAULTS: [&str; 3] = ["sensor_timeout", "e2e_error", "overruns"];
+const STALL_FAULTS: [&str; 4] = ["sensor_timeout", "e2e_error", "overruns", "stall"];
 
 /// The closed loop against the sync-stepped emulator, up to 3 runs: a run whose only faults are
 /// [`STALL_FAULTS`] (the emulator answered every SYNC, so only the host's timing can lose a
@@ -291,13 +296,18 @@ fn realtime_20s_run(link: &Link, case: RealtimeCase) -> RealtimeRun {
     config.bus.tpdo_deadline_fraction = case.tpdo_fraction;
     config.loop_.max_consecutive_overruns = 50;
     config.bus.sample_time = SampleTime::SyncSent;
+    // the DAQ's RPDO deadline likewise (3 periods is less than this VM's stalls), and the
+    // daemon's stall fault with it
+    config.bus.daq_rpdo_deadline_periods = WALL_CLOCK_RPDO_DEADLINE_PERIODS;
     write_config(&stack, &config);
-    // the DAQ's RPDO deadline likewise: 3 periods is less than this VM's stalls
     let plant = stack
         .emulator(EmulatorClock::Realtime)
         .config(&plant_path)
-        .args(["--rpdo-deadline-periods", "20", "--period-us"])
-        .args([case.period_us.to_string()])
+        .args([
+            "--rpdo-deadline-periods".to_owned(),
+            WALL_CLOCK_RPDO_DEADLINE_PERIODS.to_string(),
+        ])
+        .args(["--period-us".to_owned(), case.period_us.to_string()])
         .spawn();
     std::thread::sleep(Duration::from_millis(200));
     let watcher = testkit::stall::Watcher::start();
@@ -333,13 +343,16 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
     );
     assert!(run.stats.is_object(), "no stats JSON: {}", run.stderr);
     let faults = fault_names(&run.stats);
-    if let Some(first) = faults
-        .first()
-        .filter(|f| STALL_FAULTS.contains(&f.as_str()))
-    {
+    if let Some(first) = first_stall_fault(&run.stats) {
         // a rerun only where a host stall explains the fault; a loss no stall explains is the
         // very regression these faults signal, and fails at once
-        match host_stall_explains(first, &run.stats, host_stall_us, case.max_missed, period_us) {
+        match host_stall_explains(
+            &first,
+            &run.stats,
+            host_stall_us,
+            case.max_missed,
+            period_us,
+        ) {
             Ok(stall) if !last_attempt => return Some(format!("{first}: {stall}")),
             Ok(stall) => panic!("3 runs ended in {first}, each after a host stall ({stall})"),
             Err(why) => panic!(
@@ -380,6 +393,26 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
     None
 }
 
+/// The fault of the first faulted cycle that a host stall can cause ([`STALL_FAULTS`]), if
+/// that cycle latched one: `stall` when it is among them (the daemon saw its own stall; a stall
+/// past the DAQ's deadline also brings the DAQ's EMCY 0x8250, `daq_emergency`, in the same
+/// cycle), else the first.
+fn first_stall_fault(stats: &serde_json::Value) -> Option<String> {
+    let faults = testkit::stack::faults(stats);
+    let first_cycle = faults.first()?.1;
+    let names: Vec<&str> = faults
+        .iter()
+        .filter(|(_, cycle)| *cycle == first_cycle)
+        .map(|(name, _)| name.as_str())
+        .collect();
+    if names.contains(&"stall") {
+        return Some("stall".to_owned());
+    }
+    STALL_FAULTS
+        .contains(&names[0])
+        .then(|| names[0].to_owned())
+}
+
 /// Whether a host stall explains the sample-loss or overrun fault `first` of a wall-clock run:
 /// `Ok(the stall)` or `Err(why not)`. Losing `max_missed + 1` samples in a row takes a stall of
 /// at least `max_missed` periods: of the daemon (its wake-up latency or one cycle's execution)
@@ -398,6 +431,12 @@ fn host_stall_explains(
     let daemon_wake = us(&stats["wake_latency_us"]["max"]);
     let daemon_exec = us(&stats["exec_time_us"]["max"]);
     let longest = daemon_wake.max(daemon_exec).max(host_stall_us);
+    if first == "stall" {
+        // the daemon measured it: two wake-ups further apart than the DAQ's deadline
+        return Ok(format!(
+            "the daemon's own stall fault; longest stall {longest:.0} us"
+        ));
+    }
     let figures = format!(
         "longest stall {longest:.0} us (daemon wake-up {daemon_wake:.0}, cycle {daemon_exec:.0}, \
          host {host_stall_us:.0}) at a {period_us:.0} us period"
@@ -624,12 +663,16 @@ fn emulator_killed_attempt(attempt: u32) -> bool {
     config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
     config.loop_.max_consecutive_overruns = 50;
     config.bus.sample_time = SampleTime::SyncSent;
+    config.bus.daq_rpdo_deadline_periods = WALL_CLOCK_RPDO_DEADLINE_PERIODS;
     write_config(&stack, &config);
     let axis = AxisName::new(&config.shm.axis).unwrap();
     let mut plant = stack
         .emulator(EmulatorClock::Realtime)
         .config(&plant_path)
-        .args(["--rpdo-deadline-periods", "20"])
+        .args([
+            "--rpdo-deadline-periods".to_owned(),
+            WALL_CLOCK_RPDO_DEADLINE_PERIODS.to_string(),
+        ])
         .spawn();
     std::thread::sleep(Duration::from_millis(200));
     let daemon = stack.daemon(&daemon_path).duration_s(4.0).spawn();

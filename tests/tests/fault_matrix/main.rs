@@ -83,6 +83,14 @@ fn daemon_config(stack: &Stack, clock: Clock, limits: &[(&str, f64)]) -> PathBuf
         ("loop", "max_missed_samples", (MAX_MISSED as i64).into()),
         ("loop", "max_consecutive_overruns", 50.into()),
     ];
+    if clock == Clock::Realtime {
+        // the DAQ's deadline of the realtime cases, which the daemon's stall fault follows
+        edits.push((
+            "bus",
+            "daq_rpdo_deadline_periods",
+            (REALTIME_RPDO_DEADLINE_PERIODS as i64).into(),
+        ));
+    }
     if clock == Clock::SyncStepped {
         edits.push(("loop", "overrun_policy", "catch-up".into()));
         // the emulator's time advances one period per SYNC

@@ -110,7 +110,7 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
             spec: "offset-sensor:p1:600000",
             expected: "daq_emergency",
             limits: &[],
-            bound: Some((2, "the DAQ's range check sends EMCY 0x5000 with the sample; read in that or the next cycle, + 1".into())),
+            bound: Some((2, "the DAQ's range check sends EMCY 0x7300 with the sample; read in that or the next cycle, + 1".into())),
             duration_s: 2.0,
         },
         SpecCase {
@@ -118,7 +118,7 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
             spec: "dropout-sensor:p1",
             expected: "daq_emergency",
             limits: &[],
-            bound: Some((2, "the DAQ's range check sends EMCY 0x5000 with the sample; read in that or the next cycle, + 1".into())),
+            bound: Some((2, "the DAQ's range check sends EMCY 0x7300 with the sample; read in that or the next cycle, + 1".into())),
             duration_s: 2.0,
         },
         SpecCase {
