@@ -9,8 +9,8 @@
 //! Run: `cargo build --release --bins && cargo test -p pneuma-tests --test fault_matrix --
 //! --nocapture` (`PNEUMA_KEEP_TEST_DIRS=1` keeps each case's files). The processes start
 //! through `testkit::stack`; the cases are in [`spec_cases`] (emulator `--fault` specs),
-//! [`kills`] (emulator and daemon SIGKILLed) and [`undisturbed`] (disturbances that must change
-//! nothing).
+//! [`kills`] (emulator and daemon SIGKILLed), [`undisturbed`] (disturbances that must change
+//! nothing) and [`stops`] (the daemon stalled, stop signals).
 //!
 //! Clocks: the emulator runs `--clock sync-stepped` (each SYNC is one plant period, node time j T
 //! at SYNC j, so "cycle" counts are exact and the trace's row j is SYNC j) except where the
@@ -35,6 +35,7 @@ use testkit::stack::{stop, EmulatorClock as Clock, Stack};
 
 mod kills;
 mod spec_cases;
+mod stops;
 mod undisturbed;
 
 /// Control period of every case, s (the default config's 1 kHz).
@@ -232,8 +233,16 @@ fn logs_cell(run: &Run, expected_flag: Option<&str>) -> (String, bool) {
         check.first_cycle, check.last_cycle, check.missing_before_fault
     );
     if let Some(flag) = expected_flag {
+        // the daemon's line names every fault of the cycle: "fault: daq_emergency, stall ..."
         let line = format!("fault: {flag}");
-        let has_line = log.contains(&line);
+        let has_line = log.lines().any(|l| {
+            l.split("fault: ").nth(1).is_some_and(|names| {
+                names
+                    .split([',', ' '])
+                    .take_while(|name| !name.contains('='))
+                    .any(|name| name == flag)
+            })
+        });
         match check.fault_cycle {
             Some(cycle) => {
                 let u = check.fault_cycle_u.unwrap_or(f64::NAN);
@@ -285,6 +294,9 @@ fn fault_matrix() {
         other_rows.push(kills::run_emulator_kill());
         other_rows.push(kills::run_daemon_kill());
         other_rows.extend(undisturbed::run_undisturbed());
+        other_rows.push(stops::run_stall());
+        other_rows.push(stops::run_stop_signal("SIGHUP", libc::SIGHUP));
+        other_rows.push(stops::run_stop_signal("SIGQUIT", libc::SIGQUIT));
     });
     let mut spec_rows = spec_rows.into_inner().unwrap_or_else(|e| e.into_inner());
     spec_rows.sort_by_key(|(index, _)| *index);

@@ -16,6 +16,12 @@ use crate::{
 pub(crate) struct SpecCase {
     pub(crate) fault: &'static str,
     pub(crate) spec: &'static str,
+    /// Further `--fault` specs active from the start (e.g. `no-emcy`).
+    also: &'static [&'static str],
+    /// Cycles to safe from the daemon's first Fault row (u commanded 0) in the MCAP instead of
+    /// the emulator's applied opening: where the DAQ's valve is at 0 (or stuck) by the fault
+    /// itself, what counts is that the daemon saw it.
+    observe_daemon: bool,
     expected: &'static str,
     /// Extra `[limits]` of the daemon.
     limits: &'static [(&'static str, f64)],
@@ -33,6 +39,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "TPDOs lost",
             spec: "drop-tpdo:1",
+            also: &[],
+            observe_daemon: false,
             expected: "sensor_timeout",
             limits: &[],
             bound: timeout("every sample missing"),
@@ -41,6 +49,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "TPDOs late (beyond the in-cycle deadline 0.4 T)",
             spec: "delay-tpdo:700us",
+            also: &[],
+            observe_daemon: false,
             expected: "e2e_error",
             limits: &[],
             bound: timeout("each sample misses its deadline and arrives in the next cycle with a stale counter"),
@@ -49,6 +59,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "TPDO CRC corrupted",
             spec: "corrupt-crc",
+            also: &[],
+            observe_daemon: false,
             expected: "e2e_error",
             limits: &[],
             bound: timeout("each sample fails E2E"),
@@ -57,6 +69,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "TPDO counter frozen",
             spec: "freeze-counter",
+            also: &[],
+            observe_daemon: false,
             expected: "e2e_error",
             limits: &[],
             bound: timeout("each sample fails E2E (stale counter)"),
@@ -65,6 +79,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "DAQ silent (sends nothing)",
             spec: "silent",
+            also: &[],
+            observe_daemon: false,
             expected: "sensor_timeout",
             limits: &[],
             bound: timeout("no sample"),
@@ -73,6 +89,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "DAQ silent after a time",
             spec: "silent-after:1s",
+            also: &[],
+            observe_daemon: false,
             expected: "sensor_timeout",
             limits: &[],
             bound: timeout("no sample"),
@@ -81,6 +99,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "DAQ heartbeat stops",
             spec: "no-heartbeat",
+            also: &[],
+            observe_daemon: false,
             expected: "heartbeat_lost",
             limits: &[],
             bound: Some((
@@ -92,6 +112,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "DAQ emergency",
             spec: "emcy:0x7300",
+            also: &[],
+            observe_daemon: false,
             expected: "daq_emergency",
             limits: &[],
             bound: Some((2, "the EMCY is read in the next cycle's receive, + 1".into())),
@@ -100,6 +122,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "sensor out of range: p1 offset +4 bar (reads about 8.6 bar; limits.max_pressure_pa = 8 bar)",
             spec: "offset-sensor:p1:400000",
+            also: &[],
+            observe_daemon: false,
             expected: "pressure_limit",
             limits: &[("max_pressure_pa", 800_000.0)],
             bound: Some((1, "checked on the sample it arrives in, + 1".into())),
@@ -108,6 +132,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "sensor at its end of range: p1 offset +6 bar (reads full scale, 10 bar)",
             spec: "offset-sensor:p1:600000",
+            also: &[],
+            observe_daemon: false,
             expected: "daq_emergency",
             limits: &[],
             bound: Some((2, "the DAQ's range check sends EMCY 0x7300 with the sample; read in that or the next cycle, + 1".into())),
@@ -116,6 +142,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "sensor out of range: p1 wire broken (0 counts = 0 Pa)",
             spec: "dropout-sensor:p1",
+            also: &[],
+            observe_daemon: false,
             expected: "daq_emergency",
             limits: &[],
             bound: Some((2, "the DAQ's range check sends EMCY 0x7300 with the sample; read in that or the next cycle, + 1".into())),
@@ -124,6 +152,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "sensor out of range: position offset +0.5 m (limits 0.02..0.98 m)",
             spec: "offset-sensor:position:0.5",
+            also: &[],
+            observe_daemon: false,
             expected: "position_limit",
             limits: &[("position_min_m", 0.02), ("position_max_m", 0.98)],
             bound: Some((1, "checked on the sample it arrives in, + 1".into())),
@@ -132,6 +162,8 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "position sensor stuck",
             spec: "stuck-sensor:position",
+            also: &[],
+            observe_daemon: false,
             expected: "following_error",
             limits: &[],
             bound: None,
@@ -140,14 +172,68 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
         SpecCase {
             fault: "valve stuck at +0.5",
             spec: "stuck-valve:0.5",
+            also: &[],
+            observe_daemon: true,
             expected: "following_error",
             limits: &[],
             bound: None,
             duration_s: 2.5,
         },
         SpecCase {
+            fault: "DAQ in safe state while Running (its EMCY 0x8250 arrives)",
+            spec: "safe-state",
+            also: &[],
+            observe_daemon: true,
+            expected: "daq_emergency",
+            limits: &[],
+            bound: Some((2, "the EMCY is read in this or the next cycle's receive, + 1".into())),
+            duration_s: 2.0,
+        },
+        SpecCase {
+            fault: "DAQ in safe state while Running, EMCY 0x8250 lost",
+            spec: "safe-state",
+            also: &["no-emcy"],
+            observe_daemon: true,
+            expected: "daq_not_following",
+            limits: &[],
+            bound: Some((2, "the first TPDO2 with the safe-state bit, one cycle tolerated, + 1".into())),
+            duration_s: 2.0,
+        },
+        SpecCase {
+            fault: "DAQ ignores the enable",
+            spec: "ignore-enable",
+            also: &[],
+            observe_daemon: true,
+            expected: "daq_not_following",
+            limits: &[],
+            bound: Some((3, "the next TPDO2 shows enable clear, one cycle tolerated, + 1".into())),
+            duration_s: 2.0,
+        },
+        SpecCase {
+            fault: "second master on the bus (an RPDO1 the daemon did not send)",
+            spec: "second-master",
+            also: &[],
+            observe_daemon: false,
+            expected: "second_master",
+            limits: &[],
+            bound: Some((1, "the cycle that reads the RPDO1, + 1".into())),
+            duration_s: 2.0,
+        },
+        SpecCase {
+            fault: "supply pressure low: offset -4 bar (reads about 3 bar; limits.min_supply_pa = 5 bar)",
+            spec: "offset-sensor:supply:-400000",
+            also: &[],
+            observe_daemon: false,
+            expected: "supply_pressure",
+            limits: &[],
+            bound: Some((1, "checked on the sample it arrives in, + 1".into())),
+            duration_s: 2.0,
+        },
+        SpecCase {
             fault: "TPDOs duplicated",
             spec: "duplicate-tpdo",
+            also: &[],
+            observe_daemon: false,
             expected: "none: the second copy is discarded",
             limits: &[],
             bound: None,
@@ -164,11 +250,13 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
     } else {
         format!("{}@{INJECT_S}s", case.spec)
     };
+    let mut specs = vec![spec.clone()];
+    specs.extend(case.also.iter().map(|also| also.to_string()));
     let (run, attempts) = run_past_early_faults(&spec, inject_cycle, |_| {
         run_stack(
             &axis_name("spec", index),
             Clock::SyncStepped,
-            std::slice::from_ref(&spec),
+            &specs,
             case.limits,
             RPDO_DEADLINE_PERIODS,
             case.duration_s,
@@ -251,13 +339,16 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
     );
     // Cycles to the safe valve: the DAQ's applied opening (trace), except for a stuck valve,
     // which by definition never closes: there, the cycle the daemon commanded u = 0 (MCAP).
-    let stuck_valve = case.spec.starts_with("stuck-valve");
-    let (cycles_to_safe, observed_by) = if stuck_valve {
+    let (cycles_to_safe, observed_by) = if case.observe_daemon {
         let check = check_recording(&run.rows);
         (
             check.fault_cycle.map(|c| c.saturating_sub(inject_cycle)),
-            "MCAP: first Fault sample, u commanded 0 (the DAQ's valve itself stays stuck)"
-                .to_owned(),
+            if case.spec.starts_with("stuck-valve") {
+                "MCAP: first Fault sample, u commanded 0 (the DAQ's valve itself stays stuck)"
+            } else {
+                "MCAP: first Fault sample, u commanded 0 (the DAQ's valve already at 0)"
+            }
+            .to_owned(),
         )
     } else {
         let trace = Some(run.stack.read("trace.csv"))
@@ -296,7 +387,14 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
     }
     MatrixRow {
         fault: case.fault.into(),
-        injection: format!("pneuma-plant serve --fault {spec} (sync-stepped)"),
+        injection: format!(
+            "pneuma-plant serve {} (sync-stepped)",
+            specs
+                .iter()
+                .map(|spec| format!("--fault {spec}"))
+                .collect::<Vec<_>>()
+                .join(" ")
+        ),
         expected: case.expected.into(),
         detected,
         cycles_to_safe,
