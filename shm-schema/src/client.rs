@@ -326,13 +326,16 @@ impl CommandClient {
         self.service.dynamic_config().number_of_servers() > 0
     }
 
-    /// Sends `command` and waits up to `timeout` for the daemon's answer.
+    /// Sends `command` and waits up to `timeout` for the daemon's answer. The request carries
+    /// the deadline now + `timeout` (CLOCK_MONOTONIC): the daemon drops it, never applies it,
+    /// once the client has stopped waiting.
     pub fn send(
         &mut self,
         command: &Command,
         timeout: Duration,
     ) -> Result<CommandResponse, ShmError> {
-        self.send_request(command.to_request(0), timeout)
+        let deadline_ns = crate::monotonic_now_ns().saturating_add(timeout.as_nanos() as u64);
+        self.send_request(command.to_request(0).with_deadline(deadline_ns), timeout)
     }
 
     /// Sends a raw request (its `request_id` is replaced) and waits for the answer; for tests

@@ -7,13 +7,15 @@
 //! stroke); [`Command::check_state`] the state rules (arm only from Ready, reset only from
 //! Fault). [`CommandRequest::from_bytes`] decodes raw bytes and never panics (a fuzz target).
 
+mod limits;
 mod response;
 mod rules;
 mod wire;
 
+pub use limits::{CommandLimits, GainRanges, Violation};
 pub use response::CommandResponse;
-pub use rules::{CommandLimits, RejectReason, Rejection};
-pub use wire::{CommandKind, CommandRequest, DecodeError, COMMAND_REQUEST_SIZE};
+pub use rules::{RejectReason, Rejection};
+pub use wire::{CommandKind, CommandRequest, DecodeError, COMMAND_REQUEST_SIZE, REQUEST_VALUES};
 
 use serde::{Deserialize, Serialize};
 
@@ -60,6 +62,63 @@ impl GainKey {
     pub fn from_name(name: &str) -> Option<Self> {
         let name = name.to_ascii_lowercase();
         Self::ALL.into_iter().find(|key| key.name() == name)
+    }
+}
+
+/// A set of gains applied together, all or nothing ([`Command::SetGains`]): a value per
+/// [`GainKey`], `None` for the keys the set leaves as they are.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct GainSet {
+    values: [Option<f64>; 5],
+}
+
+impl GainSet {
+    /// This set with `key` = `value` (replacing an earlier value of `key`).
+    pub fn with(mut self, key: GainKey, value: f64) -> Self {
+        self.values[key as usize - 1] = Some(value);
+        self
+    }
+
+    /// The value of `key` in the set, if any.
+    pub fn get(&self, key: GainKey) -> Option<f64> {
+        self.values[key as usize - 1]
+    }
+
+    /// The keys and values of the set, in code order.
+    pub fn iter(&self) -> impl Iterator<Item = (GainKey, f64)> + '_ {
+        GainKey::ALL
+            .into_iter()
+            .filter_map(|key| self.get(key).map(|value| (key, value)))
+    }
+
+    /// No key set.
+    pub fn is_empty(&self) -> bool {
+        self.values.iter().all(Option::is_none)
+    }
+
+    /// Wire form of the keys: bit `code - 1` per key in the set.
+    pub fn mask(&self) -> u32 {
+        self.iter()
+            .fold(0, |mask, (key, _)| mask | 1 << (key as u32 - 1))
+    }
+
+    /// Wire form of the values: `values[code - 1]` (0 for keys not in the set).
+    pub fn wire_values(&self) -> [f64; wire::REQUEST_VALUES] {
+        std::array::from_fn(|index| self.values[index].unwrap_or(0.0))
+    }
+
+    /// The set of a wire mask and values; `None` when the mask is empty or has unknown bits.
+    pub fn from_wire(mask: u32, values: &[f64; wire::REQUEST_VALUES]) -> Option<Self> {
+        if mask == 0 || mask >> GainKey::ALL.len() != 0 {
+            return None;
+        }
+        let mut set = Self::default();
+        for key in GainKey::ALL {
+            if mask & 1 << (key as u32 - 1) != 0 {
+                set = set.with(key, values[key as usize - 1]);
+            }
+        }
+        Some(set)
     }
 }
 
@@ -132,6 +191,19 @@ pub enum Command {
     },
     /// Adaptation on/off/reset.
     Adaptation(AdaptationMode),
+    /// Set several gains, all or nothing (ramped while Running, at once otherwise).
+    SetGains(GainSet),
+}
+
+impl Command {
+    /// The gains this command sets: `SetGain` as a set of one, `SetGains` as is.
+    pub fn gain_set(&self) -> Option<GainSet> {
+        match *self {
+            Self::SetGain { key, value } => Some(GainSet::default().with(key, value)),
+            Self::SetGains(set) => Some(set),
+            _ => None,
+        }
+    }
 }
 
 #[cfg(test)]

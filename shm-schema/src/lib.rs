@@ -41,7 +41,7 @@ pub use client::{
 };
 pub use command::{
     AdaptationMode, Command, CommandKind, CommandLimits, CommandRequest, CommandResponse,
-    DecodeError, GainKey, RejectReason, Rejection,
+    DecodeError, GainKey, GainRanges, GainSet, RejectReason, Rejection, Violation,
 };
 pub use diagnostics::{Diagnostics, LATENCY_BUCKETS};
 pub use error::ShmError;

@@ -4,7 +4,8 @@ use std::fmt;
 
 /// Version of every payload layout in this crate. Bump it on any change of a payload's fields,
 /// their order, meaning or units; old and new processes then no longer see each other's services.
-pub const SCHEMA_VERSION: u32 = 1;
+/// Version 2: the command request carries the client's deadline and the atomic gain set.
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// Longest accepted axis name, in bytes.
 pub const AXIS_NAME_MAX_LEN: usize = 32;

@@ -3,15 +3,18 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::Command;
+use super::{Command, CommandLimits, GainSet, Violation};
 use crate::state::MachineState;
 
 impl Command {
-    /// The value rules: every number finite, gains > 0, trajectories inside the stroke with
-    /// `limits.margin_m` to spare at both ends, omega and move time positive and bounded.
+    /// The value rules: every number finite; gains > 0 and inside their ranges
+    /// (`limits.gains`), a gain set as a whole; trajectories inside the window
+    /// ([`CommandLimits::window`]), omega and move time positive and bounded; a sine's peak
+    /// speed amplitude*omega and acceleration amplitude*omega^2 within `limits.max_speed_mps`
+    /// and `limits.max_acceleration_mps2`. (A move's peaks depend on where it starts: the
+    /// daemon checks them against the present reference.)
     pub fn validate(&self, limits: &CommandLimits) -> Result<(), Rejection> {
-        let low = limits.margin_m;
-        let high = limits.stroke_m - limits.margin_m;
+        let (low, high) = limits.window();
         match *self {
             Self::Arm | Self::Disarm | Self::Reset | Self::SetLaw(_) | Self::Adaptation(_) => {
                 Ok(())
@@ -41,6 +44,18 @@ impl Command {
                         RejectReason::InvalidTrajectory,
                         &format!("omega must be in (0, {}] rad/s", limits.max_omega_rad_s),
                     ));
+                }
+                let peaks = limits.check_peaks(
+                    offset_m,
+                    offset_m - amplitude_m,
+                    offset_m + amplitude_m,
+                    amplitude_m * omega_rad_s,
+                    amplitude_m * omega_rad_s * omega_rad_s,
+                );
+                if let Err(violation) = peaks {
+                    if violation.key.starts_with("limits.max_") {
+                        return Err(Rejection::limit(&violation));
+                    }
                 }
                 if offset_m - amplitude_m < low || offset_m + amplitude_m > high {
                     return Err(Rejection::new(
@@ -75,28 +90,36 @@ impl Command {
                 }
                 Ok(())
             }
-            Self::SetGain { key, value } => {
-                if !value.is_finite() {
-                    return Err(Rejection::new(
-                        RejectReason::NotFinite,
-                        "gain is not finite",
-                    ));
-                }
-                if value <= 0.0 {
-                    return Err(Rejection::new(
-                        RejectReason::NonPositiveGain,
-                        &format!("gain {} must be > 0, got {value}", key.name()),
-                    ));
-                }
-                Ok(())
+            Self::SetGain { .. } | Self::SetGains(_) => {
+                validate_gains(&self.gain_set().unwrap_or_default(), limits)
             }
         }
     }
 
-    /// The state rules: `arm` only from Ready (never while faulted), `reset` only from Fault.
-    /// Everything else is allowed in every state.
+    /// The state rules (docs/design.md#commands-and-states):
+    ///
+    /// | command | Boot | PreOperational | Ready | Running | Fault |
+    /// |---|---|---|---|---|---|
+    /// | arm | not_ready | not_ready | yes | already_running | arm_while_faulted |
+    /// | disarm | yes | yes | yes | yes | yes (a stop is never refused) |
+    /// | reset | not_faulted | not_faulted | not_faulted | not_faulted | yes |
+    /// | trajectory | wrong_state | wrong_state | yes (starts at the arm) | yes (bumpless) | wrong_state |
+    /// | law, gains, adaptation | yes | yes | yes | yes (gains ramped) | yes |
     pub fn check_state(&self, state: MachineState) -> Result<(), Rejection> {
         match (self, state) {
+            (
+                Self::TrajectorySine { .. } | Self::TrajectoryMove { .. },
+                MachineState::Ready | MachineState::Running,
+            ) => Ok(()),
+            (Self::TrajectorySine { .. } | Self::TrajectoryMove { .. }, other) => {
+                Err(Rejection::new(
+                    RejectReason::WrongState,
+                    &format!(
+                        "rejected in state {}: a trajectory needs Ready or Running",
+                        other.name()
+                    ),
+                ))
+            }
             (Self::Arm, MachineState::Ready) => Ok(()),
             (Self::Arm, MachineState::Fault) => Err(Rejection::new(
                 RejectReason::ArmWhileFaulted,
@@ -116,31 +139,6 @@ impl Command {
                 &format!("nothing to reset in {}", other.name()),
             )),
             _ => Ok(()),
-        }
-    }
-}
-
-/// The limits the value rules need, from the daemon's configuration.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CommandLimits {
-    /// Cylinder stroke L [m].
-    pub stroke_m: f64,
-    /// Distance a trajectory must keep from both end stops [m].
-    pub margin_m: f64,
-    /// Largest accepted sine frequency [rad/s].
-    pub max_omega_rad_s: f64,
-    /// Shortest accepted move duration [s].
-    pub min_move_time_s: f64,
-}
-
-impl Default for CommandLimits {
-    /// The paper's 1 m stroke, 10 mm margin, omega up to 50 rad/s, moves of at least 0.05 s.
-    fn default() -> Self {
-        Self {
-            stroke_m: 1.0,
-            margin_m: 0.01,
-            max_omega_rad_s: 50.0,
-            min_move_time_s: 0.05,
         }
     }
 }
@@ -182,6 +180,14 @@ pub enum RejectReason {
     UnknownAdaptationMode = 14,
     /// The daemon could not queue the command (its queue to the RT thread is full).
     Busy = 15,
+    /// The command makes no sense in the present state (e.g. a trajectory in Fault).
+    WrongState = 16,
+    /// The trajectory's reference would exceed a speed or acceleration limit.
+    LimitExceeded = 17,
+    /// A gain outside its configured range (`limits.gains`).
+    GainOutOfRange = 18,
+    /// The client's deadline passed before the command could be applied: dropped, not applied.
+    Expired = 19,
 }
 
 impl RejectReason {
@@ -205,6 +211,10 @@ impl RejectReason {
             NotFaulted,
             UnknownAdaptationMode,
             Busy,
+            WrongState,
+            LimitExceeded,
+            GainOutOfRange,
+            Expired,
         ]
         .into_iter()
         .find(|reason| *reason as u32 == code)
@@ -230,8 +240,41 @@ impl RejectReason {
             NotFaulted => "not_faulted",
             UnknownAdaptationMode => "unknown_adaptation_mode",
             Busy => "busy",
+            WrongState => "wrong_state",
+            LimitExceeded => "limit_exceeded",
+            GainOutOfRange => "gain_out_of_range",
+            Expired => "expired",
         }
     }
+}
+
+/// The gain rules: a non-empty set, every value finite, > 0 and inside its range; the first
+/// bad key rejects the whole set.
+fn validate_gains(set: &GainSet, limits: &CommandLimits) -> Result<(), Rejection> {
+    if set.is_empty() {
+        return Err(Rejection::new(RejectReason::UnknownGain, "empty gain set"));
+    }
+    for (key, value) in set.iter() {
+        if !value.is_finite() {
+            return Err(Rejection::new(
+                RejectReason::NotFinite,
+                &format!("gain {} is not finite: nothing applied", key.name()),
+            ));
+        }
+        if value <= 0.0 {
+            return Err(Rejection::new(
+                RejectReason::NonPositiveGain,
+                &format!(
+                    "gain {} must be > 0, got {value}: nothing applied",
+                    key.name()
+                ),
+            ));
+        }
+        if let Err(violation) = limits.gains.check(key, value) {
+            return Err(Rejection::limit(&violation));
+        }
+    }
+    Ok(())
 }
 
 /// A rejection: the reason code and a human-readable explanation.
@@ -245,6 +288,17 @@ pub struct Rejection {
 }
 
 impl Rejection {
+    /// The rejection of a command whose reference would cross `violation`'s limit:
+    /// `rejected: peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s`.
+    pub fn limit(violation: &Violation) -> Self {
+        let reason = if violation.key.starts_with("limits.gains.") {
+            RejectReason::GainOutOfRange
+        } else {
+            RejectReason::LimitExceeded
+        };
+        Self::new(reason, &format!("rejected: {violation}"))
+    }
+
     /// A rejection for `reason` explained by `text`.
     pub fn new(reason: RejectReason, text: &str) -> Self {
         Self {
@@ -258,7 +312,7 @@ impl Rejection {
 mod tests {
     use super::*;
 
-    use crate::command::GainKey;
+    use crate::command::{GainKey, GainSet};
 
     #[test]
     fn value_rules() {
@@ -281,7 +335,7 @@ mod tests {
         assert_eq!(
             reason(Command::SetGain {
                 key: GainKey::Kd,
-                value: 5.0
+                value: 50.0
             }),
             Ok(())
         );
@@ -376,6 +430,103 @@ mod tests {
     }
 
     #[test]
+    fn sines_beyond_the_axis_are_rejected_naming_the_limit() {
+        let limits = CommandLimits::default();
+        let r = Command::TrajectorySine {
+            amplitude_m: 0.45,
+            omega_rad_s: 50.0,
+            offset_m: 0.5,
+        }
+        .validate(&limits)
+        .unwrap_err();
+        assert_eq!(r.reason, RejectReason::LimitExceeded);
+        assert_eq!(
+            r.text,
+            "rejected: peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s"
+        );
+        // 0.05 m at 40 rad/s: 2 m/s but 80 m/s^2; at 45 rad/s 101.25 m/s^2
+        let sine = |omega_rad_s| Command::TrajectorySine {
+            amplitude_m: 0.04,
+            omega_rad_s,
+            offset_m: 0.5,
+        };
+        assert_eq!(sine(40.0).validate(&limits), Ok(()));
+        let r = sine(50.0).validate(&limits).unwrap_err();
+        assert!(
+            r.text.contains("limits.max_acceleration_mps2 = 100"),
+            "{}",
+            r.text
+        );
+    }
+
+    #[test]
+    fn a_gain_set_is_checked_whole() {
+        let limits = CommandLimits::default();
+        let set = GainSet::default()
+            .with(GainKey::Kp, 50.0)
+            .with(GainKey::Phi, -1.0);
+        let r = Command::SetGains(set).validate(&limits).unwrap_err();
+        assert_eq!(r.reason, RejectReason::NonPositiveGain);
+        assert!(r.text.contains("phi") && r.text.contains("nothing applied"));
+        let r = Command::SetGain {
+            key: GainKey::Kp,
+            value: 1e9,
+        }
+        .validate(&limits)
+        .unwrap_err();
+        assert_eq!(r.reason, RejectReason::GainOutOfRange);
+        assert_eq!(
+            r.text,
+            "rejected: kp 1000000000 exceeds limits.gains.kp = 400"
+        );
+        assert_eq!(
+            Command::SetGains(GainSet::default())
+                .validate(&limits)
+                .map_err(|r| r.reason),
+            Err(RejectReason::UnknownGain)
+        );
+    }
+
+    #[test]
+    fn the_state_table() {
+        use MachineState::*;
+        let sine = Command::TrajectorySine {
+            amplitude_m: 0.1,
+            omega_rad_s: 1.0,
+            offset_m: 0.5,
+        };
+        let gains = Command::SetGains(GainSet::default().with(GainKey::Kp, 50.0));
+        let reason = |c: Command, s: MachineState| c.check_state(s).map_err(|r| r.reason);
+        for state in [Boot, PreOperational, Ready, Running, Fault] {
+            assert_eq!(reason(Command::Disarm, state), Ok(()));
+            assert_eq!(reason(gains, state), Ok(()));
+            assert_eq!(
+                reason(Command::Adaptation(crate::AdaptationMode::Off), state),
+                Ok(())
+            );
+            let trajectory_ok = matches!(state, Ready | Running);
+            assert_eq!(
+                reason(sine, state),
+                if trajectory_ok {
+                    Ok(())
+                } else {
+                    Err(RejectReason::WrongState)
+                }
+            );
+        }
+        let r = sine.check_state(Fault).unwrap_err();
+        assert!(r.text.contains("state Fault"), "{}", r.text);
+        assert_eq!(
+            reason(Command::Arm, Running),
+            Err(RejectReason::AlreadyRunning)
+        );
+        assert_eq!(
+            reason(Command::Arm, PreOperational),
+            Err(RejectReason::NotReady)
+        );
+    }
+
+    #[test]
     fn reject_reason_codes() {
         for code in 0..20 {
             if let Some(reason) = RejectReason::from_code(code) {
@@ -383,5 +534,6 @@ mod tests {
             }
         }
         assert_eq!(RejectReason::from_code(15), Some(RejectReason::Busy));
+        assert_eq!(RejectReason::from_code(19), Some(RejectReason::Expired));
     }
 }

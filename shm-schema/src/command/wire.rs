@@ -1,10 +1,14 @@
-//! The request on the wire: command kind codes, the fixed 48-byte [`CommandRequest`] and its
+//! The request on the wire: command kind codes, the fixed 72-byte [`CommandRequest`] and its
 //! bytes, and decoding it into a typed [`Command`] (or a [`DecodeError`]).
+//!
+//! Layout v2 (schema version 2): v1's 48 bytes grew by the client's deadline (`deadline_ns`,
+//! CLOCK_MONOTONIC, shared by all processes of a host) and two more numbers, for the atomic
+//! gain set [`CommandKind::SetGains`] (five gains in one request).
 
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
-use super::{AdaptationMode, Command, GainKey, RejectReason, Rejection};
+use super::{AdaptationMode, Command, GainKey, GainSet, RejectReason, Rejection};
 use crate::names::SCHEMA_VERSION;
 use crate::state::ControlLaw;
 
@@ -28,6 +32,9 @@ pub enum CommandKind {
     SetGain = 7,
     /// Adaptation on/off/reset; `arg_code` = [`AdaptationMode`] code.
     Adaptation = 8,
+    /// Set several gains as one atomic set: `arg_code` = bit mask, bit `code - 1` for each
+    /// [`GainKey`] in the set; `values[code - 1]` = its value.
+    SetGains = 9,
 }
 
 impl CommandKind {
@@ -42,6 +49,7 @@ impl CommandKind {
             Self::TrajectoryMove,
             Self::SetGain,
             Self::Adaptation,
+            Self::SetGains,
         ]
         .into_iter()
         .find(|kind| *kind as u32 == code)
@@ -58,6 +66,7 @@ impl CommandKind {
             Self::TrajectoryMove => "trajectory_move",
             Self::SetGain => "set_gain",
             Self::Adaptation => "adaptation",
+            Self::SetGains => "set_gains",
         }
     }
 }
@@ -74,22 +83,25 @@ impl Command {
             Self::TrajectoryMove { .. } => CommandKind::TrajectoryMove,
             Self::SetGain { .. } => CommandKind::SetGain,
             Self::Adaptation(_) => CommandKind::Adaptation,
+            Self::SetGains(_) => CommandKind::SetGains,
         }
     }
 
-    /// The wire form of this command with `request_id`.
+    /// The wire form of this command with `request_id`, without a deadline (`deadline_ns` 0:
+    /// the daemon applies its default expiry; [`CommandRequest::with_deadline`] sets one).
     pub fn to_request(&self, request_id: u64) -> CommandRequest {
         let (arg_code, values) = match *self {
-            Self::Arm | Self::Disarm | Self::Reset => (0, [0.0; 3]),
-            Self::SetLaw(law) => (law as u32, [0.0; 3]),
+            Self::Arm | Self::Disarm | Self::Reset => (0, [0.0; REQUEST_VALUES]),
+            Self::SetLaw(law) => (law as u32, [0.0; REQUEST_VALUES]),
             Self::TrajectorySine {
                 amplitude_m,
                 omega_rad_s,
                 offset_m,
-            } => (0, [amplitude_m, omega_rad_s, offset_m]),
-            Self::TrajectoryMove { to_m, time_s } => (0, [to_m, time_s, 0.0]),
-            Self::SetGain { key, value } => (key as u32, [value, 0.0, 0.0]),
-            Self::Adaptation(mode) => (mode as u32, [0.0; 3]),
+            } => (0, [amplitude_m, omega_rad_s, offset_m, 0.0, 0.0]),
+            Self::TrajectoryMove { to_m, time_s } => (0, [to_m, time_s, 0.0, 0.0, 0.0]),
+            Self::SetGain { key, value } => (key as u32, [value, 0.0, 0.0, 0.0, 0.0]),
+            Self::Adaptation(mode) => (mode as u32, [0.0; REQUEST_VALUES]),
+            Self::SetGains(set) => (set.mask(), set.wire_values()),
         };
         CommandRequest {
             schema_version: SCHEMA_VERSION,
@@ -97,6 +109,7 @@ impl Command {
             request_id,
             arg_code,
             reserved: 0,
+            deadline_ns: 0,
             values,
         }
     }
@@ -117,6 +130,8 @@ pub enum DecodeError {
     UnknownGain(u32),
     #[error("unknown adaptation mode code {0}")]
     UnknownAdaptationMode(u32),
+    #[error("gain set mask 0x{0:X} names no gain or an unknown one")]
+    BadGainMask(u32),
 }
 
 impl DecodeError {
@@ -129,15 +144,19 @@ impl DecodeError {
             Self::UnknownLaw(_) => RejectReason::UnknownLaw,
             Self::UnknownGain(_) => RejectReason::UnknownGain,
             Self::UnknownAdaptationMode(_) => RejectReason::UnknownAdaptationMode,
+            Self::BadGainMask(_) => RejectReason::UnknownGain,
         };
         Rejection::new(reason, &self.to_string())
     }
 }
 
-/// A command request on the wire (48 bytes, native byte order as everything in shared memory).
+/// Numbers in a request.
+pub const REQUEST_VALUES: usize = 5;
+
+/// A command request on the wire (72 bytes, native byte order as everything in shared memory).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize)]
-#[type_name("pneuma.CommandRequest.v1")]
+#[type_name("pneuma.CommandRequest.v2")]
 pub struct CommandRequest {
     /// [`SCHEMA_VERSION`] of the client.
     pub schema_version: u32,
@@ -149,8 +168,12 @@ pub struct CommandRequest {
     pub arg_code: u32,
     /// Always 0.
     pub reserved: u32,
+    /// The client's deadline, CLOCK_MONOTONIC ns (the clock all processes of a host share):
+    /// the daemon drops the request, never applies it, once this has passed. 0: none given,
+    /// the daemon's default expiry from receipt applies.
+    pub deadline_ns: u64,
     /// Kind-specific numbers in SI units (see [`CommandKind`]).
-    pub values: [f64; 3],
+    pub values: [f64; REQUEST_VALUES],
 }
 
 /// Size of a [`CommandRequest`] on the wire [bytes].
@@ -182,12 +205,15 @@ impl CommandRequest {
             request_id: u64_at(8),
             arg_code: u32_at(16),
             reserved: u32_at(20),
-            values: [
-                f64::from_bits(u64_at(24)),
-                f64::from_bits(u64_at(32)),
-                f64::from_bits(u64_at(40)),
-            ],
+            deadline_ns: u64_at(24),
+            values: std::array::from_fn(|index| f64::from_bits(u64_at(32 + 8 * index))),
         })
+    }
+
+    /// This request with the client's deadline `deadline_ns` (CLOCK_MONOTONIC).
+    pub fn with_deadline(mut self, deadline_ns: u64) -> Self {
+        self.deadline_ns = deadline_ns;
+        self
     }
 
     /// The bytes [`Self::from_bytes`] reads.
@@ -198,8 +224,9 @@ impl CommandRequest {
         bytes[8..16].copy_from_slice(&self.request_id.to_ne_bytes());
         bytes[16..20].copy_from_slice(&self.arg_code.to_ne_bytes());
         bytes[20..24].copy_from_slice(&self.reserved.to_ne_bytes());
+        bytes[24..32].copy_from_slice(&self.deadline_ns.to_ne_bytes());
         for (index, value) in self.values.iter().enumerate() {
-            let at = 24 + 8 * index;
+            let at = 32 + 8 * index;
             bytes[at..at + 8].copy_from_slice(&value.to_bits().to_ne_bytes());
         }
         bytes
@@ -215,7 +242,7 @@ impl CommandRequest {
         }
         let kind =
             CommandKind::from_code(self.kind).ok_or(DecodeError::UnknownCommand(self.kind))?;
-        let [a, b, c] = self.values;
+        let [a, b, c, _, _] = self.values;
         Ok(match kind {
             CommandKind::Arm => Command::Arm,
             CommandKind::Disarm => Command::Disarm,
@@ -238,6 +265,10 @@ impl CommandRequest {
             CommandKind::Adaptation => Command::Adaptation(
                 AdaptationMode::from_code(self.arg_code)
                     .ok_or(DecodeError::UnknownAdaptationMode(self.arg_code))?,
+            ),
+            CommandKind::SetGains => Command::SetGains(
+                GainSet::from_wire(self.arg_code, &self.values)
+                    .ok_or(DecodeError::BadGainMask(self.arg_code))?,
             ),
         })
     }
@@ -267,6 +298,11 @@ mod tests {
                 value: 30.0,
             },
             Command::Adaptation(AdaptationMode::Reset),
+            Command::SetGains(
+                GainSet::default()
+                    .with(GainKey::Kp, 50.0)
+                    .with(GainKey::Phi, 1e6),
+            ),
         ]
     }
 
@@ -282,14 +318,25 @@ mod tests {
 
     #[test]
     fn wire_size_is_fixed() {
-        assert_eq!(COMMAND_REQUEST_SIZE, 48);
+        assert_eq!(COMMAND_REQUEST_SIZE, 72);
         assert_eq!(
-            CommandRequest::from_bytes(&[0; 47]),
+            CommandRequest::from_bytes(&[0; 48]),
             Err(DecodeError::WrongLength {
-                got: 47,
-                expected: 48
+                got: 48,
+                expected: 72
             })
         );
+    }
+
+    #[test]
+    fn a_gain_set_needs_known_keys() {
+        let mut request =
+            Command::SetGains(GainSet::default().with(GainKey::Kd, 5.0)).to_request(1);
+        assert_eq!(request.arg_code, 1 << 1);
+        request.arg_code = 0;
+        assert_eq!(request.decode(), Err(DecodeError::BadGainMask(0)));
+        request.arg_code = 1 << 7;
+        assert_eq!(request.decode(), Err(DecodeError::BadGainMask(1 << 7)));
     }
 
     #[test]
