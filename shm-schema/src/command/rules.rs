@@ -444,16 +444,20 @@ mod tests {
             r.text,
             "rejected: peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s"
         );
-        // 0.05 m at 40 rad/s: 2 m/s but 80 m/s^2; at 45 rad/s 101.25 m/s^2
+        // 0.04 m at 30 rad/s: 1.2 m/s, 36 m/s^2; at 40 rad/s 1.6 m/s, 64 m/s^2 (> 50)
+        let limits = CommandLimits {
+            max_acceleration_mps2: 50.0,
+            ..limits
+        };
         let sine = |omega_rad_s| Command::TrajectorySine {
             amplitude_m: 0.04,
             omega_rad_s,
             offset_m: 0.5,
         };
-        assert_eq!(sine(40.0).validate(&limits), Ok(()));
-        let r = sine(50.0).validate(&limits).unwrap_err();
+        assert_eq!(sine(30.0).validate(&limits), Ok(()));
+        let r = sine(40.0).validate(&limits).unwrap_err();
         assert!(
-            r.text.contains("limits.max_acceleration_mps2 = 100"),
+            r.text.contains("limits.max_acceleration_mps2 = 50"),
             "{}",
             r.text
         );
