@@ -20,6 +20,12 @@ use pneumatics::{
 };
 use serde::{Deserialize, Serialize};
 
+mod command_limits;
+mod protection;
+
+pub use command_limits::GainRangesConfig;
+pub use protection::{Protection, Protections};
+
 /// A configuration that cannot be used: the dotted key and why, or a TOML syntax/type error.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
@@ -54,13 +60,16 @@ fn prefixed(section: &str, e: InvalidParam) -> ConfigError {
 pub struct LoopConfig {
     /// Control period T, microseconds (100..=100000). Default 1000 (1 kHz).
     pub period_us: u32,
-    /// Consecutive missing or invalid samples tolerated (command held) before Fault. Default 3.
+    /// Consecutive missing or invalid samples tolerated (command held) before Fault. Default 3;
+    /// x period at most the DAQ's RPDO deadline (`bus.daq_rpdo_deadline_periods`) and at most
+    /// 0.1 s.
     pub max_missed_samples: u32,
     /// What a cycle that ends after the next deadline does: "skip-missed" (keep the grid, skip
     /// the deadlines already past and count them; default) or "catch-up" (run every deadline,
     /// late).
     pub overrun_policy: OverrunPolicy,
-    /// Consecutive overrunning cycles tolerated before Fault (`overruns`). Default 10.
+    /// Consecutive overrunning cycles tolerated before Fault (`overruns`). Default 10; 1..,
+    /// x period at most 1 s (unless `limits.allow_disabled` lists "overruns").
     pub max_consecutive_overruns: u32,
 }
 
@@ -103,6 +112,11 @@ pub struct BusConfig {
     /// SYNC-counted clock, docs/design.md#clocks). The old spelling "sync-count" is accepted
     /// for one release, with a deprecation warning ([`deprecations`]).
     pub sample_time: SampleTime,
+    /// The DAQ's RPDO deadline, periods: it goes safe (u = 0, enable off) and sends EMCY
+    /// 0x8250 when no RPDO came for this long. Must match the DAQ's (`pneuma-plant serve
+    /// --rpdo-deadline-periods`); bounds `loop.max_missed_samples`. 1..=1000, default 3 (the
+    /// emulator's default).
+    pub daq_rpdo_deadline_periods: u32,
 }
 
 /// How the DAQ's sample instants are known (`bus.sample_time`).
@@ -152,6 +166,7 @@ impl Default for BusConfig {
             heartbeat_timeout_ms: 350,
             nmt_start: true,
             sample_time: SampleTime::SyncSent,
+            daq_rpdo_deadline_periods: 3,
         }
     }
 }
@@ -222,8 +237,28 @@ pub struct LimitsConfig {
     /// Highest allowed chamber pressure, Pa absolute. Default 9.5e5.
     pub max_pressure_pa: f64,
     /// Lowest allowed chamber pressure, Pa absolute (below atmosphere: a broken sensor or wire).
-    /// Default 5e4.
+    /// Default 5e4; in [1e4, 1.013e5].
     pub min_pressure_pa: f64,
+    /// Largest reference speed |y_d'| a trajectory command may ask, m/s; (0, 10]. Default 2.0:
+    /// the reference plant's valve passes at most Q R T / p_s = 0.012 kg/s x 287 J/(kg K) x
+    /// 293 K / 7e5 Pa = 1.44e-3 m^3/s out of the exhausting chamber (choked flow scales with
+    /// its pressure), i.e. 3.4 m/s over the 4.19e-4 m^2 piston, unloaded; the emulated axis
+    /// reaches about 2 m/s at full command (docs/model.md#reference-plant).
+    pub max_speed_mps: f64,
+    /// Largest reference acceleration |y_d''| a trajectory command may ask, m/s^2;
+    /// (0, 1000]. Default 100: the supply's largest force (p_s - p_atm) A = 5.99e5 Pa x
+    /// 4.19e-4 m^2 = 251 N on the 1.5 kg moving mass is 167 m/s^2, less 40 % for friction and
+    /// the pressure law's headroom (docs/model.md#reference-plant).
+    pub max_acceleration_mps2: f64,
+    /// A gain set applied while Running is ramped linearly from the old gains over this long,
+    /// s; [0, 10], 0 = at once. Default 0.5. Outside Running a set applies at once.
+    pub gain_ramp_s: f64,
+    /// `[limits.gains]`: the range of each run-time gain.
+    pub gains: GainRangesConfig,
+    /// Protections switched off on purpose: any of "following_error", "min_pressure",
+    /// "overruns". Default [] (every protection on). Each one listed is logged at warn on every
+    /// start and its limit is not range-checked.
+    pub allow_disabled: Protections,
 }
 
 impl Default for LimitsConfig {
@@ -235,6 +270,11 @@ impl Default for LimitsConfig {
             following_error_grace_s: 0.5,
             max_pressure_pa: 9.5e5,
             min_pressure_pa: 5e4,
+            max_speed_mps: 2.0,
+            max_acceleration_mps2: 100.0,
+            gain_ramp_s: 0.5,
+            gains: GainRangesConfig::default(),
+            allow_disabled: Protections::default(),
         }
     }
 }
@@ -371,6 +411,13 @@ impl DaemonConfig {
         }
         for e in self.bus.problems() {
             problems.push(prefixed("bus", e));
+        }
+        if period_ok {
+            problems.extend(
+                self.protection_problems()
+                    .into_iter()
+                    .map(ConfigError::Invalid),
+            );
         }
         for e in self.realtime.problems() {
             problems.push(ConfigError::Invalid(InvalidParam::new(

@@ -32,12 +32,11 @@
 //! beginning, exactly like `pneumad simulate`, which starts armed at cycle 0.
 
 use pneuma_rt::OverrunPolicy;
-use pneumatics::{ControlOutput, Controller, LawKind, Measurement, Reference, Trajectory};
-use shm_schema::{
-    AdaptationMode, Command, ControlLaw, FaultFlags, GainKey, MachineState, RejectReason,
-};
+use pneumatics::{ControlOutput, Controller, Measurement, Reference, Trajectory};
+use shm_schema::{CommandLimits, FaultFlags, MachineState, RejectReason};
 
-use crate::config::{ConfigError, DaemonConfig, LimitsConfig};
+use crate::config::{ConfigError, DaemonConfig, LimitsConfig, Protection};
+use crate::reference::ReferencePlan;
 use crate::state_machine::{RequestRefused, SafetyInputs, SafetyMachine, StateRequest};
 
 // The old paths (`control_loop::DaqPort`, `control_loop::SimulatedClock`, ...) stay valid.
@@ -46,6 +45,18 @@ pub use crate::port::{
     CommandOutcome, CycleClock, CycleSample, DaqCounters, DaqHealth, DaqPort, SampleFault,
     ValveCommand,
 };
+
+mod commands;
+
+/// The reject reason of a state request the machine refused.
+fn state_refusal(refused: RequestRefused) -> RejectReason {
+    match refused {
+        RequestRefused::CannotArm(MachineState::Fault) => RejectReason::ArmWhileFaulted,
+        RequestRefused::CannotArm(MachineState::Running) => RejectReason::AlreadyRunning,
+        RequestRefused::CannotArm(_) => RejectReason::NotReady,
+        RequestRefused::NotFaulted(_) => RejectReason::NotFaulted,
+    }
+}
 
 /// The fault flag of a sample-loss fault: E2E errors when the last failed sample was corrupt,
 /// else a sensor timeout.
@@ -78,8 +89,13 @@ pub fn first_fault_name(faults: FaultFlags) -> &'static str {
 /// - more than `loop.max_consecutive_overruns` consecutive late cycles (any state but Boot).
 pub struct ControlLoop<D: DaqPort, C: CycleClock> {
     controller: Controller,
-    trajectory: Trajectory,
+    /// The reference: a transition from the last trajectory command, then a trajectory.
+    plan: ReferencePlan,
     limits: LimitsConfig,
+    /// What trajectory and gain commands are checked against.
+    command_limits: CommandLimits,
+    gain_ramp: Option<commands::GainRamp>,
+    gain_ramp_s: f64,
     max_missed_samples: u32,
     max_consecutive_overruns: u32,
     overrun_policy: OverrunPolicy,
@@ -91,8 +107,12 @@ pub struct ControlLoop<D: DaqPort, C: CycleClock> {
     /// Arm as soon as Ready is first reached (`pneumad run --arm`).
     arm_when_ready: bool,
     next_cycle: u64,
-    /// Cycle at which the trajectory's time is 0.
-    trajectory_origin_cycle: u64,
+    /// Cycle of the arm: following-error supervision's origin (its grace runs from here; no
+    /// command moves it).
+    supervision_origin_cycle: u64,
+    /// Cycle at which the reference plan's time is 0 (the arm, or the last trajectory command
+    /// while Running).
+    reference_origin_cycle: u64,
     overruns: u64,
     consecutive_overruns: u32,
     consecutive_faults: u32,
@@ -134,12 +154,24 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 e.reason,
             ))
         })?;
+        let mut limits = config.limits;
+        if limits.allow_disabled.disabled(Protection::MinPressure) {
+            limits.min_pressure_pa = f64::NEG_INFINITY;
+        }
+        let max_consecutive_overruns = if limits.allow_disabled.disabled(Protection::Overruns) {
+            u32::MAX
+        } else {
+            config.loop_.max_consecutive_overruns
+        };
         Ok(Self {
             controller,
-            trajectory,
-            limits: config.limits,
+            plan: ReferencePlan::of(trajectory),
+            limits,
+            command_limits: config.command_limits(),
+            gain_ramp: None,
+            gain_ramp_s: config.limits.gain_ramp_s,
             max_missed_samples: config.loop_.max_missed_samples,
-            max_consecutive_overruns: config.loop_.max_consecutive_overruns,
+            max_consecutive_overruns,
             overrun_policy: config.loop_.overrun_policy,
             period_ns: u64::from(config.loop_.period_us) * 1000,
             period_s,
@@ -148,7 +180,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             machine,
             arm_when_ready: false,
             next_cycle: 0,
-            trajectory_origin_cycle: 0,
+            supervision_origin_cycle: 0,
+            reference_origin_cycle: 0,
             overruns: 0,
             consecutive_overruns: 0,
             consecutive_faults: 0,
@@ -206,9 +239,19 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         self.period_s
     }
 
-    /// The trajectory being followed.
+    /// The trajectory being followed (after the transition of the last trajectory command).
     pub fn trajectory(&self) -> &Trajectory {
-        &self.trajectory
+        &self.plan.trajectory
+    }
+
+    /// The limits commands are checked against.
+    pub fn command_limits(&self) -> &CommandLimits {
+        &self.command_limits
+    }
+
+    /// The cycle of the arm, from which following-error supervision's grace runs.
+    pub fn supervision_origin_cycle(&self) -> u64 {
+        self.supervision_origin_cycle
     }
 
     /// Clears latched faults (Fault -> Ready or PreOperational); `false` if not faulted.
@@ -229,92 +272,24 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         step.request.unwrap_or(Ok(()))
     }
 
-    /// Applies an operator command (already validated by the service thread with shm-schema's
-    /// rules; the state rules are checked again here, since the state may have changed since).
-    /// Allocation-free.
-    pub fn apply_command(&mut self, command: Command) -> CommandOutcome {
-        let state_refusal = |refused: RequestRefused| match refused {
-            RequestRefused::CannotArm(MachineState::Fault) => RejectReason::ArmWhileFaulted,
-            RequestRefused::CannotArm(MachineState::Running) => RejectReason::AlreadyRunning,
-            RequestRefused::CannotArm(_) => RejectReason::NotReady,
-            RequestRefused::NotFaulted(_) => RejectReason::NotFaulted,
-        };
-        match command {
-            Command::Arm => self.request(StateRequest::Arm).map_err(state_refusal),
-            Command::Disarm => self.request(StateRequest::Disarm).map_err(state_refusal),
-            Command::Reset => self.request(StateRequest::Reset).map_err(state_refusal),
-            Command::SetLaw(law) => {
-                self.controller.set_law(match law {
-                    ControlLaw::Proportional => LawKind::Proportional,
-                    ControlLaw::VariableStructure => LawKind::VariableStructure,
-                });
-                Ok(())
-            }
-            Command::TrajectorySine {
-                amplitude_m,
-                omega_rad_s,
-                offset_m,
-            } => {
-                self.trajectory = Trajectory::Sine {
-                    offset_m,
-                    amplitude_m,
-                    omega_rad_s,
-                    phase_rad: 0.0,
-                };
-                self.trajectory_origin_cycle = self.next_cycle;
-                Ok(())
-            }
-            Command::TrajectoryMove { to_m, time_s } => {
-                let from_m = if self.machine.control_active() {
-                    self.trajectory
-                        .sample(self.run_time_s(self.next_cycle))
-                        .position_m
-                } else {
-                    self.last_measurement.position_m
-                };
-                self.trajectory = Trajectory::PointToPoint {
-                    from_m,
-                    to_m,
-                    start_s: 0.0,
-                    move_duration_s: time_s,
-                    dwell_s: 0.0,
-                    repeat: false,
-                };
-                self.trajectory_origin_cycle = self.next_cycle;
-                Ok(())
-            }
-            Command::SetGain { key, value } => {
-                let mut gains = self.controller.settings().controller;
-                match key {
-                    GainKey::Kp => gains.k_p_per_s = value,
-                    GainKey::Kd => gains.k_d_n_s_per_m = value,
-                    GainKey::Lambda => gains.lambda_per_s = value,
-                    GainKey::K => gains.vs_gain_pa_per_s = value,
-                    GainKey::Phi => gains.vs_boundary_layer_pa = value,
-                }
-                self.controller
-                    .set_gains(gains)
-                    .map_err(|_| RejectReason::NonPositiveGain)
-            }
-            Command::Adaptation(mode) => {
-                match mode {
-                    AdaptationMode::On => self.controller.set_adaptation_enabled(true),
-                    AdaptationMode::Off => self.controller.set_adaptation_enabled(false),
-                    AdaptationMode::Reset => self.controller.reset_adaptation(),
-                }
-                Ok(())
-            }
-        }
-    }
-
     /// Puts the valve to its safe command now, outside a cycle (shutdown, panic paths).
     pub fn make_safe(&mut self) {
         self.daq.shutdown();
     }
 
+    /// Time since the arm at `cycle` (0 when not Running).
     fn run_time_s(&self, cycle: u64) -> f64 {
         if self.machine.control_active() {
-            cycle.saturating_sub(self.trajectory_origin_cycle) as f64 * self.period_s
+            cycle.saturating_sub(self.supervision_origin_cycle) as f64 * self.period_s
+        } else {
+            0.0
+        }
+    }
+
+    /// Time of the reference plan at `cycle` (0 when not Running).
+    fn reference_time_s(&self, cycle: u64) -> f64 {
+        if self.machine.control_active() {
+            cycle.saturating_sub(self.reference_origin_cycle) as f64 * self.period_s
         } else {
             0.0
         }
@@ -322,8 +297,9 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     fn on_transition(&mut self, previous: MachineState, state: MachineState, cycle: u64) {
         if state == MachineState::Running && previous != MachineState::Running {
-            // armed: the trajectory starts now, estimators from the next sample
-            self.trajectory_origin_cycle = cycle;
+            // armed: the trajectory and supervision start now, estimators from the next sample
+            self.supervision_origin_cycle = cycle;
+            self.reference_origin_cycle = cycle;
             self.controller.reset_estimators();
             self.last_good_sample_ns = None;
             self.last_output = ControlOutput::default();
@@ -341,6 +317,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             faults = faults.union(FaultFlags::PRESSURE_LIMIT);
         }
         if self.machine.control_active()
+            && !l.allow_disabled.disabled(Protection::FollowingError)
             && run_time_s >= l.following_error_grace_s
             && (m.position_m - reference.position_m).abs() > l.max_following_error_m
         {
@@ -378,7 +355,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
         // fault checks of this cycle
         let run_time_s = self.run_time_s(cycle);
-        let reference = self.trajectory.sample(run_time_s);
+        let reference = self.plan.sample(self.reference_time_s(cycle));
         let mut faults = FaultFlags::NONE;
         if checking_samples && self.consecutive_faults > self.max_missed_samples {
             faults = faults.union(sample_loss_flag(self.last_sample_fault));
@@ -422,7 +399,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         }
 
         let run_time_s = self.run_time_s(cycle);
-        let reference = self.trajectory.sample(run_time_s);
+        let reference = self.plan.sample(self.reference_time_s(cycle));
+        self.step_gain_ramp(cycle);
         let mut sample_interval_s = 0.0;
         let command = if self.machine.control_active() {
             if let Ok(m) = read {
@@ -495,5 +473,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
     }
 }
 
+#[cfg(test)]
+mod command_tests;
 #[cfg(test)]
 mod tests;

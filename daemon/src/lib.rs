@@ -13,6 +13,7 @@
 //! - [`clock`]: the clocks: [`clock::RtClock`] (real time) and [`SimulatedClock`];
 //! - [`control_loop`]: [`ControlLoop::run_cycle`], one allocation-free cycle: read -> update
 //!   -> write;
+//! - [`reference`]: the reference a trajectory command starts bumplessly (transition, plan);
 //! - [`state_machine`]: the safety state machine (Boot, PreOperational, Ready, Running,
 //!   Fault), pure;
 //! - [`can_daq`]: the DAQ over a CAN bus ([`can_daq::CanDaq`]: SYNC, TPDO wait with E2E
@@ -33,6 +34,7 @@ pub mod control_loop;
 pub mod notify;
 pub mod plots;
 pub mod port;
+pub mod reference;
 pub mod run;
 pub mod service;
 pub mod sim;

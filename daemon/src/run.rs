@@ -25,7 +25,7 @@ use std::time::Duration;
 use anyhow::Context as _;
 use io_drivers::{open_bus, BusAddress};
 use pneuma_rt::{monotonic_now_ns, RtReport};
-use shm_schema::{AxisName, CommandLimits, RejectReason, ShmNode, ShmNodeOptions};
+use shm_schema::{AxisName, RejectReason, ShmNode, ShmNodeOptions};
 
 use crate::can_daq::CanDaq;
 use crate::clock::RtClock;
@@ -149,7 +149,7 @@ pub fn rt_loop<D: DaqPort, C: CycleClock>(
             status.cycles.store(sequence, Ordering::Release);
             while let Ok(queued) = commands.pop() {
                 let outcome = if monotonic_now_ns() > queued.expires_ns {
-                    Err(RejectReason::Busy)
+                    Err(RejectReason::Expired)
                 } else {
                     control.apply_command(queued.command)
                 };
@@ -298,10 +298,7 @@ pub fn run(
         }
     };
 
-    let limits = CommandLimits {
-        stroke_m: config.cylinder.stroke_m,
-        ..CommandLimits::default()
-    };
+    let limits = config.command_limits();
     let mut service = Service::new(
         shm,
         notifier,

@@ -139,7 +139,44 @@ fn accepted_text(command: &Command) -> String {
         Command::TrajectoryMove { to_m, time_s } => format!("move to {to_m} m in {time_s} s"),
         Command::SetGain { key, value } => format!("{} = {value}", key.name()),
         Command::Adaptation(mode) => format!("adaptation {}", mode.name()),
+        Command::SetGains(set) => {
+            let keys: Vec<String> = set
+                .iter()
+                .map(|(key, value)| format!("{} = {value}", key.name()))
+                .collect();
+            format!("gains {} (one set)", keys.join(", "))
+        }
     }
+}
+
+/// A trajectory command's profile from the last reference the loop followed (the loop checks
+/// it again from the reference of the cycle it applies it in): a move's peaks, the transition
+/// into a sine; the rejection names the limit and the value.
+fn check_profile(
+    command: &Command,
+    present: &pneumatics::Reference,
+    limits: &CommandLimits,
+) -> Result<(), Rejection> {
+    let planned = match *command {
+        Command::TrajectoryMove { to_m, time_s } => {
+            crate::reference::ReferencePlan::for_move(present, to_m, time_s, limits).map(|_| ())
+        }
+        Command::TrajectorySine {
+            amplitude_m,
+            omega_rad_s,
+            offset_m,
+        } => {
+            let sine = pneumatics::Trajectory::Sine {
+                offset_m,
+                amplitude_m,
+                omega_rad_s,
+                phase_rad: 0.0,
+            };
+            crate::reference::ReferencePlan::for_sine(present, sine, limits).map(|_| ())
+        }
+        _ => Ok(()),
+    };
+    planned.map_err(|violation| Rejection::limit(&violation))
 }
 
 /// The text of a refusal by the RT loop.
@@ -150,6 +187,11 @@ fn refusal_text(reason: RejectReason, state: MachineState) -> String {
         RejectReason::NotReady => format!("cannot arm in {}", state.name()),
         RejectReason::AlreadyRunning => "already running".to_string(),
         RejectReason::NotFaulted => format!("nothing to reset in {}", state.name()),
+        RejectReason::WrongState => format!("rejected in state {}", state.name()),
+        RejectReason::Expired => "expired: the client's deadline passed, not applied".to_string(),
+        RejectReason::LimitExceeded => {
+            "rejected: the reference from the present one would exceed a limit".to_string()
+        }
         other => format!("refused by the control loop ({})", other.name()),
     }
 }
@@ -282,6 +324,7 @@ impl Service {
             acks,
             limits,
             last_state,
+            last_sample,
             next_command_id,
             ..
         } = self;
@@ -289,10 +332,17 @@ impl Service {
             return;
         };
         let state = *last_state;
+        let present = last_sample.map(|ring| ring.sample.reference);
         let result = shm.poll_commands(|command| {
             let checked = command
                 .validate(limits)
-                .and_then(|()| command.check_state(state));
+                .and_then(|()| command.check_state(state))
+                .and_then(|()| match present {
+                    Some(present) if state == MachineState::Running => {
+                        check_profile(&command, &present, limits)
+                    }
+                    _ => Ok(()),
+                });
             if let Err(rejection) = checked {
                 tracing::info!(
                     command = command.kind().name(),

@@ -3,6 +3,7 @@
 //! and the state table.
 
 use super::*;
+use shm_schema::Command;
 
 /// A DAQ whose position sensor is stuck at `position_m` (pressures plausible).
 pub(super) struct StuckDaq {
@@ -32,9 +33,12 @@ fn repeated_trajectory_commands_do_not_suspend_following_error_supervision() {
     let mut cfg = DaemonConfig::default();
     cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
     cfg.trajectory.hold_m = 0.5;
-    let mut lp =
-        ControlLoop::new_running(&cfg, StuckDaq { position_m: 0.5 }, SimulatedClock::default())
-            .unwrap();
+    let mut lp = ControlLoop::new_running(
+        &cfg,
+        StuckDaq { position_m: 0.5 },
+        SimulatedClock::default(),
+    )
+    .unwrap();
     let sine = Command::TrajectorySine {
         amplitude_m: 0.3,
         omega_rad_s: 2.0,
@@ -59,4 +63,143 @@ fn repeated_trajectory_commands_do_not_suspend_following_error_supervision() {
         (500..=1300).contains(&fault_cycle),
         "following_error at cycle {fault_cycle}"
     );
+}
+
+/// Running on a hold at 0.5 m, the sensor stuck there, following errors up to 0.9 m allowed.
+fn running_hold_loop() -> ControlLoop<StuckDaq, SimulatedClock> {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    cfg.trajectory.hold_m = 0.5;
+    cfg.limits.max_following_error_m = 0.9;
+    ControlLoop::new_running(
+        &cfg,
+        StuckDaq { position_m: 0.5 },
+        SimulatedClock::default(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn a_new_trajectory_starts_from_the_present_reference_without_a_step() {
+    let mut lp = running_hold_loop();
+    let sine = Command::TrajectorySine {
+        amplitude_m: 0.3,
+        omega_rad_s: 2.0,
+        offset_m: 0.5,
+    };
+    assert_eq!(lp.apply_command(sine), Ok(()));
+    let mut previous = lp.run_cycle().reference;
+    assert!((previous.position_m - 0.5).abs() < 1e-9 && previous.velocity_mps.abs() < 1e-9);
+    for k in 0..3000 {
+        if k == 700 {
+            // mid-sine, at speed: a move from where the reference is
+            let move_ = Command::TrajectoryMove {
+                to_m: 0.2,
+                time_s: 1.0,
+            };
+            assert_eq!(lp.apply_command(move_), Ok(()));
+        }
+        let r = lp.run_cycle().reference;
+        // one period: the position moves by about v T, the velocity by about a T
+        assert!(
+            (r.position_m - previous.position_m).abs() <= 2.1e-3,
+            "step at {k}"
+        );
+        assert!(
+            (r.velocity_mps - previous.velocity_mps).abs() <= 0.1,
+            "velocity step at {k}"
+        );
+        previous = r;
+    }
+    assert!((previous.position_m - 0.2).abs() < 1e-9);
+}
+
+#[test]
+fn trajectories_beyond_the_axis_and_in_the_wrong_state_are_rejected() {
+    let mut lp = running_hold_loop();
+    let too_fast = Command::TrajectorySine {
+        amplitude_m: 0.45,
+        omega_rad_s: 50.0,
+        offset_m: 0.5,
+    };
+    assert_eq!(lp.apply_command(too_fast), Err(RejectReason::LimitExceeded));
+    // 0.45 m in 0.2 s: a peak speed of 4.9 m/s
+    let too_quick = Command::TrajectoryMove {
+        to_m: 0.95,
+        time_s: 0.2,
+    };
+    assert_eq!(
+        lp.apply_command(too_quick),
+        Err(RejectReason::LimitExceeded)
+    );
+    let outside = Command::TrajectoryMove {
+        to_m: 0.995,
+        time_s: 2.0,
+    };
+    assert_eq!(
+        lp.apply_command(outside),
+        Err(RejectReason::TrajectoryOutsideStroke)
+    );
+    // nothing changed: the hold goes on
+    assert_eq!(lp.run_cycle().reference.position_m, 0.5);
+    // Fault: no trajectory
+    lp.daq_mut().position_m = 2.0;
+    assert_eq!(lp.run_cycle().state, MachineState::Fault);
+    let sine = Command::TrajectorySine {
+        amplitude_m: 0.1,
+        omega_rad_s: 1.0,
+        offset_m: 0.5,
+    };
+    assert_eq!(lp.apply_command(sine), Err(RejectReason::WrongState));
+    assert_eq!(lp.apply_command(Command::Disarm), Ok(()));
+}
+
+#[test]
+fn a_gain_set_applies_whole_and_ramps_while_running() {
+    use shm_schema::{GainKey, GainSet};
+    let mut lp = running_hold_loop();
+    let kp0 = lp.controller().settings().controller.k_p_per_s;
+    // kp fine, phi not: nothing applied
+    let half = GainSet::default()
+        .with(GainKey::Kp, 50.0)
+        .with(GainKey::Phi, -1.0);
+    assert_eq!(
+        lp.apply_command(Command::SetGains(half)),
+        Err(RejectReason::NonPositiveGain)
+    );
+    assert_eq!(lp.controller().settings().controller.k_p_per_s, kp0);
+    let crazy = Command::SetGain {
+        key: GainKey::Kp,
+        value: 1e9,
+    };
+    assert_eq!(lp.apply_command(crazy), Err(RejectReason::GainOutOfRange));
+    // a good set ramps over limits.gain_ramp_s = 0.5 s (500 cycles)
+    let set = GainSet::default()
+        .with(GainKey::Kp, 80.0)
+        .with(GainKey::Lambda, 60.0);
+    assert_eq!(lp.apply_command(Command::SetGains(set)), Ok(()));
+    for _ in 0..250 {
+        lp.run_cycle();
+    }
+    let mid = lp.controller().settings().controller;
+    assert!(
+        mid.k_p_per_s > kp0 && mid.k_p_per_s < 80.0,
+        "{}",
+        mid.k_p_per_s
+    );
+    assert!(mid.lambda_per_s > 50.0 && mid.lambda_per_s < 60.0);
+    for _ in 0..260 {
+        lp.run_cycle();
+    }
+    let end = lp.controller().settings().controller;
+    assert_eq!((end.k_p_per_s, end.lambda_per_s), (80.0, 60.0));
+    assert_eq!(lp.gain_target(), None);
+    // outside Running: at once
+    assert_eq!(lp.apply_command(Command::Disarm), Ok(()));
+    let kd = Command::SetGain {
+        key: GainKey::Kd,
+        value: 120.0,
+    };
+    assert_eq!(lp.apply_command(kd), Ok(()));
+    assert_eq!(lp.controller().settings().controller.k_d_n_s_per_m, 120.0);
 }

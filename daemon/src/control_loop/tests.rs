@@ -1,6 +1,7 @@
 //! Unit tests of the control loop: sample loss, boot and arm, EMCY, overruns.
 
 use super::*;
+use shm_schema::Command;
 
 /// A DAQ that reports a fixed plant at rest and can drop samples.
 struct FixedDaq {

@@ -106,7 +106,30 @@ impl Command {
     /// | trajectory | wrong_state | wrong_state | yes (starts at the arm) | yes (bumpless) | wrong_state |
     /// | law, gains, adaptation | yes | yes | yes | yes (gains ramped) | yes |
     pub fn check_state(&self, state: MachineState) -> Result<(), Rejection> {
+        self.state_reason(state)
+            .map_err(|reason| self.state_rejection(reason, state))
+    }
+
+    /// [`Self::check_state`]'s reason only, allocation-free (for the RT thread).
+    pub fn state_reason(&self, state: MachineState) -> Result<(), RejectReason> {
+        use MachineState::{Fault, Ready, Running};
         match (self, state) {
+            (Self::TrajectorySine { .. } | Self::TrajectoryMove { .. }, Ready | Running) => Ok(()),
+            (Self::TrajectorySine { .. } | Self::TrajectoryMove { .. }, _) => {
+                Err(RejectReason::WrongState)
+            }
+            (Self::Arm, Ready) => Ok(()),
+            (Self::Arm, Fault) => Err(RejectReason::ArmWhileFaulted),
+            (Self::Arm, Running) => Err(RejectReason::AlreadyRunning),
+            (Self::Arm, _) => Err(RejectReason::NotReady),
+            (Self::Reset, Fault) => Ok(()),
+            (Self::Reset, _) => Err(RejectReason::NotFaulted),
+            _ => Ok(()),
+        }
+    }
+
+    fn state_rejection(&self, reason: RejectReason, state: MachineState) -> Rejection {
+        let texts: Result<(), Rejection> = match (self, state) {
             (
                 Self::TrajectorySine { .. } | Self::TrajectoryMove { .. },
                 MachineState::Ready | MachineState::Running,
@@ -139,7 +162,10 @@ impl Command {
                 &format!("nothing to reset in {}", other.name()),
             )),
             _ => Ok(()),
-        }
+        };
+        texts
+            .err()
+            .unwrap_or_else(|| Rejection::new(reason, reason.name()))
     }
 }
 

@@ -1,0 +1,259 @@
+//! The physical range of every protection limit (docs/design.md#safety): a value outside it
+//! would switch the protection off in effect (a sample-loss tolerance longer than the DAQ's
+//! own deadline, a following-error limit beyond the stroke, a minimum pressure of 0 Pa, ...)
+//! and is refused, naming the key. A site that really needs a protection off lists it in
+//! `limits.allow_disabled` ([`Protections`]): the protection is then off, its limit unchecked,
+//! and the daemon says so at warn on every start ([`DaemonConfig::disabled_protections`]).
+
+use pneumatics::model::InvalidParam;
+use serde::{Deserialize, Serialize};
+
+use super::DaemonConfig;
+
+/// Atmosphere, Pa absolute (docs/model.md#reference-plant).
+pub const ATMOSPHERE_PA: f64 = 1.013e5;
+/// Ceiling of the sample-loss tolerance, s: `loop.max_missed_samples` x period at most this
+/// (and at most the DAQ's RPDO deadline).
+pub const MAX_SAMPLE_LOSS_S: f64 = 0.1;
+/// Ceiling of the overrun tolerance, s: `loop.max_consecutive_overruns` x period at most this.
+pub const MAX_OVERRUN_TOLERANCE_S: f64 = 1.0;
+/// Ceiling of `limits.following_error_grace_s`, s.
+pub const MAX_GRACE_S: f64 = 10.0;
+/// Lowest accepted `limits.min_pressure_pa`: a broken sensor or wire reads about 0 Pa.
+pub const MIN_PRESSURE_FLOOR_PA: f64 = 1e4;
+/// Highest accepted `limits.max_pressure_pa`: 10 bar gauge, the rating of standard
+/// pneumatic cylinders and valves.
+pub const MAX_PRESSURE_CEILING_PA: f64 = 1.1e6;
+/// Ceiling of `limits.max_speed_mps`, m/s.
+pub const MAX_SPEED_CEILING_MPS: f64 = 10.0;
+/// Ceiling of `limits.max_acceleration_mps2`, m/s^2.
+pub const MAX_ACCELERATION_CEILING_MPS2: f64 = 1000.0;
+/// Ceiling of `limits.gain_ramp_s`, s.
+pub const MAX_GAIN_RAMP_S: f64 = 10.0;
+
+/// A protection that `limits.allow_disabled` can switch off.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Protection {
+    /// `following_error` (`limits.max_following_error_m`, `limits.following_error_grace_s`).
+    FollowingError,
+    /// The low end of the pressure window (`limits.min_pressure_pa`).
+    MinPressure,
+    /// `overruns` (`loop.max_consecutive_overruns`).
+    Overruns,
+}
+
+impl Protection {
+    /// Every protection, in bit order.
+    pub const ALL: [Self; 3] = [Self::FollowingError, Self::MinPressure, Self::Overruns];
+
+    /// Its name in `limits.allow_disabled`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::FollowingError => "following_error",
+            Self::MinPressure => "min_pressure",
+            Self::Overruns => "overruns",
+        }
+    }
+}
+
+/// The protections a site switched off (`limits.allow_disabled`, a list of names; default
+/// empty). `Copy`: a bit set.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Protections(u8);
+
+impl Protections {
+    /// Whether `protection` is switched off.
+    pub fn disabled(self, protection: Protection) -> bool {
+        self.0 & 1 << protection as u8 != 0
+    }
+
+    /// This set with `protection` switched off.
+    pub fn with(self, protection: Protection) -> Self {
+        Self(self.0 | 1 << protection as u8)
+    }
+
+    /// The names of the protections switched off.
+    pub fn names(self) -> Vec<&'static str> {
+        Protection::ALL
+            .into_iter()
+            .filter(|p| self.disabled(*p))
+            .map(Protection::name)
+            .collect()
+    }
+}
+
+impl Serialize for Protections {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        self.names().serialize(serializer)
+    }
+}
+
+impl<'de> Deserialize<'de> for Protections {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let names = Vec::<String>::deserialize(deserializer)?;
+        let mut set = Self::default();
+        for name in names {
+            let protection = Protection::ALL
+                .into_iter()
+                .find(|p| p.name() == name)
+                .ok_or_else(|| {
+                    serde::de::Error::custom(format!(
+                        "unknown protection {name:?} in limits.allow_disabled; known: \
+                         following_error, min_pressure, overruns"
+                    ))
+                })?;
+            set = set.with(protection);
+        }
+        Ok(set)
+    }
+}
+
+fn invalid(key: &str, reason: String) -> InvalidParam {
+    InvalidParam::new(key, reason)
+}
+
+impl DaemonConfig {
+    /// The protections switched off by `limits.allow_disabled`, one warning line each (the
+    /// daemon logs them at warn on every start; `check-config` prints them).
+    pub fn disabled_protections(&self) -> Vec<String> {
+        self.limits
+            .allow_disabled
+            .names()
+            .into_iter()
+            .map(|name| {
+                format!(
+                    "PROTECTION DISABLED: {name} (limits.allow_disabled): this fault is never \
+                     raised; the valve is NOT made safe on it"
+                )
+            })
+            .collect()
+    }
+
+    /// The physical ranges of the protection limits; every problem names its dotted key.
+    pub(super) fn protection_problems(&self) -> Vec<InvalidParam> {
+        let mut problems = Vec::new();
+        let off = self.limits.allow_disabled;
+        let period_s = self.loop_.period_s();
+        let deadline = self.bus.daq_rpdo_deadline_periods;
+        if !(1..=1000).contains(&deadline) {
+            problems.push(invalid(
+                "bus.daq_rpdo_deadline_periods",
+                format!("must be in 1..=1000 (and match the DAQ's), got {deadline}"),
+            ));
+        }
+        let missed = self.loop_.max_missed_samples;
+        let ceiling = ((MAX_SAMPLE_LOSS_S / period_s).floor() as u32).min(deadline);
+        if missed > ceiling {
+            problems.push(invalid(
+                "loop.max_missed_samples",
+                format!(
+                    "must be at most {ceiling} (x period at most the DAQ's RPDO deadline \
+                     bus.daq_rpdo_deadline_periods = {deadline} and at most \
+                     {MAX_SAMPLE_LOSS_S} s), got {missed}"
+                ),
+            ));
+        }
+        let overruns = self.loop_.max_consecutive_overruns;
+        let ceiling = (MAX_OVERRUN_TOLERANCE_S / period_s).floor() as u32;
+        if !off.disabled(Protection::Overruns) && overruns > ceiling {
+            problems.push(invalid(
+                "loop.max_consecutive_overruns",
+                format!(
+                    "must be at most {ceiling} (x period at most {MAX_OVERRUN_TOLERANCE_S} s; \
+                     limits.allow_disabled = [\"overruns\"] switches the protection off), got \
+                     {overruns}"
+                ),
+            ));
+        }
+        let l = &self.limits;
+        let stroke = self.cylinder.stroke_m;
+        if !off.disabled(Protection::FollowingError) {
+            if !(l.max_following_error_m > 0.0 && l.max_following_error_m <= stroke) {
+                problems.push(invalid(
+                    "limits.max_following_error_m",
+                    format!(
+                        "must be in (0, {stroke}] (the stroke), got {}",
+                        l.max_following_error_m
+                    ),
+                ));
+            }
+            if !(0.0..=MAX_GRACE_S).contains(&l.following_error_grace_s) {
+                problems.push(invalid(
+                    "limits.following_error_grace_s",
+                    format!(
+                        "must be in [0, {MAX_GRACE_S}] s, got {}",
+                        l.following_error_grace_s
+                    ),
+                ));
+            }
+        }
+        if !off.disabled(Protection::MinPressure)
+            && !(MIN_PRESSURE_FLOOR_PA..=ATMOSPHERE_PA).contains(&l.min_pressure_pa)
+        {
+            problems.push(invalid(
+                "limits.min_pressure_pa",
+                format!(
+                    "must be in [{MIN_PRESSURE_FLOOR_PA}, {ATMOSPHERE_PA}] Pa absolute (a broken \
+                     sensor reads about 0 Pa), got {}",
+                    l.min_pressure_pa
+                ),
+            ));
+        }
+        if !(l.max_pressure_pa <= MAX_PRESSURE_CEILING_PA) {
+            problems.push(invalid(
+                "limits.max_pressure_pa",
+                format!(
+                    "must be at most {MAX_PRESSURE_CEILING_PA} Pa absolute, got {}",
+                    l.max_pressure_pa
+                ),
+            ));
+        }
+        if !(l.position_min_m >= -0.05 * stroke) {
+            problems.push(invalid(
+                "limits.position_min_m",
+                format!(
+                    "must be at least -0.05 x stroke = {} m, got {}",
+                    -0.05 * stroke,
+                    l.position_min_m
+                ),
+            ));
+        }
+        if !(l.position_max_m <= 1.05 * stroke) {
+            problems.push(invalid(
+                "limits.position_max_m",
+                format!(
+                    "must be at most 1.05 x stroke = {} m, got {}",
+                    1.05 * stroke,
+                    l.position_max_m
+                ),
+            ));
+        }
+        for (key, value, ceiling) in [
+            (
+                "limits.max_speed_mps",
+                l.max_speed_mps,
+                MAX_SPEED_CEILING_MPS,
+            ),
+            (
+                "limits.max_acceleration_mps2",
+                l.max_acceleration_mps2,
+                MAX_ACCELERATION_CEILING_MPS2,
+            ),
+        ] {
+            if !(value > 0.0 && value <= ceiling) {
+                problems.push(invalid(
+                    key,
+                    format!("must be in (0, {ceiling}], got {value}"),
+                ));
+            }
+        }
+        if !(0.0..=MAX_GAIN_RAMP_S).contains(&l.gain_ramp_s) {
+            problems.push(invalid(
+                "limits.gain_ramp_s",
+                format!("must be in [0, {MAX_GAIN_RAMP_S}] s, got {}", l.gain_ramp_s),
+            ));
+        }
+        problems.extend(self.gain_range_problems());
+        problems
+    }
+}
