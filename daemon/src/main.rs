@@ -182,8 +182,14 @@ fn load_run_config(path: &std::path::Path) -> Result<DaemonConfig, Failure> {
     for warning in pneuma_daemon::config::deprecations(&text) {
         tracing::warn!("{}: {warning}", path.display());
     }
-    let (config, problems) = DaemonConfig::parse_run_file(&text)
-        .map_err(|e| usage(anyhow::anyhow!("{}: {e}", path.display())))?;
+    let parsed = DaemonConfig::parse_run_file(&text);
+    if let Ok((config, _)) = &parsed {
+        for warning in config.disabled_protections() {
+            tracing::warn!("{}: {warning}", path.display());
+        }
+    }
+    let (config, problems) =
+        parsed.map_err(|e| usage(anyhow::anyhow!("{}: {e}", path.display())))?;
     if !problems.is_empty() {
         let lines: Vec<String> = problems
             .iter()
@@ -201,6 +207,9 @@ fn check_config(args: CheckConfigArgs) -> Result<(), Failure> {
         for warning in pneuma_daemon::config::deprecations(&text) {
             println!("  warning: {warning}");
         }
+    }
+    for warning in config.disabled_protections() {
+        println!("  warning: {warning}");
     }
     println!(
         "  loop: {} us ({} Hz), {} missed samples tolerated, overruns {:?} (fault after {})",

@@ -177,6 +177,50 @@ fn check_config_accepts_the_example_and_lists_every_problem_by_key() {
         let lines = stderr.lines().filter(|l| l.contains(key)).count();
         assert_eq!(lines, 1, "{key} should be named on one line:\n{stderr}");
     }
+    // every value that would switch a protection off: exit 2 naming the key
+    for (text, key) in [
+        (
+            "[loop]\nmax_missed_samples = 4294967295\n",
+            "loop.max_missed_samples",
+        ),
+        (
+            "[loop]\nmax_missed_samples = 4\n",
+            "loop.max_missed_samples",
+        ),
+        (
+            "[loop]\nmax_consecutive_overruns = 4294967295\n",
+            "loop.max_consecutive_overruns",
+        ),
+        (
+            "[limits]\nmax_following_error_m = 1e9\n",
+            "limits.max_following_error_m",
+        ),
+        (
+            "[limits]\nfollowing_error_grace_s = 1e9\n",
+            "limits.following_error_grace_s",
+        ),
+        (
+            "[limits]\nmin_pressure_pa = 0.0\n",
+            "limits.min_pressure_pa",
+        ),
+        ("[limits]\nmax_speed_mps = 1e9\n", "limits.max_speed_mps"),
+        ("[limits.gains]\nkp = [0.0, 1e12]\n", "limits.gains.kp"),
+    ] {
+        std::fs::write(&bad, text).unwrap();
+        let out = pneumad(&["check-config", bad.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text}: {stderr}");
+        assert!(stderr.contains(key), "{text}: {stderr}");
+    }
+    // a protection switched off on purpose: valid, said loudly
+    std::fs::write(
+        &bad,
+        "[limits]\nmin_pressure_pa = 0.0\nallow_disabled = [\"min_pressure\"]\n",
+    )
+    .unwrap();
+    let out = pneumad(&["check-config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("PROTECTION DISABLED: min_pressure"));
     // syntax and unknown keys: exit 2 naming the key
     std::fs::write(&bad, "[bus]\nadress = \"socketcan:can0\"\n").unwrap();
     let out = pneumad(&["check-config", bad.to_str().unwrap()]);

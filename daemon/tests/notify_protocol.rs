@@ -17,6 +17,9 @@ fn ready_watchdog_while_running_none_after_a_stall_stopping_on_sigterm() {
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
     config.loop_.max_missed_samples = 20;
+    // max_missed_samples x T must fit the DAQ's RPDO deadline: the responder's (sync-stepped,
+    // 3 SYNCs) is kept by the held command, so the bound is stated as 20 periods here
+    config.bus.daq_rpdo_deadline_periods = 20;
     let responder = Responder::start(plant, config.loop_.period_s(), 2, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
     let dir = tempfile::tempdir().unwrap();

@@ -38,6 +38,9 @@ fn closed_loop_over_udp_tracks_like_simulate() {
     // through rather than faulted
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
     config.loop_.max_missed_samples = 20;
+    // max_missed_samples x T must fit the DAQ's RPDO deadline: the responder's (sync-stepped,
+    // 3 SYNCs) is kept by the held command, so the bound is stated as 20 periods here
+    config.bus.daq_rpdo_deadline_periods = 20;
     config.loop_.max_consecutive_overruns = 50;
     let responder = Responder::start(plant, config.loop_.period_s(), 7, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
@@ -89,6 +92,9 @@ fn fault_run(
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
     if behaviour.silent_after.is_none() && behaviour.corrupt_tpdo_from.is_none() {
         config.loop_.max_missed_samples = 20;
+        // max_missed_samples x T must fit the DAQ's RPDO deadline: the responder's (sync-stepped,
+        // 3 SYNCs) is kept by the held command, so the bound is stated as 20 periods here
+        config.bus.daq_rpdo_deadline_periods = 20;
     }
     let responder = Responder::start(plant, config.loop_.period_s(), 3, behaviour);
     config.bus.address = responder.daemon_address().parse().unwrap();
@@ -197,6 +203,9 @@ fn commands_over_shm_change_the_published_state_and_invalid_ones_change_nothing(
     config.shm.axis = format!("cmdtest{}", std::process::id());
     // this test is about commands: hold through this VM's multi-millisecond stalls
     config.loop_.max_missed_samples = 20;
+    // max_missed_samples x T must fit the DAQ's RPDO deadline: the responder's (sync-stepped,
+    // 3 SYNCs) is kept by the held command, so the bound is stated as 20 periods here
+    config.bus.daq_rpdo_deadline_periods = 20;
     config.loop_.max_consecutive_overruns = 50;
     let axis = AxisName::new(&config.shm.axis).unwrap();
     let status = Arc::new(SharedStatus::default());

@@ -10,7 +10,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use pneuma_supervisor::commands::{describe_response, parse_gain_assignment};
 use pneuma_supervisor::status::StatusReport;
 use pneuma_supervisor::{tui, EXIT_NO_DAEMON, EXIT_OK, EXIT_REJECTED, EXIT_USAGE};
-use shm_schema::{AdaptationMode, AxisName, ClientNode, Command, ControlLaw, ShmError};
+use shm_schema::{AdaptationMode, AxisName, ClientNode, Command, ControlLaw, GainSet, ShmError};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -148,13 +148,14 @@ fn commands_of(action: &Action) -> Vec<Command> {
                 time_s: *time,
             }]
         }
-        Action::Gains { assignments } => assignments
-            .iter()
-            .map(|(key, value)| Command::SetGain {
-                key: *key,
-                value: *value,
-            })
-            .collect(),
+        // one atomic set: every key applied, or none
+        Action::Gains { assignments } => vec![Command::SetGains(
+            assignments
+                .iter()
+                .fold(GainSet::default(), |set, (key, value)| {
+                    set.with(*key, *value)
+                }),
+        )],
         Action::Adaptation { mode } => vec![Command::Adaptation(match mode {
             AdaptationArg::On => AdaptationMode::On,
             AdaptationArg::Off => AdaptationMode::Off,

@@ -292,6 +292,12 @@ impl SyntheticDaemon {
                 self.gains[key as usize - 1] = value;
                 format!("{} = {value}", key.name())
             }
+            Command::SetGains(set) => {
+                for (key, value) in set.iter() {
+                    self.gains[key as usize - 1] = value;
+                }
+                format!("{} gains (one set)", set.iter().count())
+            }
             Command::Adaptation(mode) => {
                 match mode {
                     AdaptationMode::On => self.adaptation_on = true,

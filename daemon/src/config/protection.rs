@@ -168,7 +168,8 @@ impl DaemonConfig {
         let l = &self.limits;
         let stroke = self.cylinder.stroke_m;
         if !off.disabled(Protection::FollowingError) {
-            if !(l.max_following_error_m > 0.0 && l.max_following_error_m <= stroke) {
+            // <= 0 and non-finite values are refused by LimitsConfig::validate already
+            if l.max_following_error_m > stroke {
                 problems.push(invalid(
                     "limits.max_following_error_m",
                     format!(
@@ -177,7 +178,7 @@ impl DaemonConfig {
                     ),
                 ));
             }
-            if !(0.0..=MAX_GRACE_S).contains(&l.following_error_grace_s) {
+            if l.following_error_grace_s > MAX_GRACE_S {
                 problems.push(invalid(
                     "limits.following_error_grace_s",
                     format!(
@@ -188,6 +189,7 @@ impl DaemonConfig {
             }
         }
         if !off.disabled(Protection::MinPressure)
+            && l.min_pressure_pa >= 0.0
             && !(MIN_PRESSURE_FLOOR_PA..=ATMOSPHERE_PA).contains(&l.min_pressure_pa)
         {
             problems.push(invalid(
@@ -199,7 +201,7 @@ impl DaemonConfig {
                 ),
             ));
         }
-        if !(l.max_pressure_pa <= MAX_PRESSURE_CEILING_PA) {
+        if l.max_pressure_pa > MAX_PRESSURE_CEILING_PA {
             problems.push(invalid(
                 "limits.max_pressure_pa",
                 format!(
