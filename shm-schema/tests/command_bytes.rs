@@ -21,9 +21,10 @@ proptest! {
 
     #[test]
     fn structured_requests_round_trip(
-        kind in 0u32..10, arg_code in 0u32..7, values in proptest::array::uniform3(any::<f64>())
+        kind in 0u32..11, arg_code in 0u32..40, deadline_ns in any::<u64>(),
+        values in proptest::array::uniform5(any::<f64>())
     ) {
-        let request = CommandRequest { schema_version: shm_schema::SCHEMA_VERSION, kind, request_id: 9, arg_code, reserved: 0, values };
+        let request = CommandRequest { schema_version: shm_schema::SCHEMA_VERSION, kind, request_id: 9, arg_code, reserved: 0, deadline_ns, values };
         let back = CommandRequest::from_bytes(&request.to_bytes()).unwrap();
         prop_assert_eq!(back.to_bytes(), request.to_bytes());
         if let Ok(command) = back.decode() {

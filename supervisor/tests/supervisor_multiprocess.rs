@@ -151,7 +151,8 @@ fn commands_change_the_published_state_and_invalid_ones_change_nothing() {
     let text = command(&axis, &["status"], 0);
     assert!(text.contains(&format!("axis {axis}: Ready")), "{text}");
     let summary = stop_daemon(daemon);
-    assert_eq!(summary["commands_answered"], 12, "{summary}");
+    // 11: `gains kp=120 lambda=25` is one atomic set, one request
+    assert_eq!(summary["commands_answered"], 11, "{summary}");
     // Each `pneuma-supervisor` run is a subscriber that attaches and leaves; a sample sent
     // while one is leaving counts it as not delivered (a CI run: 1). A subscriber whose buffer
     // filled would miss every sample from then on: thousands.
