@@ -3,11 +3,15 @@
 //! - drains the cycle samples the RT thread pushed into its SPSC ring, publishes each as a
 //!   shm `state` sample (never blocking: a full subscriber buffer discards and counts),
 //!   publishes state changes and faults as `events`, and keeps the diagnostics up to date;
-//! - serves the `command` service: each request is decoded and checked with shm-schema's shared
-//!   rules ([`Command::validate`], [`Command::check_state`]); a valid one goes to the RT thread
-//!   through another SPSC ring with an expiry time, and the answer is what the RT thread
-//!   acknowledges (accepted, or the reason it refused); a command the loop did not take before
-//!   its expiry is answered `busy` and is dropped by the loop, never applied late;
+//! - serves the `command` service, after the samples and the watchdog and never waiting: at
+//!   most [`COMMANDS_PER_POLL`] new requests per iteration, each decoded and checked with
+//!   shm-schema's shared rules ([`Command::validate`], [`Command::check_state`]) and, while
+//!   Running, its profile from the last reference ([`crate::reference`]); a request whose
+//!   client deadline (CLOCK_MONOTONIC, in the request) has passed is answered `expired` and
+//!   dropped; a valid one goes to the RT thread through another SPSC ring with its deadline,
+//!   and is answered when the RT thread acknowledges it (accepted, or the reason it refused),
+//!   in a later iteration. The loop drops a command whose deadline has passed (`expired`),
+//!   never applies it late;
 //! - publishes `diagnostics` about once a second (latency histogram, overruns, CAN and E2E
 //!   counters, Q_hat, the real-time flag) and cleans up the resources of dead shm nodes;
 //! - systemd notify: `READY=1` after the first cycle, `WATCHDOG=1` only while the RT cycle
@@ -20,8 +24,9 @@ use std::time::{Duration, Instant};
 use pneuma_rt::monotonic_now_ns;
 use pneumatics::LawKind;
 use shm_schema::{
-    Command, CommandLimits, CommandResponse, ControlLaw, Diagnostics, EventKind, FaultFlags,
-    MachineState, RejectReason, Rejection, ShmNode, StateSample, SCHEMA_VERSION,
+    Command, CommandDisposition, CommandLimits, CommandResponse, ControlLaw, Diagnostics,
+    EventKind, FaultFlags, MachineState, RejectReason, Rejection, ShmNode, StateSample,
+    SCHEMA_VERSION,
 };
 
 use crate::notify::{Notifier, WatchdogGate};
@@ -31,8 +36,14 @@ use crate::port::{CommandOutcome, CycleSample};
 pub const SAMPLE_RING_CAPACITY: usize = 4096;
 /// Capacity of the command and acknowledgement rings.
 pub const COMMAND_RING_CAPACITY: usize = 16;
-/// How long a command may wait for the RT loop to take it.
+/// How long a command without a client deadline may wait for the RT loop to take it.
 pub const COMMAND_EXPIRY: Duration = Duration::from_millis(200);
+/// New command requests taken per service iteration (the rest wait in iceoryx2's queue): the
+/// budget that keeps command traffic from delaying sample draining, diagnostics and the
+/// watchdog ping.
+pub const COMMANDS_PER_POLL: usize = 4;
+/// How long after a request's deadline the service gives up on the loop's acknowledgement.
+pub const ACK_SLACK: Duration = Duration::from_millis(50);
 /// Diagnostics, `STATUS=` and dead-node cleanup interval.
 pub const DIAGNOSTICS_INTERVAL: Duration = Duration::from_secs(1);
 
@@ -55,6 +66,15 @@ pub struct QueuedCommand {
     pub command: Command,
     /// CLOCK_MONOTONIC after which the loop must drop it, ns.
     pub expires_ns: u64,
+}
+
+/// A request queued to the loop, waiting for its acknowledgement.
+#[derive(Debug, Clone, Copy)]
+struct InFlight {
+    id: u64,
+    token: u64,
+    command: Command,
+    expires_ns: u64,
 }
 
 /// The RT thread's answer to a [`QueuedCommand`].
@@ -213,6 +233,7 @@ pub struct Service {
     last_state: MachineState,
     last_faults: FaultFlags,
     last_sample: Option<RingSample>,
+    in_flight: Vec<InFlight>,
     next_command_id: u64,
     gate: WatchdogGate,
     ready_sent: bool,
@@ -255,6 +276,7 @@ impl Service {
             last_state: MachineState::Boot,
             last_faults: FaultFlags::NONE,
             last_sample: None,
+            in_flight: Vec::with_capacity(COMMAND_RING_CAPACITY),
             next_command_id: 1,
             gate: WatchdogGate::default(),
             ready_sent: false,
@@ -317,11 +339,68 @@ impl Service {
         }
     }
 
+    /// The loop's acknowledgements: each answers its deferred request (never waits).
+    fn collect_acks(&mut self) {
+        while let Ok(ack) = self.acks.pop() {
+            let Some(index) = self.in_flight.iter().position(|f| f.id == ack.id) else {
+                continue; // answered already (given up on)
+            };
+            let flight = self.in_flight.swap_remove(index);
+            let response = match ack.outcome {
+                Ok(()) => {
+                    tracing::info!(command = flight.command.kind().name(), "command applied");
+                    CommandResponse::accepted(0, ack.state, &accepted_text(&flight.command))
+                }
+                Err(reason) => CommandResponse::rejected(
+                    0,
+                    ack.state,
+                    &Rejection::new(reason, &refusal_text(reason, ack.state)),
+                ),
+            };
+            if let Some(shm) = self.shm.as_mut() {
+                shm.answer_deferred(flight.token, response);
+            }
+        }
+    }
+
+    /// Requests the loop has not acknowledged [`ACK_SLACK`] after their deadline: the loop
+    /// drops them at the deadline, so they were not applied; answered `expired`.
+    fn expire_in_flight(&mut self, now_ns: u64) {
+        let state = self.last_state;
+        let mut index = 0;
+        while index < self.in_flight.len() {
+            let flight = self.in_flight[index];
+            if now_ns
+                > flight
+                    .expires_ns
+                    .saturating_add(ACK_SLACK.as_nanos() as u64)
+            {
+                self.in_flight.swap_remove(index);
+                let rejection = Rejection::new(
+                    RejectReason::Expired,
+                    "expired: the control loop did not take it by the deadline, not applied",
+                );
+                if let Some(shm) = self.shm.as_mut() {
+                    shm.answer_deferred(
+                        flight.token,
+                        CommandResponse::rejected(0, state, &rejection),
+                    );
+                }
+            } else {
+                index += 1;
+            }
+        }
+    }
+
+    /// New requests, at most [`COMMANDS_PER_POLL`] per call and [`COMMAND_RING_CAPACITY`] in
+    /// flight: checked, a stale one (its client's deadline passed) answered `expired` and
+    /// dropped, a good one queued to the loop with its deadline and answered when the loop
+    /// acknowledges it ([`Self::collect_acks`]). Never waits.
     fn serve_commands(&mut self) {
         let Self {
             shm,
             commands,
-            acks,
+            in_flight,
             limits,
             last_state,
             last_sample,
@@ -331,9 +410,25 @@ impl Service {
         let Some(shm) = shm.as_mut() else {
             return;
         };
+        let budget = COMMANDS_PER_POLL.min(COMMAND_RING_CAPACITY.saturating_sub(in_flight.len()));
         let state = *last_state;
         let present = last_sample.map(|ring| ring.sample.reference);
-        let result = shm.poll_commands(|command| {
+        let result = shm.receive_commands(budget, |received| {
+            let command = received.command;
+            let now_ns = monotonic_now_ns();
+            let answer = |rejection: &Rejection| {
+                CommandDisposition::Answer(CommandResponse::rejected(0, state, rejection))
+            };
+            if received.deadline_ns != 0 && now_ns > received.deadline_ns {
+                tracing::info!(
+                    command = command.kind().name(),
+                    "command expired on arrival"
+                );
+                return answer(&Rejection::new(
+                    RejectReason::Expired,
+                    "expired: the client's deadline passed before the daemon got it, not applied",
+                ));
+            }
             let checked = command
                 .validate(limits)
                 .and_then(|()| command.check_state(state))
@@ -349,58 +444,33 @@ impl Service {
                     reason = rejection.reason.name(),
                     "command rejected"
                 );
-                return CommandResponse::rejected(0, state, &rejection);
+                return answer(&rejection);
             }
             let id = *next_command_id;
             *next_command_id += 1;
+            let expires_ns = if received.deadline_ns == 0 {
+                now_ns + COMMAND_EXPIRY.as_nanos() as u64
+            } else {
+                received.deadline_ns
+            };
             let queued = QueuedCommand {
                 id,
                 command,
-                expires_ns: monotonic_now_ns() + COMMAND_EXPIRY.as_nanos() as u64,
+                expires_ns,
             };
             if commands.push(queued).is_err() {
-                return CommandResponse::rejected(
-                    0,
-                    state,
-                    &Rejection::new(
-                        RejectReason::Busy,
-                        "command queue to the control loop is full",
-                    ),
-                );
+                return answer(&Rejection::new(
+                    RejectReason::Busy,
+                    "command queue to the control loop is full",
+                ));
             }
-            // wait for the loop's acknowledgement (a cycle or two), at most past the expiry
-            let give_up = Instant::now() + COMMAND_EXPIRY + Duration::from_millis(50);
-            loop {
-                match acks.pop() {
-                    Ok(ack) if ack.id == id => {
-                        return match ack.outcome {
-                            Ok(()) => {
-                                tracing::info!(command = command.kind().name(), "command applied");
-                                CommandResponse::accepted(0, ack.state, &accepted_text(&command))
-                            }
-                            Err(reason) => CommandResponse::rejected(
-                                0,
-                                ack.state,
-                                &Rejection::new(reason, &refusal_text(reason, ack.state)),
-                            ),
-                        };
-                    }
-                    Ok(_) => continue, // an earlier command's late acknowledgement
-                    Err(_) if Instant::now() < give_up => {
-                        std::thread::sleep(Duration::from_micros(200))
-                    }
-                    Err(_) => {
-                        return CommandResponse::rejected(
-                            0,
-                            state,
-                            &Rejection::new(
-                                RejectReason::Busy,
-                                &refusal_text(RejectReason::Busy, state),
-                            ),
-                        )
-                    }
-                }
-            }
+            in_flight.push(InFlight {
+                id,
+                token: received.token,
+                command,
+                expires_ns,
+            });
+            CommandDisposition::Defer
         });
         if let Err(error) = result {
             tracing::warn!(%error, "serving commands failed");
@@ -456,8 +526,9 @@ impl Service {
 
     /// One round of the service work (see the module docs).
     pub fn poll(&mut self) {
+        // samples, READY/WATCHDOG/STOPPING and diagnostics first; commands after, within their
+        // budget and never waiting for the loop
         self.drain_samples();
-        self.serve_commands();
         let now = Instant::now();
         let cycles = self.status.cycles.load(Ordering::Acquire);
         if !self.ready_sent && cycles > 0 {
@@ -490,6 +561,14 @@ impl Service {
             self.last_diagnostics = Some(now);
             self.publish_diagnostics();
         }
+        self.collect_acks();
+        self.expire_in_flight(monotonic_now_ns());
+        self.serve_commands();
+    }
+
+    /// Requests waiting for the loop's acknowledgement.
+    pub fn commands_in_flight(&self) -> usize {
+        self.in_flight.len()
     }
 
     /// Polls every `interval` until the RT thread has finished, then drains what is left.

@@ -47,7 +47,9 @@ pub use diagnostics::{Diagnostics, LATENCY_BUCKETS};
 pub use error::ShmError;
 pub use events::{EventKind, EventRecord};
 pub use names::{AxisName, ServiceNames, SCHEMA_VERSION};
-pub use node::{PublishStats, ShmNode, ShmNodeOptions};
+pub use node::{
+    CommandDisposition, PublishStats, ReceivedCommand, ShmNode, ShmNodeOptions, MAX_DEFERRED,
+};
 pub use state::{ControlLaw, FaultFlags, MachineState, StateSample};
 pub use text::FixedText;
 

@@ -200,6 +200,38 @@ pub struct PublishStats {
 }
 
 type StatePublisher = Publisher<ShmService, StateSample, ()>;
+type CommandActiveRequest =
+    iceoryx2::active_request::ActiveRequest<ShmService, CommandRequest, (), CommandResponse, ()>;
+
+/// Most requests held for a later answer at once ([`ShmNode::receive_commands`]).
+pub const MAX_DEFERRED: usize = 16;
+
+/// What a [`ShmNode::receive_commands`] handler does with a request.
+#[derive(Debug, Clone, Copy)]
+pub enum CommandDisposition {
+    /// Answer now.
+    Answer(CommandResponse),
+    /// Answer later with [`ShmNode::answer_deferred`] and the request's token.
+    Defer,
+}
+
+/// A decoded request as a [`ShmNode::receive_commands`] handler sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct ReceivedCommand {
+    /// The token to answer a deferred request with.
+    pub token: u64,
+    /// The command.
+    pub command: Command,
+    /// The client's deadline, CLOCK_MONOTONIC ns (0: none given).
+    pub deadline_ns: u64,
+}
+
+struct Deferred {
+    token: u64,
+    kind_code: u32,
+    request_id: u64,
+    active: CommandActiveRequest,
+}
 
 /// The daemon's end of the services of one axis. See the module docs.
 pub struct ShmNode {
@@ -212,6 +244,9 @@ pub struct ShmNode {
     event_publisher: Publisher<ShmService, EventRecord, ()>,
     _command_service: ReqResFactory<ShmService, CommandRequest, (), CommandResponse, ()>,
     command_server: Server<ShmService, CommandRequest, (), CommandResponse, ()>,
+    /// Requests the handler answers later ([`ShmNode::receive_commands`]).
+    deferred: Vec<Deferred>,
+    next_token: u64,
     next_event_sequence: u64,
     last_state: StateSample,
     stats: PublishStats,
@@ -295,6 +330,8 @@ impl ShmNode {
             event_publisher,
             _command_service: command_service,
             command_server,
+            deferred: Vec::with_capacity(MAX_DEFERRED),
+            next_token: 1,
             next_event_sequence: 0,
             last_state: StateSample::default(),
             stats: PublishStats::default(),
@@ -432,6 +469,109 @@ impl ShmNode {
             answered += 1;
         }
         Ok(answered)
+    }
+
+    /// Receives at most `budget` pending requests (and never more than [`MAX_DEFERRED`] held
+    /// at once; the rest wait in iceoryx2's queue for the next call). `handler` answers each
+    /// decoded one at once or defers it; undecodable requests are rejected without calling
+    /// it. Never waits. Returns how many were received.
+    pub fn receive_commands<F>(&mut self, budget: usize, mut handler: F) -> Result<usize, ShmError>
+    where
+        F: FnMut(ReceivedCommand) -> CommandDisposition,
+    {
+        self.update_connections();
+        let mut received = 0;
+        while received < budget && self.deferred.len() < MAX_DEFERRED {
+            let active = match self.command_server.receive() {
+                Ok(Some(request)) => request,
+                Ok(None) => break,
+                Err(error) => {
+                    return Err(ShmError::iceoryx(
+                        format!("receive on {}", self.names.command),
+                        error,
+                    ))
+                }
+            };
+            received += 1;
+            let request = *active.payload();
+            let current_state = self
+                .last_state
+                .machine_state()
+                .unwrap_or(MachineState::Boot);
+            let token = self.next_token;
+            self.next_token += 1;
+            let (kind_code, disposition) = match request.decode() {
+                Ok(command) => (
+                    command.kind() as u32,
+                    handler(ReceivedCommand {
+                        token,
+                        command,
+                        deadline_ns: request.deadline_ns,
+                    }),
+                ),
+                Err(error) => (
+                    request.kind,
+                    CommandDisposition::Answer(CommandResponse::rejected(
+                        0,
+                        current_state,
+                        &error.rejection(),
+                    )),
+                ),
+            };
+            match disposition {
+                CommandDisposition::Answer(response) => {
+                    self.send_answer(&active, kind_code, request.request_id, response)
+                }
+                CommandDisposition::Defer => self.deferred.push(Deferred {
+                    token,
+                    kind_code,
+                    request_id: request.request_id,
+                    active,
+                }),
+            }
+        }
+        Ok(received)
+    }
+
+    /// Answers the deferred request `token`; `false` when there is none (answered already).
+    pub fn answer_deferred(&mut self, token: u64, response: CommandResponse) -> bool {
+        let Some(index) = self.deferred.iter().position(|d| d.token == token) else {
+            return false;
+        };
+        let deferred = self.deferred.swap_remove(index);
+        self.send_answer(
+            &deferred.active,
+            deferred.kind_code,
+            deferred.request_id,
+            response,
+        );
+        true
+    }
+
+    /// Requests held for a later answer.
+    pub fn deferred_count(&self) -> usize {
+        self.deferred.len()
+    }
+
+    fn send_answer(
+        &mut self,
+        active: &CommandActiveRequest,
+        kind_code: u32,
+        request_id: u64,
+        mut response: CommandResponse,
+    ) {
+        response.request_id = request_id;
+        response.schema_version = SCHEMA_VERSION;
+        if let Err(error) = active.send_copy(response) {
+            tracing::debug!(?error, "client left before its answer");
+        }
+        let (event_kind, detail) = if response.is_accepted() {
+            (EventKind::CommandAccepted, 0)
+        } else {
+            (EventKind::CommandRejected, response.reason)
+        };
+        self.publish_event(event_kind, kind_code, detail, response.text.as_str());
+        self.stats.commands_answered += 1;
     }
 
     /// Connects subscribers that attached since the last send (delivers history to them).
