@@ -68,9 +68,15 @@ fn a_command_flood_delays_neither_samples_nor_the_watchdog_and_stale_commands_ex
     // the flood: four clients, each with a request in flight all the time
     let stop = Arc::new(AtomicBool::new(false));
     let accepted = Arc::new(AtomicU64::new(0));
+    let busy = Arc::new(AtomicU64::new(0));
     let flooders: Vec<_> = (0..4)
         .map(|i| {
-            let (axis, stop, accepted) = (axis.clone(), Arc::clone(&stop), Arc::clone(&accepted));
+            let (axis, stop, accepted, busy) = (
+                axis.clone(),
+                Arc::clone(&stop),
+                Arc::clone(&accepted),
+                Arc::clone(&busy),
+            );
             std::thread::spawn(move || {
                 let node = ClientNode::new(&axis, &format!("flood{i}")).unwrap();
                 let mut client = node.open_commands().unwrap();
@@ -79,6 +85,9 @@ fn a_command_flood_delays_neither_samples_nor_the_watchdog_and_stale_commands_ex
                     if let Ok(response) = client.send(&command, Duration::from_millis(50)) {
                         if response.is_accepted() {
                             accepted.fetch_add(1, Ordering::Relaxed);
+                        }
+                        if response.reject_reason() == Some(RejectReason::Busy) {
+                            busy.fetch_add(1, Ordering::Relaxed);
                         }
                     }
                 }
@@ -110,6 +119,9 @@ fn a_command_flood_delays_neither_samples_nor_the_watchdog_and_stale_commands_ex
     // request its own
     while polls < 300 || accepted.load(Ordering::Relaxed) < 10 || !stale.is_finished() {
         assert!(polls < 20_000, "the flood got {accepted:?} answers");
+        // a service that waited in its iteration for the loop's acknowledgement (which comes
+        // only after the iteration here) would answer `busy`
+        assert_eq!(busy.load(Ordering::Relaxed), 0, "answered busy");
         for _ in 0..3 {
             sample_tx.push(RingSample { sequence, sample }).unwrap();
             sequence += 1;
