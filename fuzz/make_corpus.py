@@ -8,7 +8,8 @@
 - the example configs daemon/pneumad.example.toml and plant-emulator/plant.example.toml, the
   config.toml that `pneumad simulate` writes for two built-in scenarios, and small hand-written
   files;
-- shm command requests laid out as shm-schema's `CommandRequest` (48 bytes, native order).
+- shm command requests laid out as shm-schema's `CommandRequest` (72 bytes, native order);
+- command sequences for the loop's command application (daemon/src/command_harness.rs).
 
 Run from anywhere: python3 fuzz/make_corpus.py  (builds pneuma-can and pneumad in release if
 missing). Deterministic: the same tree gives the same files. Old seeds are replaced.
@@ -230,10 +231,13 @@ def schema_version():
         return int(re.search(r"pub const SCHEMA_VERSION: u32 = (\d+);", f.read()).group(1))
 
 
-def request(kind, arg_code=0, values=(0.0, 0.0, 0.0), version=None, request_id=1):
-    """shm-schema CommandRequest: u32 schema, u32 kind, u64 id, u32 arg, u32 reserved, 3 f64."""
-    return struct.pack("=IIQII3d", schema_version() if version is None else version, kind,
-                       request_id, arg_code, 0, *values)
+def request(kind, arg_code=0, values=(0.0, 0.0, 0.0), version=None, request_id=1,
+            deadline_ns=0):
+    """shm-schema CommandRequest v2: u32 schema, u32 kind, u64 id, u32 arg, u32 reserved,
+    u64 deadline, 5 f64."""
+    values = tuple(values) + (0.0,) * (5 - len(values))
+    return struct.pack("=IIQIIQ5d", schema_version() if version is None else version, kind,
+                       request_id, arg_code, 0, deadline_ns, *values)
 
 
 def make_shm_command():
@@ -247,12 +251,36 @@ def make_shm_command():
         "move": request(6, values=(0.3, 1.0, 0.0)),
         "set-gain-kp": request(7, arg_code=1, values=(25.0, 0.0, 0.0)),
         "adaptation-reset": request(8, arg_code=3),
+        "set-gains-kp-phi": request(9, arg_code=0b10001, values=(50.0, 0.0, 0.0, 0.0, 1e6)),
+        "set-gains-half-bad": request(9, arg_code=0b10001, values=(50.0, 0.0, 0.0, 0.0, -1.0)),
+        "with-deadline": request(1, deadline_ns=123_456_789),
         "wrong-schema": request(1, version=99),
         "nan-gain": request(7, arg_code=2, values=(float("nan"), 0.0, 0.0)),
         "short": request(1)[:20],
     }
     for name, data in seeds.items():
         write("shm_command", name, data)
+
+
+def step(wait, kind, a=0, b=0, c=0, d=0, sensor=0):
+    """A step of daemon/src/command_harness.rs: u16 wait (cycles), kind, four argument bytes,
+    sensor byte (bit 7: stuck, at bits 0..6 across the window)."""
+    return struct.pack("<HBBBBBB", wait, kind, a, b, c, d, sensor)
+
+
+def make_loop_commands():
+    reset("loop_commands")
+    seeds = {
+        # the regression: sines faster than the grace, the position sensor stuck mid-stroke
+        "repeated-sines-stuck-sensor": step(400, 4, 128, 9, 128, 0, 0x80 | 64) * 10,
+        "sine-too-fast": step(10, 4, 191, 255, 128),
+        "moves-back-and-forth": step(300, 6, 50, 60) + step(300, 6, 200, 40) + step(600, 6, 128, 10),
+        "gains-then-disarm-arm": step(100, 8, 128, 200, 60, 1) + step(200, 1) + step(50, 0),
+        "fault-reset-arm": step(800, 4, 128, 9, 128, 0, 0x80) + step(10, 2) + step(10, 0),
+        "sine-then-move-mid-sine": step(5, 4, 128, 9, 128) + step(700, 6, 40, 85),
+    }
+    for name, data in seeds.items():
+        write("loop_commands", name, data)
 
 
 def make_dictionary():
@@ -294,6 +322,7 @@ def main():
     make_daemon_config()
     make_plant_config()
     make_shm_command()
+    make_loop_commands()
     make_dictionary()
     count = sum(len(files) for _, _, files in os.walk(os.path.join(FUZZ, "corpus")))
     print(f"make_corpus: {count} seed files under fuzz/corpus, dictionary fuzz/dict/config.dict",

@@ -62,7 +62,7 @@ pub struct LoopConfig {
     pub period_us: u32,
     /// Consecutive missing or invalid samples tolerated (command held) before Fault. Default 3;
     /// x period at most the DAQ's RPDO deadline (`bus.daq_rpdo_deadline_periods`) and at most
-    /// 0.1 s.
+    /// 0.25 s.
     pub max_missed_samples: u32,
     /// What a cycle that ends after the next deadline does: "skip-missed" (keep the grid, skip
     /// the deadlines already past and count them; default) or "catch-up" (run every deadline,

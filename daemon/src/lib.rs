@@ -13,6 +13,8 @@
 //! - [`clock`]: the clocks: [`clock::RtClock`] (real time) and [`SimulatedClock`];
 //! - [`control_loop`]: [`ControlLoop::run_cycle`], one allocation-free cycle: read -> update
 //!   -> write;
+//! - [`command_harness`]: the invariants of command application over any command sequence
+//!   (the fuzz target's and the property test's);
 //! - [`reference`]: the reference a trajectory command starts bumplessly (transition, plan);
 //! - [`state_machine`]: the safety state machine (Boot, PreOperational, Ready, Running,
 //!   Fault), pure;
@@ -29,6 +31,7 @@
 
 pub mod can_daq;
 pub mod clock;
+pub mod command_harness;
 pub mod config;
 pub mod control_loop;
 pub mod notify;

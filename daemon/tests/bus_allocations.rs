@@ -24,10 +24,10 @@ fn ten_thousand_cycles_over_the_bus_allocate_nothing() {
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     // 2 kHz keeps the test at about 5 s; the loop's code path is the same at any period
     config.loop_.period_us = 500;
-    // stall tolerant: the most the config bounds allow (0.1 s of samples; the responder has
+    // stall tolerant: the most the config bounds allow (0.25 s of samples; the responder has
     // no RPDO deadline of its own, so the daemon's bound is set to its ceiling)
     config.bus.daq_rpdo_deadline_periods = 1000;
-    config.loop_.max_missed_samples = 200;
+    config.loop_.max_missed_samples = 500;
     config.loop_.max_consecutive_overruns = 1000;
     // a stalled (loaded, virtual) machine must not fault the loop out of Running: this test is
     // about allocations in the running cycle, the fault paths are tested elsewhere

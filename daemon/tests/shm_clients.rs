@@ -55,6 +55,9 @@ fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     // this shared 2-vCPU VM stalls a whole vCPU for up to ~20 ms now and then (cyclictest's
     // max here): hold through such stalls; the point is what the clients do
     config.loop_.max_missed_samples = 20;
+    // max_missed_samples x T must fit the DAQ's RPDO deadline: the responder's (sync-stepped,
+    // 3 SYNCs) is kept by the held command, so the bound is stated as 20 periods here
+    config.bus.daq_rpdo_deadline_periods = 20;
     config.loop_.max_consecutive_overruns = 50;
     config.shm.enabled = true;
     config.shm.axis = format!("killtest{}", std::process::id());

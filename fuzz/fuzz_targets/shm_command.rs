@@ -3,7 +3,7 @@
 //! bytes a supervisor (or anything else with access to the service) sends the daemon.
 //!
 //! Input: raw request bytes (seeds: every command kind as `Command::to_request(..).to_bytes()`
-//! lays it out, 48 bytes, native byte order; plus wrong lengths).
+//! lays it out, 72 bytes, native byte order; plus wrong lengths).
 //!
 //! Checked, besides "never panics":
 //! - `from_bytes` accepts exactly `COMMAND_REQUEST_SIZE` bytes and `to_bytes` gives them back
@@ -72,7 +72,17 @@ fuzz_target!(|bytes: &[u8]| {
                 assert!((low..=high).contains(&to_m));
                 assert!(time_s >= limits.min_move_time_s);
             }
-            Command::SetGain { value, .. } => assert!(value.is_finite() && value > 0.0),
+            Command::SetGain { key, value } => {
+                let [min, max] = limits.gains.range(key);
+                assert!(value.is_finite() && value >= min && value <= max);
+            }
+            Command::SetGains(set) => {
+                assert!(!set.is_empty());
+                for (key, value) in set.iter() {
+                    let [min, max] = limits.gains.range(key);
+                    assert!(value.is_finite() && value >= min && value <= max);
+                }
+            }
             _ => {}
         },
         Err(rejection) => assert_ne!(rejection.reason, RejectReason::None),

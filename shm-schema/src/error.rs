@@ -57,7 +57,7 @@ pub enum ShmError {
     /// Any other iceoryx2 failure, with the operation and iceoryx2's error.
     #[error("{operation} failed: {detail}")]
     Iceoryx {
-        /// What was being done, e.g. `open service pneuma/axis0/v1/state`.
+        /// What was being done, e.g. `open service pneuma/axis0/v2/state`.
         operation: String,
         /// iceoryx2's error value.
         detail: String,

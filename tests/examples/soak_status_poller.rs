@@ -29,7 +29,7 @@ use shm_schema::{AxisName, ClientNode, EventRecord, ShmError};
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
-    /// Axis whose services are read (pneuma/<axis>/v1/...).
+    /// Axis whose services are read (pneuma/<axis>/v2/...).
     #[arg(long, default_value = "axis0")]
     axis: String,
     /// Poll rate, Hz.

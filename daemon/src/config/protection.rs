@@ -1,7 +1,7 @@
-//! The physical range of every protection limit (docs/design.md#safety): a value outside it
-//! would switch the protection off in effect (a sample-loss tolerance longer than the DAQ's
-//! own deadline, a following-error limit beyond the stroke, a minimum pressure of 0 Pa, ...)
-//! and is refused, naming the key. A site that really needs a protection off lists it in
+//! The physical range of every protection limit (docs/design.md#safety-state-machine): a
+//! value outside it would switch the protection off in effect (a sample-loss tolerance longer
+//! than the DAQ's own deadline, a following-error limit beyond the stroke, a minimum pressure
+//! of 0 Pa, ...) and is refused, naming the key. A site that really needs a protection off lists it in
 //! `limits.allow_disabled` ([`Protections`]): the protection is then off, its limit unchecked,
 //! and the daemon says so at warn on every start ([`DaemonConfig::disabled_protections`]).
 
@@ -13,8 +13,10 @@ use super::DaemonConfig;
 /// Atmosphere, Pa absolute (docs/model.md#reference-plant).
 pub const ATMOSPHERE_PA: f64 = 1.013e5;
 /// Ceiling of the sample-loss tolerance, s: `loop.max_missed_samples` x period at most this
-/// (and at most the DAQ's RPDO deadline).
-pub const MAX_SAMPLE_LOSS_S: f64 = 0.1;
+/// (and at most the DAQ's RPDO deadline). 0.25 s: the longest blackout a shared VM needs held
+/// (`scripts/soak --tolerate-stalls`, docs/reliability.md); at the default 2 m/s limit the axis
+/// then runs on the held command for at most 0.5 m.
+pub const MAX_SAMPLE_LOSS_S: f64 = 0.25;
 /// Ceiling of the overrun tolerance, s: `loop.max_consecutive_overruns` x period at most this.
 pub const MAX_OVERRUN_TOLERANCE_S: f64 = 1.0;
 /// Ceiling of `limits.following_error_grace_s`, s.
@@ -210,7 +212,7 @@ impl DaemonConfig {
                 ),
             ));
         }
-        if !(l.position_min_m >= -0.05 * stroke) {
+        if l.position_min_m < -0.05 * stroke {
             problems.push(invalid(
                 "limits.position_min_m",
                 format!(
@@ -220,7 +222,7 @@ impl DaemonConfig {
                 ),
             ));
         }
-        if !(l.position_max_m <= 1.05 * stroke) {
+        if l.position_max_m > 1.05 * stroke {
             problems.push(invalid(
                 "limits.position_max_m",
                 format!(

@@ -6,6 +6,11 @@ use serde::{Deserialize, Serialize};
 
 use super::GainKey;
 
+/// `value <= bound`, false when either is NaN (a NaN crosses every limit).
+fn at_most(value: f64, bound: f64) -> bool {
+    value <= bound
+}
+
 /// The limits the value rules need, from the daemon's configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CommandLimits {
@@ -31,7 +36,7 @@ pub struct CommandLimits {
 
 impl Default for CommandLimits {
     /// The paper's 1 m stroke, 10 mm margin, omega up to 50 rad/s, moves of at least 0.05 s,
-    /// and the daemon's default `[limits]` (docs/design.md#safety).
+    /// and the daemon's default `[limits]` (docs/design.md#commands-and-states).
     fn default() -> Self {
         Self {
             stroke_m: 1.0,
@@ -69,7 +74,7 @@ impl CommandLimits {
         peak_acceleration_mps2: f64,
     ) -> Result<(), Violation> {
         let (low, high) = self.window();
-        if !(peak_speed_mps <= self.max_speed_mps) {
+        if !at_most(peak_speed_mps, self.max_speed_mps) {
             return Err(Violation::above(
                 "peak speed",
                 peak_speed_mps,
@@ -78,7 +83,7 @@ impl CommandLimits {
                 self.max_speed_mps,
             ));
         }
-        if !(peak_acceleration_mps2 <= self.max_acceleration_mps2) {
+        if !at_most(peak_acceleration_mps2, self.max_acceleration_mps2) {
             return Err(Violation::above(
                 "peak acceleration",
                 peak_acceleration_mps2,
@@ -87,7 +92,7 @@ impl CommandLimits {
                 self.max_acceleration_mps2,
             ));
         }
-        if !(min_m >= low.min(start_m)) {
+        if !at_most(low.min(start_m), min_m) {
             return Err(Violation::below(
                 "reference position",
                 min_m,
@@ -96,7 +101,7 @@ impl CommandLimits {
                 low,
             ));
         }
-        if !(max_m <= high.max(start_m)) {
+        if !at_most(max_m, high.max(start_m)) {
             return Err(Violation::above(
                 "reference position",
                 max_m,
@@ -164,7 +169,7 @@ impl GainRanges {
                 min,
             ));
         }
-        if !(value <= max) {
+        if !at_most(value, max) {
             return Err(Violation::above(
                 key.name(),
                 value,
@@ -265,12 +270,11 @@ mod tests {
         let v = limits.check_peaks(0.5, 0.05, 0.95, 1.0, 500.0).unwrap_err();
         assert_eq!(v.key, "limits.max_acceleration_mps2");
         assert_eq!(limits.check_peaks(0.5, 0.05, 0.95, 1.0, 1.0), Ok(()));
-        assert_eq!(
-            limits
+        assert!(
+            !limits
                 .check_peaks(0.5, 0.0, 0.95, 1.0, 1.0)
                 .unwrap_err()
-                .above,
-            false
+                .above
         );
         // a reference starting outside the window may move in, never further out
         assert_eq!(limits.check_peaks(0.0, 0.0, 0.5, 1.0, 1.0), Ok(()));
