@@ -210,7 +210,8 @@ fn refusal_text(reason: RejectReason, state: MachineState) -> String {
         RejectReason::WrongState => format!("rejected in state {}", state.name()),
         RejectReason::Expired => "expired: the client's deadline passed, not applied".to_string(),
         RejectReason::LimitExceeded => {
-            "rejected: the reference from the present one would exceed a limit".to_string()
+            "the reference from the present one would exceed a speed, acceleration or position limit"
+                .to_string()
         }
         other => format!("refused by the control loop ({})", other.name()),
     }

@@ -190,3 +190,69 @@ fn a_command_flood_delays_neither_samples_nor_the_watchdog_and_stale_commands_ex
         accepted.load(Ordering::Relaxed)
     );
 }
+
+/// The RT thread's side: a command whose deadline passed while it waited in the ring is
+/// acknowledged `expired` and not applied; one still in time is applied.
+#[test]
+fn the_loop_drops_a_command_whose_deadline_passed_in_the_ring() {
+    use pneuma_daemon::run::{rt_loop, RtLoopLimits};
+    use pneuma_daemon::stats::RunAccumulator;
+    use pneumatics::LawKind;
+
+    let file = pneuma_daemon::sim::scenario("paper-prop-under50").unwrap();
+    let mut control = pneuma_daemon::sim::build_loop(&file).unwrap();
+    assert_eq!(control.controller().law(), LawKind::Proportional);
+    let (mut samples, _sample_rx) = rtrb::RingBuffer::<RingSample>::new(128);
+    let (mut command_tx, mut commands) = rtrb::RingBuffer::<QueuedCommand>::new(4);
+    let (mut acks, mut ack_rx) = rtrb::RingBuffer::<CommandAck>::new(4);
+    let now = shm_schema::monotonic_now_ns();
+    command_tx
+        .push(QueuedCommand {
+            id: 1,
+            command: Command::SetLaw(ControlLaw::VariableStructure),
+            expires_ns: now - 1,
+        })
+        .unwrap();
+    let status = SharedStatus::default();
+    let mut accumulator = RunAccumulator::new();
+    let limits = RtLoopLimits {
+        duration_cycles: Some(3),
+        stall_cycles: None,
+    };
+    let panic = rt_loop(
+        &mut control,
+        &mut accumulator,
+        &mut samples,
+        &mut commands,
+        &mut acks,
+        &status,
+        limits,
+    );
+    assert!(panic.is_none());
+    let ack = ack_rx.pop().unwrap();
+    assert_eq!((ack.id, ack.outcome), (1, Err(RejectReason::Expired)));
+    assert_eq!(control.controller().law(), LawKind::Proportional, "applied");
+    // in time: applied
+    command_tx
+        .push(QueuedCommand {
+            id: 2,
+            command: Command::SetLaw(ControlLaw::VariableStructure),
+            expires_ns: shm_schema::monotonic_now_ns() + 10_000_000_000,
+        })
+        .unwrap();
+    let limits = RtLoopLimits {
+        duration_cycles: Some(6),
+        stall_cycles: None,
+    };
+    rt_loop(
+        &mut control,
+        &mut accumulator,
+        &mut samples,
+        &mut commands,
+        &mut acks,
+        &status,
+        limits,
+    );
+    assert_eq!(ack_rx.pop().unwrap().outcome, Ok(()));
+    assert_eq!(control.controller().law(), LawKind::VariableStructure);
+}

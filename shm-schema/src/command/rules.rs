@@ -315,14 +315,15 @@ pub struct Rejection {
 
 impl Rejection {
     /// The rejection of a command whose reference would cross `violation`'s limit:
-    /// `rejected: peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s`.
+    /// `peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s` (the supervisor prints
+    /// `rejected [limit_exceeded]: peak speed ...`).
     pub fn limit(violation: &Violation) -> Self {
         let reason = if violation.key.starts_with("limits.gains.") {
             RejectReason::GainOutOfRange
         } else {
             RejectReason::LimitExceeded
         };
-        Self::new(reason, &format!("rejected: {violation}"))
+        Self::new(reason, &violation.to_string())
     }
 
     /// A rejection for `reason` explained by `text`.
@@ -468,7 +469,7 @@ mod tests {
         assert_eq!(r.reason, RejectReason::LimitExceeded);
         assert_eq!(
             r.text,
-            "rejected: peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s"
+            "peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s"
         );
         // 0.04 m at 30 rad/s: 1.2 m/s, 36 m/s^2; at 40 rad/s 1.6 m/s, 64 m/s^2 (> 50)
         let limits = CommandLimits {
@@ -505,10 +506,7 @@ mod tests {
         .validate(&limits)
         .unwrap_err();
         assert_eq!(r.reason, RejectReason::GainOutOfRange);
-        assert_eq!(
-            r.text,
-            "rejected: kp 1000000000 exceeds limits.gains.kp = 400"
-        );
+        assert_eq!(r.text, "kp 1000000000 exceeds limits.gains.kp = 400");
         assert_eq!(
             Command::SetGains(GainSet::default())
                 .validate(&limits)
