@@ -103,6 +103,21 @@ fn commands_change_the_published_state_and_invalid_ones_change_nothing() {
     // Invalid: rejected with a reason, nothing changes.
     let answer = command(&axis, &["gains", "kp=-1"], 1);
     assert!(answer.contains("rejected [non_positive_gain]"), "{answer}");
+    // one atomic set: a good kp with a bad phi applies nothing
+    let answer = command(&axis, &["gains", "kp=50", "phi=-1"], 1);
+    assert!(answer.contains("rejected [non_positive_gain]"), "{answer}");
+    assert!(answer.contains("nothing applied"), "{answer}");
+    let answer = command(&axis, &["gains", "kp=1e9"], 1);
+    assert!(answer.contains("rejected [gain_out_of_range]"), "{answer}");
+    let answer = command(
+        &axis,
+        &["trajectory", "sine", "--amplitude", "0.45", "--omega", "50"],
+        1,
+    );
+    assert!(
+        answer.contains("peak speed 22.5 m/s exceeds limits.max_speed_mps = 2 m/s"),
+        "{answer}"
+    );
     let answer = command(
         &axis,
         &["trajectory", "sine", "--amplitude", "0.6", "--omega", "2"],
@@ -151,8 +166,8 @@ fn commands_change_the_published_state_and_invalid_ones_change_nothing() {
     let text = command(&axis, &["status"], 0);
     assert!(text.contains(&format!("axis {axis}: Ready")), "{text}");
     let summary = stop_daemon(daemon);
-    // 11: `gains kp=120 lambda=25` is one atomic set, one request
-    assert_eq!(summary["commands_answered"], 11, "{summary}");
+    // 14: `gains kp=120 lambda=25` is one atomic set, one request
+    assert_eq!(summary["commands_answered"], 14, "{summary}");
     // Each `pneuma-supervisor` run is a subscriber that attaches and leaves; a sample sent
     // while one is leaving counts it as not delivered (a CI run: 1). A subscriber whose buffer
     // filled would miss every sample from then on: thousands.
