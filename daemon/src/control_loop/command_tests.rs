@@ -59,6 +59,7 @@ fn repeated_trajectory_commands_do_not_suspend_following_error_supervision() {
     // (0.6 m/s at the sine's start); the grace ends 500 cycles after the arm at cycle 0, so
     // the fault comes at the first cycle after 500 where |y - y_d| > 0.1 m
     let fault_cycle = fault_cycle.expect("following_error never latched");
+    eprintln!("following_error at cycle {fault_cycle} (grace ends at 500)");
     assert!(
         (500..=1300).contains(&fault_cycle),
         "following_error at cycle {fault_cycle}"
