@@ -20,6 +20,14 @@ use pneumatics::{
 };
 use serde::{Deserialize, Serialize};
 
+mod command_limits;
+mod limits;
+mod protection;
+
+pub use command_limits::GainRangesConfig;
+pub use limits::LimitsConfig;
+pub use protection::{Protection, Protections};
+
 /// A configuration that cannot be used: the dotted key and why, or a TOML syntax/type error.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
@@ -54,13 +62,16 @@ fn prefixed(section: &str, e: InvalidParam) -> ConfigError {
 pub struct LoopConfig {
     /// Control period T, microseconds (100..=100000). Default 1000 (1 kHz).
     pub period_us: u32,
-    /// Consecutive missing or invalid samples tolerated (command held) before Fault. Default 3.
+    /// Consecutive missing or invalid samples tolerated (command held) before Fault. Default 3;
+    /// x period at most the DAQ's RPDO deadline (`bus.daq_rpdo_deadline_periods`) and at most
+    /// 0.25 s.
     pub max_missed_samples: u32,
     /// What a cycle that ends after the next deadline does: "skip-missed" (keep the grid, skip
     /// the deadlines already past and count them; default) or "catch-up" (run every deadline,
     /// late).
     pub overrun_policy: OverrunPolicy,
-    /// Consecutive overrunning cycles tolerated before Fault (`overruns`). Default 10.
+    /// Consecutive overrunning cycles tolerated before Fault (`overruns`). Default 10; 1..,
+    /// x period at most 1 s (unless `limits.allow_disabled` lists "overruns").
     pub max_consecutive_overruns: u32,
     /// Largest interval the controller integrates over in one step, in periods (1..=1000):
     /// a longer gap between two good samples (sample loss, a stall) is clamped to this, so the
@@ -108,9 +119,10 @@ pub struct BusConfig {
     /// SYNC-counted clock, docs/design.md#clocks). The old spelling "sync-count" is accepted
     /// for one release, with a deprecation warning ([`deprecations`]).
     pub sample_time: SampleTime,
-    /// The DAQ's RPDO deadline, in periods (1..=1000): it goes safe when the RPDOs of this
-    /// many consecutive cycles are missing (must match the DAQ's; the emulator's
-    /// `--rpdo-deadline-periods`). A loop stall that long latches `stall`. Default 3.
+    /// The DAQ's RPDO deadline, periods: it goes safe (u = 0, enable off) and sends EMCY
+    /// 0x8250 when no RPDO came for this long. Must match the DAQ's (`pneuma-plant serve
+    /// --rpdo-deadline-periods`); bounds `loop.max_missed_samples`, and a loop stall that long
+    /// while Running latches `stall`. 1..=1000, default 3 (the emulator's default).
     pub daq_rpdo_deadline_periods: u32,
 }
 
@@ -185,15 +197,7 @@ impl BusConfig {
                 ),
             ));
         }
-        if !(1..=1000).contains(&self.daq_rpdo_deadline_periods) {
-            problems.push(InvalidParam::new(
-                "daq_rpdo_deadline_periods",
-                format!(
-                    "must be in 1..=1000 (the DAQ's RPDO deadline), got {}",
-                    self.daq_rpdo_deadline_periods
-                ),
-            ));
-        }
+        // daq_rpdo_deadline_periods: with the protections it bounds (config/protection.rs)
         problems
     }
 }
@@ -225,104 +229,6 @@ impl LoopConfig {
     }
 }
 
-/// Safety limits checked every cycle (`[limits]`); crossing one latches a fault and puts the
-/// valve to its safe command.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct LimitsConfig {
-    /// Lowest allowed measured position, m. Default -0.01 (a margin below the end stop).
-    pub position_min_m: f64,
-    /// Highest allowed measured position, m. Default 1.01.
-    pub position_max_m: f64,
-    /// Largest allowed |y - y_d|, m, checked after `following_error_grace_s`. Default 0.1.
-    pub max_following_error_m: f64,
-    /// Time after start during which the following error is not checked, s. Default 0.5.
-    pub following_error_grace_s: f64,
-    /// Highest allowed chamber pressure, Pa absolute. Default 9.5e5.
-    pub max_pressure_pa: f64,
-    /// Lowest allowed chamber pressure, Pa absolute (below atmosphere: a broken sensor or wire).
-    /// Default 5e4.
-    pub min_pressure_pa: f64,
-    /// Lowest allowed measured supply pressure while Running, Pa absolute (`supply_pressure`).
-    /// Default 5e5 (the reference plant's supply is 7e5).
-    pub min_supply_pa: f64,
-    /// Highest allowed measured supply pressure while Running, Pa absolute. Default 9e5.
-    pub max_supply_pa: f64,
-}
-
-impl Default for LimitsConfig {
-    fn default() -> Self {
-        Self {
-            position_min_m: -0.01,
-            position_max_m: 1.01,
-            max_following_error_m: 0.1,
-            following_error_grace_s: 0.5,
-            max_pressure_pa: 9.5e5,
-            min_pressure_pa: 5e4,
-            min_supply_pa: 5e5,
-            max_supply_pa: 9e5,
-        }
-    }
-}
-
-impl LimitsConfig {
-    fn validate(&self) -> Result<(), InvalidParam> {
-        for (name, v) in [
-            ("position_min_m", self.position_min_m),
-            ("position_max_m", self.position_max_m),
-        ] {
-            if !v.is_finite() {
-                return Err(InvalidParam::new(name, format!("must be finite, got {v}")));
-            }
-        }
-        if self.position_max_m <= self.position_min_m {
-            return Err(InvalidParam::new(
-                "position_max_m",
-                format!(
-                    "must exceed position_min_m ({}), got {}",
-                    self.position_min_m, self.position_max_m
-                ),
-            ));
-        }
-        pneumatics::model::require_positive("max_following_error_m", self.max_following_error_m)?;
-        pneumatics::model::require_positive("max_pressure_pa", self.max_pressure_pa)?;
-        if !(self.min_pressure_pa.is_finite()
-            && self.min_pressure_pa >= 0.0
-            && self.min_pressure_pa < self.max_pressure_pa)
-        {
-            return Err(InvalidParam::new(
-                "min_pressure_pa",
-                format!(
-                    "must be finite, >= 0 and below max_pressure_pa ({}), got {}",
-                    self.max_pressure_pa, self.min_pressure_pa
-                ),
-            ));
-        }
-        if !(self.min_supply_pa.is_finite()
-            && self.min_supply_pa > 0.0
-            && self.max_supply_pa.is_finite()
-            && self.min_supply_pa < self.max_supply_pa)
-        {
-            return Err(InvalidParam::new(
-                "min_supply_pa",
-                format!(
-                    "must be finite, > 0 and below max_supply_pa ({}), got {}",
-                    self.max_supply_pa, self.min_supply_pa
-                ),
-            ));
-        }
-        if !(self.following_error_grace_s.is_finite() && self.following_error_grace_s >= 0.0) {
-            return Err(InvalidParam::new(
-                "following_error_grace_s",
-                format!(
-                    "must be finite and >= 0, got {}",
-                    self.following_error_grace_s
-                ),
-            ));
-        }
-        Ok(())
-    }
-}
 
 /// The daemon's whole configuration (the file `pneumad` reads).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
@@ -416,6 +322,13 @@ impl DaemonConfig {
         }
         for e in self.bus.problems() {
             problems.push(prefixed("bus", e));
+        }
+        if period_ok {
+            problems.extend(
+                self.protection_problems()
+                    .into_iter()
+                    .map(ConfigError::Invalid),
+            );
         }
         for e in self.realtime.problems() {
             problems.push(ConfigError::Invalid(InvalidParam::new(

@@ -16,7 +16,7 @@ use std::net::UdpSocket;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use pneuma_daemon::config::SampleTime;
+use pneuma_daemon::config::{Protection, Protections, SampleTime};
 use pneuma_daemon::DaemonConfig;
 use testkit::stack::{fault_names, stop, DaemonRun, EmulatorClock, Stack};
 
@@ -45,9 +45,21 @@ const WALL_CLOCK_RPDO_DEADLINE_PERIODS: u32 = 20;
 /// 20 periods is held through.
 const SYNC_STEPPED_MAX_MISSED: u32 = 20;
 
-/// `max_consecutive_overruns` of a co-simulation (catch-up against the sync-stepped emulator):
-/// every deadline runs, so a stall of either process is a run of late cycles, not a fault.
-const CO_SIMULATION_MAX_OVERRUNS: u32 = 100_000;
+/// A co-simulation against the sync-stepped emulator: every deadline runs (catch-up) and the
+/// `overruns` protection is switched off on purpose (`limits.allow_disabled`, logged), since
+/// the plant waits for each SYNC, so a stall of either process is a run of late cycles, not a
+/// danger; `max_missed` samples held through, and the DAQ's RPDO deadline (in SYNCs there) the
+/// same on both sides. Returns the emulator's `--rpdo-deadline-periods` arguments.
+fn co_simulation(config: &mut DaemonConfig, max_missed: u32) -> [String; 2] {
+    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+    config.limits.allow_disabled = Protections::default().with(Protection::Overruns);
+    config.loop_.max_missed_samples = max_missed;
+    config.bus.daq_rpdo_deadline_periods = max_missed.max(3);
+    [
+        "--rpdo-deadline-periods".to_owned(),
+        config.bus.daq_rpdo_deadline_periods.to_string(),
+    ]
+}
 
 /// Where a test's daemon and emulator meet.
 #[derive(Debug, Clone)]
@@ -173,15 +185,14 @@ fn sync_stepped_attempt(
         plant_path = write_plant(&stack, &file.plant);
     }
     config.loop_.period_us = period_us;
-    // co-simulation: every deadline runs (catch-up), VM stalls are held through
-    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
-    config.loop_.max_missed_samples = SYNC_STEPPED_MAX_MISSED;
-    config.loop_.max_consecutive_overruns = CO_SIMULATION_MAX_OVERRUNS;
+    // co-simulation: every deadline runs, VM stalls are held through
+    let deadline = co_simulation(&mut config, SYNC_STEPPED_MAX_MISSED);
     config.bus.tpdo_deadline_fraction = tpdo_fraction;
     write_config(&stack, &config);
     let plant = stack
         .emulator(EmulatorClock::SyncStepped)
         .config(&plant_path)
+        .args(deadline)
         .args(["--period-us".to_owned(), period_us.to_string()])
         .spawn();
     std::thread::sleep(Duration::from_millis(200));
@@ -560,15 +571,14 @@ fn fault_run(spec: &str) -> DaemonRun {
     let stack = Stack::udp("fault-spec");
     let (mut config, daemon_path, plant_path) =
         scenario_files(&stack, "paper-vsc-under50-estimated");
-    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
-    config.loop_.max_consecutive_overruns = CO_SIMULATION_MAX_OVERRUNS;
     // a stall of the emulator process (the CI VM's run up to ~20 ms) is not the case: held
     // through; every case that loses samples loses all of them
-    config.loop_.max_missed_samples = STALL_TOLERANT_MAX_MISSED;
+    let deadline = co_simulation(&mut config, STALL_TOLERANT_MAX_MISSED);
     write_config(&stack, &config);
     let plant = stack
         .emulator(EmulatorClock::SyncStepped)
         .config(&plant_path)
+        .args(deadline)
         .fault(spec)
         .spawn();
     std::thread::sleep(Duration::from_millis(200));
@@ -783,9 +793,7 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
     let stack = Stack::on_bus("corrupted-rpdo", &daemon_bus, &emulator_bus);
     let (mut config, daemon_path, plant_path) =
         scenario_files(&stack, "paper-vsc-under50-estimated");
-    config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
-    config.loop_.max_missed_samples = 20;
-    config.loop_.max_consecutive_overruns = CO_SIMULATION_MAX_OVERRUNS;
+    let deadline = co_simulation(&mut config, SYNC_STEPPED_MAX_MISSED);
     // the proxy adds two hops each way
     config.bus.tpdo_deadline_fraction = 0.8;
     write_config(&stack, &config);
@@ -862,6 +870,7 @@ fn a_corrupted_rpdo_never_reaches_the_valve() {
     let plant = stack
         .emulator(EmulatorClock::SyncStepped)
         .config(&plant_path)
+        .args(deadline)
         .spawn();
     std::thread::sleep(Duration::from_millis(200));
     let run = stack.daemon(&daemon_path).duration_s(3.0).run();

@@ -141,7 +141,7 @@ pub(crate) fn run_daemon_kill() -> MatrixRow {
             let (daemon_port, emulator_port) = (ports.daemon, ports.emulator);
             std::thread::spawn(move || run_tap(socket, daemon_port, emulator_port, tap))
         };
-        let config = daemon_config(&stack, Clock::Realtime, &[]);
+        let config = daemon_config(&stack, Clock::Realtime, &[], REALTIME_RPDO_DEADLINE_PERIODS);
         let emulator = spawn_emulator(&stack, Clock::Realtime, &[], REALTIME_RPDO_DEADLINE_PERIODS);
         let logger = stack.spawn_logger("run");
         std::thread::sleep(Duration::from_millis(200));

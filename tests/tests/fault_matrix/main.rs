@@ -48,8 +48,10 @@ const MAX_MISSED: u64 = 10;
 const HEARTBEAT_TIMEOUT_MS: u64 = 350;
 /// `limits.max_following_error_m` (the default).
 const MAX_FOLLOWING_ERROR_M: f64 = 0.1;
-/// The DAQ's RPDO deadline, periods (the emulator's default).
-const RPDO_DEADLINE_PERIODS: u64 = 3;
+/// The DAQ's RPDO deadline in the sync-stepped cases, periods (counted in SYNCs there, so a
+/// stall cannot trip it): `MAX_MISSED`, since `check-config` refuses a `max_missed_samples`
+/// beyond the DAQ's deadline (the DAQ would go safe before the daemon noticed).
+const RPDO_DEADLINE_PERIODS: u64 = MAX_MISSED;
 /// The DAQ's RPDO deadline in the realtime cases, periods: this VM stalls the daemon for more
 /// than 3 ms right after the arm now and then (the DAQ then goes safe at once, correctly, and
 /// the case shows nothing more); 20 periods ride that out.
@@ -77,21 +79,25 @@ fn poller_binary() -> PathBuf {
         .expect("soak_status_poller example not built (cargo test builds it)")
 }
 
-/// The daemon's config of a case: the example (every default) with the stack's bus and axis
-/// and this VM's tolerances, plus `limits` overrides.
-fn daemon_config(stack: &Stack, clock: Clock, limits: &[(&str, f64)]) -> PathBuf {
+/// The daemon's config of a case: the example (every default) with the stack's bus and axis,
+/// this VM's tolerances and the DAQ's RPDO deadline of the case (`bus.daq_rpdo_deadline_periods`,
+/// the emulator's `--rpdo-deadline-periods`, which the daemon's stall fault follows), plus
+/// `limits` overrides.
+fn daemon_config(
+    stack: &Stack,
+    clock: Clock,
+    limits: &[(&str, f64)],
+    rpdo_deadline_periods: u64,
+) -> PathBuf {
     let mut edits: Vec<(&str, &str, toml::Value)> = vec![
         ("loop", "max_missed_samples", (MAX_MISSED as i64).into()),
         ("loop", "max_consecutive_overruns", 50.into()),
-    ];
-    if clock == Clock::Realtime {
-        // the DAQ's deadline of the realtime cases, which the daemon's stall fault follows
-        edits.push((
+        (
             "bus",
             "daq_rpdo_deadline_periods",
-            (REALTIME_RPDO_DEADLINE_PERIODS as i64).into(),
-        ));
-    }
+            (rpdo_deadline_periods as i64).into(),
+        ),
+    ];
     if clock == Clock::SyncStepped {
         edits.push(("loop", "overrun_policy", "catch-up".into()));
         // the emulator's time advances one period per SYNC
@@ -154,7 +160,7 @@ fn run_stack(
     during: impl FnOnce(&Stack, &mut Child, &mut Child),
 ) -> Run {
     let stack = Stack::udp(axis);
-    let config = daemon_config(&stack, clock, limits);
+    let config = daemon_config(&stack, clock, limits, rpdo_deadline_periods);
     let mut emulator = spawn_emulator(&stack, clock, faults, rpdo_deadline_periods);
     let logger = stack.spawn_logger("run");
     std::thread::sleep(Duration::from_millis(200));
