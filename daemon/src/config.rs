@@ -229,7 +229,6 @@ impl LoopConfig {
     }
 }
 
-
 /// The daemon's whole configuration (the file `pneumad` reads).
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

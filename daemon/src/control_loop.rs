@@ -498,8 +498,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
     }
 }
 
-mod supervision;
 #[cfg(test)]
 mod command_tests;
+mod supervision;
 #[cfg(test)]
 mod tests;

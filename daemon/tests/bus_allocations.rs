@@ -138,10 +138,14 @@ fn cycles_over_tcp_with_a_reconnect_allocate_nothing() {
 
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.loop_.period_us = 500;
-    config.loop_.max_missed_samples = 100_000; // the cut loses samples: held, not a fault
-    config.loop_.max_consecutive_overruns = 100_000;
+    // the most the config bounds allow (as above); a reconnect that loses more samples than
+    // that faults the loop, and the fault path must not allocate either
+    config.bus.daq_rpdo_deadline_periods = 1000;
+    config.loop_.max_missed_samples = 500;
+    config.loop_.max_consecutive_overruns = 1000;
     config.bus.heartbeat_timeout_ms = 60_000;
-    config.limits.max_following_error_m = 10.0;
+    config.limits.allow_disabled = pneuma_daemon::config::Protections::default()
+        .with(pneuma_daemon::config::Protection::FollowingError);
     // the DAQ: a TCP server on loopback; the daemon connects through the proxy
     let server =
         io_drivers::cannelloni_tcp::CannelloniTcpBus::listen("127.0.0.1:0".parse().unwrap())
@@ -197,7 +201,9 @@ fn cycles_over_tcp_with_a_reconnect_allocate_nothing() {
     );
     assert_eq!(connections, connections_before + 1, "one reconnect");
     assert!(missed > 0, "the cut lost samples");
-    assert_eq!(running_cycles, 10_000);
+    // Running up to the cut at least; whether the loop rode the reconnect out or faulted on
+    // the samples it lost, every cycle of both paths was counted
+    assert!(running_cycles >= 2000, "{running_cycles} running cycles");
     assert_eq!(
         counted, 0,
         "allocations in the cycle over TCP with a reconnect"

@@ -80,13 +80,14 @@ fn closed_loop_over_udp_tracks_like_simulate() {
     );
 }
 
-/// Runs armed against a responder with `behaviour`; returns the outcome and its report.
-/// `max_missed_samples` is the default 3 where the test is about sample loss, else 20 (so that
-/// this VM's multi-millisecond stalls do not fault first).
+/// Runs armed against a responder with `behaviour`; returns the outcome, its report and the
+/// longest host stall a watcher thread saw meanwhile (us). `max_missed_samples` is the default
+/// 3 where the test is about sample loss, else 20 (so that this VM's multi-millisecond stalls
+/// do not fault first).
 fn fault_run(
     behaviour: Behaviour,
     duration_s: f64,
-) -> (pneuma_daemon::run::RunOutcome, common::Report) {
+) -> (pneuma_daemon::run::RunOutcome, common::Report, f64) {
     let _serial = common::exclusive();
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
@@ -98,79 +99,148 @@ fn fault_run(
     }
     let responder = Responder::start(plant, config.loop_.period_s(), 3, behaviour);
     config.bus.address = responder.daemon_address().parse().unwrap();
+    let watcher = testkit::stall::Watcher::start();
     let outcome = run_against(&config, duration_s);
-    (outcome, responder.stop())
+    let host_stall_us = watcher.stop();
+    (outcome, responder.stop(), host_stall_us)
+}
+
+/// [`fault_run`] with `check` over its outcome, up to 3 runs: a run that fails the check runs
+/// again (noted in the test report) only when the watcher saw a host stall of at least
+/// `stall_ms`, enough to lose the samples that fault the loop early; without one the failure
+/// stands at once, since it is what a regression would look like.
+fn fault_case(
+    test: &str,
+    behaviour: Behaviour,
+    duration_s: f64,
+    stall_ms: f64,
+    check: impl Fn(&pneuma_daemon::run::RunOutcome, &common::Report) -> Result<(), String>,
+) {
+    for attempt in 1..=3 {
+        let (outcome, report, host_stall_us) = fault_run(behaviour, duration_s);
+        let Err(problem) = check(&outcome, &report) else {
+            return;
+        };
+        if host_stall_us < stall_ms * 1e3 || attempt == 3 {
+            panic!("{problem} (longest host stall {host_stall_us:.0} us, run {attempt})");
+        }
+        testkit::report::rerun(
+            test,
+            attempt + 1,
+            3,
+            &format!("{problem}, after a host stall of {host_stall_us:.0} us"),
+        );
+    }
+}
+
+fn fault_names(outcome: &pneuma_daemon::run::RunOutcome) -> Vec<&'static str> {
+    outcome.stats.faults.iter().map(|f| f.fault).collect()
 }
 
 #[test]
 fn a_silent_daq_faults_and_gets_the_safe_command_within_max_missed_plus_one() {
     let silent_after = 400;
-    let (outcome, report) = fault_run(
-        Behaviour {
-            silent_after: Some(silent_after),
-            ..Default::default()
-        },
+    let behaviour = Behaviour {
+        silent_after: Some(silent_after),
+        ..Default::default()
+    };
+    fault_case(
+        "a_silent_daq_faults_and_gets_the_safe_command_within_max_missed_plus_one",
+        behaviour,
         1.0,
+        3.0,
+        |outcome, report| {
+            let faults = fault_names(outcome);
+            if faults.first() != Some(&"sensor_timeout") {
+                return Err(format!("faults {faults:?}, expected sensor_timeout first"));
+            }
+            let disabled_at = report.first_disable_at_sync.ok_or("no safe RPDO")?;
+            eprintln!("silent after SYNC {silent_after}, safe RPDO after SYNC {disabled_at}");
+            if !(disabled_at > silent_after && disabled_at <= silent_after + 3 + 1) {
+                return Err(format!(
+                    "safe command after SYNC {disabled_at}, DAQ silent after {silent_after}"
+                ));
+            }
+            if outcome.timing.final_state != "Fault" {
+                return Err(format!("final state {}", outcome.timing.final_state));
+            }
+            Ok(())
+        },
     );
-    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
-    assert_eq!(faults.first(), Some(&"sensor_timeout"), "{faults:?}");
-    let disabled_at = report.first_disable_at_sync.expect("a safe RPDO");
-    eprintln!("silent after SYNC {silent_after}, safe RPDO after SYNC {disabled_at}");
-    assert!(
-        disabled_at > silent_after && disabled_at <= silent_after + 3 + 1,
-        "safe command after SYNC {disabled_at}, DAQ silent after {silent_after}"
-    );
-    assert_eq!(outcome.timing.final_state, "Fault");
 }
 
 #[test]
 fn corrupted_tpdos_fault_as_e2e_errors() {
-    let (outcome, report) = fault_run(
-        Behaviour {
-            corrupt_tpdo_from: Some(300),
-            ..Default::default()
-        },
+    let behaviour = Behaviour {
+        corrupt_tpdo_from: Some(300),
+        ..Default::default()
+    };
+    fault_case(
+        "corrupted_tpdos_fault_as_e2e_errors",
+        behaviour,
         0.8,
-    );
-    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
-    assert_eq!(faults.first(), Some(&"e2e_error"), "{faults:?}");
-    assert!(
-        outcome.stats.e2e_errors >= 4,
-        "{}",
-        outcome.stats.e2e_errors
-    );
-    let disabled_at = report.first_disable_at_sync.expect("a safe RPDO");
-    assert!(
-        disabled_at <= 300 + 3,
-        "safe command after SYNC {disabled_at}"
+        3.0,
+        |outcome, report| {
+            let faults = fault_names(outcome);
+            if faults.first() != Some(&"e2e_error") {
+                return Err(format!("faults {faults:?}, expected e2e_error first"));
+            }
+            if outcome.stats.e2e_errors < 4 {
+                return Err(format!("{} E2E errors", outcome.stats.e2e_errors));
+            }
+            let disabled_at = report.first_disable_at_sync.ok_or("no safe RPDO")?;
+            if disabled_at > 300 + 3 {
+                return Err(format!("safe command after SYNC {disabled_at}"));
+            }
+            Ok(())
+        },
     );
 }
 
 #[test]
 fn an_emcy_and_a_lost_heartbeat_are_faults() {
-    let (outcome, _) = fault_run(
-        Behaviour {
-            emergency_at: Some(300),
-            ..Default::default()
-        },
+    let emergency = Behaviour {
+        emergency_at: Some(300),
+        ..Default::default()
+    };
+    fault_case(
+        "an_emcy_and_a_lost_heartbeat_are_faults",
+        emergency,
         0.6,
-    );
-    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
-    assert_eq!(faults, ["daq_emergency"]);
-
-    let (outcome, report) = fault_run(
-        Behaviour {
-            heartbeat_stop_after: Some(200),
-            ..Default::default()
+        20.0,
+        |outcome, _| match fault_names(outcome).as_slice() {
+            ["daq_emergency"] => Ok(()),
+            other => Err(format!("faults {other:?}, expected [daq_emergency]")),
         },
-        1.0,
     );
-    let faults: Vec<&str> = outcome.stats.faults.iter().map(|f| f.fault).collect();
-    assert_eq!(faults, ["heartbeat_lost"]);
-    // the heartbeat timeout is 350 ms: the fault comes 250..=450 ms after the last heartbeat
-    let at = outcome.stats.faults[0].cycle;
-    assert!((300..=800).contains(&at), "heartbeat fault at cycle {at}");
-    assert!(report.first_disable_at_sync.is_some());
+    let heartbeat = Behaviour {
+        heartbeat_stop_after: Some(200),
+        ..Default::default()
+    };
+    fault_case(
+        "an_emcy_and_a_lost_heartbeat_are_faults",
+        heartbeat,
+        1.0,
+        20.0,
+        |outcome, report| {
+            if fault_names(outcome) != ["heartbeat_lost"] {
+                return Err(format!(
+                    "faults {:?}, expected [heartbeat_lost]",
+                    fault_names(outcome)
+                ));
+            }
+            // the heartbeat timeout is 350 ms: the fault comes 250..=450 ms after the last
+            // heartbeat
+            let at = outcome.stats.faults[0].cycle;
+            if !(300..=800).contains(&at) {
+                return Err(format!("heartbeat fault at cycle {at}"));
+            }
+            report
+                .first_disable_at_sync
+                .map(|_| ())
+                .ok_or_else(|| "no safe RPDO".to_owned())
+        },
+    );
 }
 
 fn wait_for_state(

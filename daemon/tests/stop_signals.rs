@@ -13,7 +13,10 @@ use common::{scenario_config, Behaviour, Responder};
 fn stops_through_the_safe_command_on(signal: libc::c_int, name: &str) {
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    // this VM's stalls held through; max_missed_samples x T must fit the DAQ's RPDO deadline,
+    // stated alike (the responder counts its deadline in SYNCs, kept by the held command)
     config.loop_.max_missed_samples = 20;
+    config.bus.daq_rpdo_deadline_periods = 20;
     let responder = Responder::start(plant, config.loop_.period_s(), 3, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
     let dir = tempfile::tempdir().unwrap();

@@ -19,7 +19,7 @@ use crate::{
 /// The emulator SIGKILLed mid-run (sync-stepped): the daemon loses its samples.
 pub(crate) fn run_emulator_kill() -> MatrixRow {
     // the kill comes 1.8 s after the daemon's start, past cycle 1000
-    let (run, attempts) = run_past_early_faults("emulator kill", 1000, |attempt| {
+    let (run, attempts) = run_past_early_faults("emulator kill", 1000, false, |attempt| {
         run_stack(
             &axis_name("emukill", attempt as usize),
             Clock::SyncStepped,

@@ -147,6 +147,15 @@ struct Run {
     logger: serde_json::Value,
     rows: Vec<StateRow>,
     daemon_exit_ok: bool,
+    /// The longest host stall a watcher thread saw while the daemon ran, us.
+    host_stall_us: f64,
+}
+
+impl Run {
+    /// Whether a host stall long enough to lose `MAX_MISSED` samples in a row was seen.
+    fn stalled(&self) -> bool {
+        self.host_stall_us >= MAX_MISSED as f64 * PERIOD_S * 1e6
+    }
 }
 
 /// Run emulator + logger + daemon for `duration_s`; `during` runs while the daemon does.
@@ -164,9 +173,11 @@ fn run_stack(
     let mut emulator = spawn_emulator(&stack, clock, faults, rpdo_deadline_periods);
     let logger = stack.spawn_logger("run");
     std::thread::sleep(Duration::from_millis(200));
+    let watcher = testkit::stall::Watcher::start();
     let mut daemon = stack.daemon(&config).duration_s(duration_s).spawn();
     during(&stack, &mut daemon, &mut emulator);
     let daemon_run = stack.wait_daemon(daemon, duration_s);
+    let host_stall_us = watcher.stop();
     stop(logger, libc::SIGINT);
     stop(emulator, libc::SIGTERM);
     Run {
@@ -175,16 +186,23 @@ fn run_stack(
         plant: stack.read_json("plant.json"),
         logger: stack.read_json("run.json"),
         daemon_exit_ok: daemon_run.success,
+        host_stall_us,
         stack,
     }
 }
 
+/// The faults a host stall causes: samples lost or late past the in-cycle deadline, overruns.
+const STALL_FAULTS: [&str; 3] = ["sensor_timeout", "e2e_error", "overruns"];
+
 /// Runs `run` (given the attempt number) up to `ATTEMPTS` times while a fault latches before
-/// `inject_cycle` (a host stall, not the fault under test), noting each rerun in the report;
-/// returns the last run and how many there were.
+/// `inject_cycle` (not the fault under test), or, in a `calm` case (one that must raise
+/// nothing), while it raised only [`STALL_FAULTS`] and the watcher saw a host stall long
+/// enough to cause them; each rerun is noted in the report. Returns the last run and how many
+/// there were.
 fn run_past_early_faults(
     what: &str,
     inject_cycle: u64,
+    calm: bool,
     mut run: impl FnMut(u32) -> Run,
 ) -> (Run, u32) {
     let mut attempts = 0;
@@ -193,14 +211,28 @@ fn run_past_early_faults(
         let this = run(attempts);
         let raised = testkit::stack::faults(&this.stats);
         let early = raised.iter().any(|(_, cycle)| *cycle < inject_cycle);
-        if !early || attempts >= ATTEMPTS {
+        let stalled = calm
+            && !raised.is_empty()
+            && raised
+                .iter()
+                .all(|(name, _)| STALL_FAULTS.contains(&name.as_str()))
+            && this.stalled();
+        if !(early || stalled) || attempts >= ATTEMPTS {
             return (this, attempts);
         }
         testkit::report::rerun(
             "fault_matrix",
             attempts + 1,
             ATTEMPTS,
-            &format!("{what}: a fault before the injection {raised:?} (a host stall)"),
+            &format!(
+                "{what}: {raised:?} {} (a host stall of {:.0} us)",
+                if early {
+                    "before the injection"
+                } else {
+                    "in a case that raises nothing"
+                },
+                this.host_stall_us
+            ),
         );
     }
 }

@@ -252,17 +252,22 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
     };
     let mut specs = vec![spec.clone()];
     specs.extend(case.also.iter().map(|also| also.to_string()));
-    let (run, attempts) = run_past_early_faults(&spec, inject_cycle, |_| {
-        run_stack(
-            &axis_name("spec", index),
-            Clock::SyncStepped,
-            &specs,
-            case.limits,
-            RPDO_DEADLINE_PERIODS,
-            case.duration_s,
-            |_, _, _| {},
-        )
-    });
+    let (run, attempts) = run_past_early_faults(
+        &spec,
+        inject_cycle,
+        case.expected.starts_with("none"),
+        |_| {
+            run_stack(
+                &axis_name("spec", index),
+                Clock::SyncStepped,
+                &specs,
+                case.limits,
+                RPDO_DEADLINE_PERIODS,
+                case.duration_s,
+                |_, _, _| {},
+            )
+        },
+    );
     let raised = faults(&run.stats);
     let mut problems = Vec::new();
     if raised.iter().any(|(_, cycle)| *cycle < inject_cycle) {

@@ -18,7 +18,7 @@ const STALL_MS: u64 = 60;
 /// cycle after SIGCONT latches `stall` and commands the safe valve; the DAQ meanwhile went safe
 /// on its own deadline.
 pub(crate) fn run_stall() -> MatrixRow {
-    let (run, attempts) = run_past_early_faults("stall", 1000, |attempt| {
+    let (run, attempts) = run_past_early_faults("stall", 1000, false, |attempt| {
         run_stack(
             &axis_name("stall", attempt as usize),
             Clock::Realtime,

@@ -12,7 +12,7 @@ use testkit::stack::{binary, faults};
 
 use crate::{
     axis_name, exit_text, logs_cell, poller_binary, run_stack, Clock, ATTEMPTS,
-    RPDO_DEADLINE_PERIODS,
+    RPDO_DEADLINE_PERIODS, STALL_FAULTS,
 };
 
 /// One run (sync-stepped emulator, the daemon in real time) with four disturbances that must change nothing: a second logger and the
@@ -94,12 +94,19 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
         );
         (run, seen.into_inner().unwrap_or_else(|e| e.into_inner()))
     };
-    // A fault in a run where nothing should happen is run again (a VM stall long enough to
-    // trip max_missed_samples); a disturbance that really upsets the loop does so every time.
+    // A sample-loss fault in a run where nothing should happen is run again when the watcher
+    // saw a host stall long enough to trip max_missed_samples; a disturbance that really upsets
+    // the loop does so without one, and fails.
     let mut attempts = 1;
     let (run, seen) = loop {
         let (run, seen) = attempt(attempts);
-        if faults(&run.stats).is_empty() || attempts >= ATTEMPTS as usize {
+        let raised = faults(&run.stats);
+        let stalled = !raised.is_empty()
+            && raised
+                .iter()
+                .all(|(name, _)| STALL_FAULTS.contains(&name.as_str()))
+            && run.stalled();
+        if !stalled || attempts >= ATTEMPTS as usize {
             break (run, seen);
         }
         testkit::report::rerun(
@@ -107,8 +114,8 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
             attempts as u32 + 1,
             ATTEMPTS,
             &format!(
-                "a fault in the undisturbed run {attempts}: {:?} (a host stall)",
-                faults(&run.stats)
+                "a fault in the undisturbed run {attempts}: {raised:?} (a host stall of {:.0} us)",
+                run.host_stall_us
             ),
         );
         attempts += 1;
