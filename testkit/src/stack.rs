@@ -210,6 +210,7 @@ impl Stack {
             config: config.to_owned(),
             duration_s: 2.0,
             arm: true,
+            env: Vec::new(),
         }
     }
 
@@ -313,6 +314,7 @@ pub struct DaemonCommand<'a> {
     config: PathBuf,
     duration_s: f64,
     arm: bool,
+    env: Vec<(String, String)>,
 }
 
 /// What a daemon run left behind.
@@ -338,6 +340,12 @@ impl DaemonCommand<'_> {
         self
     }
 
+    /// An environment variable of the daemon (e.g. `NOTIFY_SOCKET`).
+    pub fn env(mut self, key: &str, value: &str) -> Self {
+        self.env.push((key.to_owned(), value.to_owned()));
+        self
+    }
+
     pub fn spawn(self) -> Child {
         let stack = self.stack;
         let _ = std::fs::remove_file(stack.path("stats.json"));
@@ -353,6 +361,8 @@ impl DaemonCommand<'_> {
             .arg(stack.path("stats.json"))
             .env("NO_COLOR", "1")
             .env("RUST_LOG", "info,iceoryx2_bb_loggers=error")
+            .env_remove("NOTIFY_SOCKET")
+            .envs(self.env.iter().map(|(key, value)| (key, value)))
             .stdout(Stdio::null())
             .stderr(stack.log_file("pneumad.stderr.log"))
             .spawn()

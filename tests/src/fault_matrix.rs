@@ -66,9 +66,10 @@ pub struct StateRow {
     pub cycle: u64,
     pub machine_state: u32,
     pub fault_flags: u32,
-    /// Desired and measured position, m.
+    /// Desired and measured position, m, and the desired speed, m/s.
     pub y_d: f64,
     pub y: f64,
+    pub y_d_dot: f64,
     /// Commanded valve opening (normalized).
     pub u: f64,
     /// Cumulative cycles without a valid sample.
@@ -91,11 +92,12 @@ pub fn parse_state_csv(text: &str) -> Result<Vec<StateRow>, String> {
         column("machine_state")?,
         column("fault_flags")?,
     );
-    let (c_y_d, c_y, c_u, c_missed) = (
+    let (c_y_d, c_y, c_u, c_missed, c_y_d_dot) = (
         column("y_d")?,
         column("y")?,
         column("u")?,
         column("missed_samples")?,
+        column("y_d_dot")?,
     );
     let mut rows = Vec::new();
     for (index, line) in lines.enumerate() {
@@ -111,6 +113,7 @@ pub fn parse_state_csv(text: &str) -> Result<Vec<StateRow>, String> {
             fault_flags: get(c_flags)?.parse().map_err(|_| bad())?,
             y_d: get(c_y_d)?.parse().map_err(|_| bad())?,
             y: get(c_y)?.parse().map_err(|_| bad())?,
+            y_d_dot: get(c_y_d_dot)?.parse().map_err(|_| bad())?,
             u: get(c_u)?.parse().map_err(|_| bad())?,
             missed_samples: get(c_missed)?.parse().map_err(|_| bad())?,
         });
@@ -150,16 +153,32 @@ pub fn check_recording(rows: &[StateRow]) -> RecordingCheck {
 }
 
 /// The first recorded cycle at or after `from_cycle` where |y - y_d| exceeds `limit_m` (the
-/// following-error condition as the daemon evaluates it on its own samples).
+/// following-error condition as the daemon evaluates it on its own samples). Only Running
+/// rows carry the reference the check used: a row out of Running publishes the trajectory's
+/// start, so the first row after a Running one is judged against that row's reference moved on
+/// by one period at its speed (`period_s`), which is what the loop checked in that cycle.
 pub fn first_following_error_cycle(
     rows: &[StateRow],
     from_cycle: u64,
     limit_m: f64,
+    period_s: f64,
 ) -> Option<u64> {
-    rows.iter()
-        .filter(|r| r.cycle >= from_cycle)
-        .find(|r| (r.y - r.y_d).abs() > limit_m)
-        .map(|r| r.cycle)
+    const RUNNING: u32 = 3;
+    let mut previous: Option<&StateRow> = None;
+    for row in rows {
+        let reference = if row.machine_state == RUNNING {
+            Some(row.y_d)
+        } else {
+            previous
+                .filter(|p| p.machine_state == RUNNING && p.cycle + 1 == row.cycle)
+                .map(|p| p.y_d + p.y_d_dot * period_s)
+        };
+        if row.cycle >= from_cycle && reference.is_some_and(|y_d| (row.y - y_d).abs() > limit_m) {
+            return Some(row.cycle);
+        }
+        previous = Some(row);
+    }
+    None
 }
 
 /// The last cycle before `fault_cycle` whose sample was valid (the cumulative missed count did
@@ -259,6 +278,7 @@ mod tests {
             fault_flags: flags,
             y_d: 0.5,
             y: 0.5 + cycle as f64 * 0.01,
+            y_d_dot: 0.0,
             u: if state == MACHINE_STATE_FAULT {
                 0.0
             } else {
@@ -283,17 +303,42 @@ mod tests {
         assert_eq!(check.fault_cycle, Some(7));
         assert_eq!(check.fault_cycle_u, Some(0.0));
         assert_eq!(last_valid_sample_before(&rows, 7), Some(4));
-        assert_eq!(first_following_error_cycle(&rows, 0, 0.055), Some(6));
+        assert_eq!(first_following_error_cycle(&rows, 0, 0.055, 0.001), Some(6));
+    }
+
+    /// The Fault row publishes the trajectory's start: the check's reference there is the last
+    /// Running row's moved on by one period at its speed.
+    #[test]
+    fn the_fault_row_is_judged_against_the_running_reference_moved_on() {
+        let running = |cycle: u64, y_d: f64| StateRow {
+            y_d,
+            y: 0.9,
+            y_d_dot: -10.0,
+            ..row(cycle, 3, 0, 0)
+        };
+        let fault = StateRow {
+            y_d: 0.85,
+            y: 0.9,
+            ..row(12, 4, 32, 0)
+        };
+        // 0.9 - 0.81 = 0.09 in the last Running row; the check saw 0.9 - (0.81 - 0.01) = 0.1
+        let rows = vec![running(10, 0.82), running(11, 0.81), fault];
+        assert_eq!(
+            first_following_error_cycle(&rows, 0, 0.095, 0.001),
+            Some(12)
+        );
+        assert_eq!(first_following_error_cycle(&rows, 0, 0.2, 0.001), None);
     }
 
     #[test]
     fn state_csv_is_read_by_column_name() {
         let csv =
-            "cycle,x,machine_state,fault_flags,y_d,y,u,missed_samples\n5,9,4,32,0.5,0.7,0,1\n";
+            "cycle,x,machine_state,fault_flags,y_d,y_d_dot,y,u,missed_samples\n5,9,4,32,0.5,-0.2,0.7,0,1\n";
         let rows = parse_state_csv(csv).unwrap();
         assert_eq!(rows[0].cycle, 5);
         assert_eq!(rows[0].fault_flags, 32);
         assert!((rows[0].y - 0.7).abs() < 1e-12);
+        assert!((rows[0].y_d_dot + 0.2).abs() < 1e-12);
         assert!(parse_state_csv("cycle\n1\n").is_err());
     }
 

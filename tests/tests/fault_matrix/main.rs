@@ -10,7 +10,8 @@
 //! --nocapture` (`PNEUMA_KEEP_TEST_DIRS=1` keeps each case's files). The processes start
 //! through `testkit::stack`; the cases are in [`spec_cases`] (emulator `--fault` specs),
 //! [`kills`] (emulator and daemon SIGKILLed), [`undisturbed`] (disturbances that must change
-//! nothing) and [`stops`] (the daemon stalled, stop signals).
+//! nothing), [`commands`] (trajectories repeated with a stuck sensor, a command flood) and
+//! [`stops`] (the daemon stalled, stop signals).
 //!
 //! Clocks: the emulator runs `--clock sync-stepped` (each SYNC is one plant period, node time j T
 //! at SYNC j, so "cycle" counts are exact and the trace's row j is SYNC j) except where the
@@ -33,6 +34,7 @@ use pneuma_tests::fault_matrix::{
 };
 use testkit::stack::{stop, EmulatorClock as Clock, Stack};
 
+mod commands;
 mod kills;
 mod spec_cases;
 mod stops;
@@ -169,12 +171,40 @@ fn run_stack(
     during: impl FnOnce(&Stack, &mut Child, &mut Child),
 ) -> Run {
     let stack = Stack::udp(axis);
+    run_on_stack(
+        stack,
+        clock,
+        faults,
+        limits,
+        rpdo_deadline_periods,
+        duration_s,
+        &[],
+        during,
+    )
+}
+
+/// [`run_stack`] on a given stack, with environment variables for the daemon.
+#[allow(clippy::too_many_arguments)]
+fn run_on_stack(
+    stack: Stack,
+    clock: Clock,
+    faults: &[String],
+    limits: &[(&str, f64)],
+    rpdo_deadline_periods: u64,
+    duration_s: f64,
+    daemon_env: &[(&str, String)],
+    during: impl FnOnce(&Stack, &mut Child, &mut Child),
+) -> Run {
     let config = daemon_config(&stack, clock, limits, rpdo_deadline_periods);
     let mut emulator = spawn_emulator(&stack, clock, faults, rpdo_deadline_periods);
     let logger = stack.spawn_logger("run");
     std::thread::sleep(Duration::from_millis(200));
     let watcher = testkit::stall::Watcher::start();
-    let mut daemon = stack.daemon(&config).duration_s(duration_s).spawn();
+    let mut command = stack.daemon(&config).duration_s(duration_s);
+    for (key, value) in daemon_env {
+        command = command.env(key, value);
+    }
+    let mut daemon = command.spawn();
     during(&stack, &mut daemon, &mut emulator);
     let daemon_run = stack.wait_daemon(daemon, duration_s);
     let host_stall_us = watcher.stop();
@@ -332,6 +362,8 @@ fn fault_matrix() {
         other_rows.push(kills::run_emulator_kill());
         other_rows.push(kills::run_daemon_kill());
         other_rows.extend(undisturbed::run_undisturbed());
+        other_rows.push(commands::run_repeated_trajectories_stuck_sensor());
+        other_rows.push(commands::run_command_flood());
         other_rows.push(stops::run_stall());
         other_rows.push(stops::run_stop_signal("SIGHUP", libc::SIGHUP));
         other_rows.push(stops::run_stop_signal("SIGQUIT", libc::SIGQUIT));

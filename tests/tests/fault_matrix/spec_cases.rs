@@ -368,7 +368,7 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
         Some((bound, note)) => (Some(*bound), note.clone()),
         None => {
             // Following error: the first recorded cycle where |y - y_d| > max exceeds, + 1.
-            match first_following_error_cycle(&run.rows, inject_cycle, MAX_FOLLOWING_ERROR_M) {
+            match first_following_error_cycle(&run.rows, inject_cycle, MAX_FOLLOWING_ERROR_M, PERIOD_S) {
                 Some(cycle) => (
                     Some(cycle - inject_cycle + 1),
                     format!(

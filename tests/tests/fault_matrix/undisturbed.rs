@@ -22,7 +22,8 @@ use crate::{
 pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
     struct Seen {
         check_config: (Option<i32>, String),
-        commands: Vec<(String, Option<i32>, String)>,
+        /// (row of COMMAND_ROWS, arguments, exit code, answer)
+        commands: Vec<(usize, String, Option<i32>, String)>,
     }
     let attempt = |index: usize| {
         let seen = Mutex::new(Seen {
@@ -65,29 +66,21 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
                         String::from_utf8_lossy(&out.stderr).into_owned(),
                     );
                 }
-                let axis = stack.axis();
-                for args in [
-                    vec![
-                        "trajectory",
-                        "sine",
-                        "--axis",
-                        axis,
-                        "--amplitude",
-                        "2",
-                        "--omega",
-                        "2",
-                    ],
-                    vec!["gains", "--axis", axis, "kp=-1"],
-                ] {
-                    let out = Command::new(binary("pneuma-supervisor"))
-                        .args(&args)
-                        .output();
-                    if let Ok(out) = out {
-                        seen.commands.push((
-                            args.join(" "),
-                            out.status.code(),
-                            String::from_utf8_lossy(&out.stdout).trim().to_owned(),
-                        ));
+                for (group, commands) in COMMAND_ROWS.iter().enumerate() {
+                    for args in commands.commands {
+                        let out = Command::new(binary("pneuma-supervisor"))
+                            .args(args.iter().take(2))
+                            .args(["--axis", stack.axis()])
+                            .args(args.iter().skip(2))
+                            .output();
+                        if let Ok(out) = out {
+                            seen.commands.push((
+                                group,
+                                args.join(" "),
+                                out.status.code(),
+                                String::from_utf8_lossy(&out.stdout).trim().to_owned(),
+                            ));
+                        }
                     }
                 }
             },
@@ -177,14 +170,47 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
         &run.stack.path("bad.toml").display().to_string(),
         "bad.toml",
     );
-    let commands_ok = seen.commands.len() == 2
-        && seen
-            .commands
-            .iter()
-            .all(|(_, code, out)| *code == Some(1) && out.contains("rejected"))
-        && calm
-        && y_d_bounded;
-    vec![
+    let command_rows = COMMAND_ROWS.iter().enumerate().map(|(group, spec)| {
+        let seen_here: Vec<_> = seen.commands.iter().filter(|c| c.0 == group).collect();
+        let ok = seen_here.len() == spec.commands.len()
+            && seen_here.iter().all(|(_, _, code, out)| {
+                *code == Some(1)
+                    && out.contains("rejected")
+                    && spec
+                        .answers_contain
+                        .iter()
+                        .all(|needle| out.contains(needle))
+            })
+            && calm
+            && y_d_bounded;
+        row(
+            spec.fault,
+            &spec
+                .commands
+                .iter()
+                .map(|args| format!("pneuma-supervisor {}", args.join(" ")))
+                .collect::<Vec<_>>()
+                .join("; "),
+            spec.expected,
+            format!(
+                "{}; y_d stayed in 0..1 m; {discarded_note}",
+                seen_here
+                    .iter()
+                    .map(|(_, args, code, out)| {
+                        format!("`{args}`: exit {} `{out}`", exit_text(*code))
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+            ok,
+            if ok {
+                String::new()
+            } else {
+                format!("commands {seen_here:?}; {problem_calm}")
+            },
+        )
+    });
+    let mut rows = vec![
         row(
             "logger killed",
             "SIGKILL to a second pneuma-logger record, 2 s in",
@@ -217,26 +243,49 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
                 format!("exit {code:?}, names key {names_key}, unit checks {unit_checks}; {problem_calm}")
             },
         ),
-        row(
-            "out-of-range command",
-            "pneuma-supervisor trajectory sine --amplitude 2 --omega 2; gains kp=-1",
-            "rejected, nothing changes",
-            format!(
-                "{}; y_d stayed in 0..1 m; {discarded_note}",
-                seen.commands
-                    .iter()
-                    .map(|(args, code, out)| {
-                        let args = args.replace(run.stack.axis(), "AXIS");
-                        format!("`{args}`: exit {} `{out}`", exit_text(*code))
-                    })
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            ),
-            commands_ok,
-            if commands_ok { String::new() } else { format!("commands {:?}; {problem_calm}", seen.commands) },
-        ),
-    ]
+    ];
+    rows.extend(command_rows);
+    rows
 }
+
+/// Operator commands sent while the calm run is Running, one row each group: every one must be
+/// rejected (exit 1, "rejected" and the given words in the answer) and change nothing.
+struct CommandRow {
+    fault: &'static str,
+    expected: &'static str,
+    /// Supervisor arguments; `--axis` goes after the first two.
+    commands: &'static [&'static [&'static str]],
+    answers_contain: &'static [&'static str],
+}
+
+const COMMAND_ROWS: [CommandRow; 3] = [
+    CommandRow {
+        fault: "out-of-range command",
+        expected: "rejected, nothing changes",
+        commands: &[
+            &["trajectory", "sine", "--amplitude", "2", "--omega", "2"],
+            &["gains", "kp=-1"],
+        ],
+        answers_contain: &[],
+    },
+    CommandRow {
+        fault: "trajectory beyond the axis's speed limit",
+        expected: "rejected naming limits.max_speed_mps and the value; the reference unchanged",
+        commands: &[
+            // 0.45 m x 50 rad/s = 22.5 m/s asked of an axis that reaches about 2
+            &["trajectory", "sine", "--amplitude", "0.45", "--omega", "50"],
+            // 0.45 m in 0.2 s: a peak of about 4.9 m/s
+            &["trajectory", "move", "--to", "0.95", "--time", "0.2"],
+        ],
+        answers_contain: &["limits.max_speed_mps"],
+    },
+    CommandRow {
+        fault: "dangerous gain",
+        expected: "rejected naming the range; a set with one bad gain applies none",
+        commands: &[&["gains", "kp=1e9"], &["gains", "kp=50", "phi=-1"]],
+        answers_contain: &[],
+    },
+];
 
 /// Rows of the transport faults that this transport cannot show.
 pub(crate) fn bus_off_row() -> MatrixRow {
