@@ -18,12 +18,19 @@ use crate::{
     PERIOD_S, RPDO_DEADLINE_PERIODS,
 };
 
-/// The supervisor's sine of the row (inside every limit: 0.6 m/s, 1.2 m/s^2).
-const SINE: [&str; 6] = ["--amplitude", "0.3", "--omega", "2", "--offset", "0.5"];
+/// The supervisor's trajectory of the row (inside every limit: a peak of about 1.3 m/s), sent
+/// again and again: each one starts a new move from the present reference, so the reference
+/// keeps heading for 0.3 m while the reading stays stuck near the top of the paper sine (0.9 m
+/// at 1 s). The second command comes 0.85 s in: a grace restarted by it would hold supervision
+/// off until 1.35 s; the fault comes within the bound of the condition instead.
+const MOVE: [&str; 5] = ["move", "--to", "0.3", "--time", "1"];
+/// Commands: the first at 0.6 s, then every 0.25 s.
+const COMMANDS: u32 = 10;
 
-/// The position sensor stuck at 1 s while an operator sends the same trajectory every 0.4 s
-/// (from 0.8 s, wall time of the sync-stepped co-simulation): each is accepted and starts
-/// bumplessly, and `following_error` still latches within its bound, counted from the arm.
+/// The position sensor stuck at 1 s while an operator sends the same trajectory every 0.25 s
+/// (from 0.6 s, wall time of the sync-stepped co-simulation): each is accepted until the fault
+/// and starts bumplessly, and `following_error` still latches within its bound, counted from
+/// the arm (a command that restarted the grace would hold it off for as long as they come).
 pub(crate) fn run_repeated_trajectories_stuck_sensor() -> MatrixRow {
     let spec = format!("stuck-sensor:position@{INJECT_S}s");
     let accepted = AtomicU64::new(0);
@@ -34,19 +41,19 @@ pub(crate) fn run_repeated_trajectories_stuck_sensor() -> MatrixRow {
         std::slice::from_ref(&spec),
         &[],
         RPDO_DEADLINE_PERIODS,
-        3.0,
+        4.0,
         |stack, _daemon, _emulator| {
-            std::thread::sleep(Duration::from_millis(800));
-            for _ in 0..5 {
+            std::thread::sleep(Duration::from_millis(600));
+            for _ in 0..COMMANDS {
                 let out = std::process::Command::new(binary("pneuma-supervisor"))
-                    .args(["trajectory", "sine", "--axis", stack.axis()])
-                    .args(SINE)
+                    .args(["trajectory", MOVE[0], "--axis", stack.axis()])
+                    .args(&MOVE[1..])
                     .output();
                 sent.fetch_add(1, Ordering::Relaxed);
                 if out.is_ok_and(|out| out.status.success()) {
                     accepted.fetch_add(1, Ordering::Relaxed);
                 }
-                std::thread::sleep(Duration::from_millis(400));
+                std::thread::sleep(Duration::from_millis(250));
             }
         },
     );
@@ -76,12 +83,12 @@ pub(crate) fn run_repeated_trajectories_stuck_sensor() -> MatrixRow {
     MatrixRow {
         fault: "position sensor stuck while trajectory commands keep coming".into(),
         injection: format!(
-            "pneuma-plant serve --fault {spec}; `pneuma-supervisor trajectory sine {}` every 0.4 s from 0.8 s",
-            SINE.join(" ")
+            "pneuma-plant serve --fault {spec}; `pneuma-supervisor trajectory {}` every 0.25 s from 0.6 s",
+            MOVE.join(" ")
         ),
         expected: "following_error: the grace runs from the arm, no command restarts it".into(),
         detected: format!(
-            "{} ({accepted} of {sent} commands accepted)",
+            "{} ({accepted} of {sent} commands accepted, the rest refused in Fault)",
             raised
                 .iter()
                 .map(|(name, cycle)| format!("{name} @ {cycle}"))
