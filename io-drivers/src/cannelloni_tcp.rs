@@ -26,12 +26,11 @@ use std::time::{Duration, Instant};
 
 use crate::bus::{passes_filters, Bus, BusCounters, BusError, BusState, CanFilter};
 use crate::cannelloni::{encode_frame, Malformed, MAX_FRAME_WIRE_LEN};
-use crate::cannelloni_tcp_connector::{
-    set_up, write_all_within, Connection, Connector, Endpoint, Retired,
-};
+use crate::cannelloni_tcp_connector::{set_up, Connection, Connector, Endpoint, Retired};
 pub use crate::cannelloni_tcp_connector::{CONNECT_TIMEOUT, RECONNECT_INTERVAL, SEND_TIMEOUT};
 use crate::frame::CanFrame;
 use crate::readiness::wait_readable;
+use crate::tcp_output::Written;
 
 /// Without a connection, `recv_deadline` looks for a new one this often until its deadline.
 pub const DISCONNECTED_POLL: Duration = Duration::from_micros(200);
@@ -215,12 +214,16 @@ impl Bus for CannelloniTcpBus {
             self.counters.tx_errors += 1;
             return Err(BusError::Unsupported("frame too long"));
         };
-        match write_all_within(&mut connection.stream, &wire[..len], SEND_TIMEOUT) {
-            Ok(true) => {
+        // never waits: a frame the socket takes in part is finished before the next one
+        match connection
+            .pending
+            .write_frame(&mut connection.stream, &wire[..len])
+        {
+            Ok(Written::Sent) => {
                 self.counters.tx_frames += 1;
                 Ok(())
             }
-            Ok(false) => {
+            Ok(Written::Dropped) => {
                 self.counters.tx_errors += 1;
                 // a kind-only error: nothing allocated on the caller's (real-time) thread
                 Err(BusError::io(

@@ -17,13 +17,14 @@ use std::time::{Duration, Instant};
 
 use crate::cannelloni::{Malformed, TcpStreamDecoder, TCP_HANDSHAKE};
 use crate::readiness::{wait_readable, wait_writable};
+use crate::tcp_output::PendingOutput;
 
 /// The client waits at least this long between connection attempts.
 pub const RECONNECT_INTERVAL: Duration = Duration::from_millis(500);
 /// One connection attempt of the client waits at most this long.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_millis(200);
-/// A frame that has started to go out is finished within this time, or the connection is dropped
-/// (a half-written frame would corrupt the stream).
+/// The handshake, written on the connector thread, goes out within this time or the connection
+/// is given up. (Frames never wait: see `crate::tcp_output`.)
 pub const SEND_TIMEOUT: Duration = Duration::from_millis(100);
 /// How often the connector thread looks at its flags when idle.
 const IDLE_POLL: Duration = Duration::from_millis(10);
@@ -34,6 +35,8 @@ pub struct Connection {
     /// The receiving half: handshake check and frame decoding over a buffer (pure state).
     pub decoder: TcpStreamDecoder,
     pub peer: SocketAddr,
+    /// The unsent end of a frame the socket took only part of.
+    pub pending: PendingOutput,
 }
 
 /// Why the caller gave a connection up (logged by the connector thread).
@@ -98,6 +101,7 @@ pub fn set_up(stream: TcpStream, peer: SocketAddr) -> Option<Connection> {
         stream,
         decoder: TcpStreamDecoder::new(TcpStreamDecoder::DEFAULT_CAPACITY),
         peer,
+        pending: PendingOutput::default(),
     })
 }
 

@@ -9,7 +9,9 @@
 //! - [`cannelloni`]: the cannelloni wire format (pure functions) and its rejection counters;
 //!   [`readiness`]: the nanosecond-deadline wait on a socket.
 //! - [`bus`]: the [`Bus`] trait and its types (errors, counters, filters, state).
-//! - transports: [`socketcan_bus`], [`cannelloni_udp`], [`cannelloni_tcp`].
+//! - transports: [`socketcan_bus`], [`cannelloni_udp`], [`cannelloni_tcp`] (its connections made
+//!   on [`cannelloni_tcp_connector`]'s thread, frames written without waiting by
+//!   [`tcp_output`]); [`bus_state`]: the controller state from error frames.
 //! - [`address`]: the one bus address syntax [`BusAddress`] and [`open_bus`].
 //! - [`protocol`]: the DAQ protocol's typed messages, COB-IDs, CRC-8 and counters;
 //!   [`e2e`]: the receiving side's check; [`signals`]: the DBC's signal table for tools;
@@ -32,6 +34,7 @@ pub mod readiness;
 pub mod scaling;
 pub mod signals;
 pub mod socketcan_bus;
+pub mod tcp_output;
 
 pub use address::{open_bus, BusAddress, BusAddressError};
 pub use bus::{Bus, BusCounters, BusError, BusState, CanFilter};
