@@ -85,13 +85,6 @@ pub struct SafetyStep {
     pub request: Option<Result<(), RequestRefused>>,
 }
 
-impl SafetyStep {
-    /// Whether the state changed.
-    pub fn changed(&self) -> bool {
-        self.previous != self.state
-    }
-}
-
 /// The state machine: current state and latched faults. Plain data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct SafetyMachine {
