@@ -21,21 +21,25 @@ static GLOBAL: testkit::alloc::CountingAllocator = testkit::alloc::CountingAlloc
 
 use testkit::alloc::allocations_during;
 
+/// A stalled (loaded, virtual) machine must not fault the loop out of Running: these tests are
+/// about allocations in the running cycle, the fault paths are tested elsewhere. The most the
+/// config bounds allow: 0.25 s of samples (the responder has no RPDO deadline of its own, so
+/// the daemon's is set to its ceiling), 1 s of overruns, following error off on purpose.
+fn stall_tolerant(config: &mut pneuma_daemon::DaemonConfig) {
+    config.bus.daq_rpdo_deadline_periods = 1000;
+    config.loop_.max_missed_samples = 500;
+    config.loop_.max_consecutive_overruns = 1000;
+    config.bus.heartbeat_timeout_ms = 60_000;
+    config.limits.allow_disabled = pneuma_daemon::config::Protections::default()
+        .with(pneuma_daemon::config::Protection::FollowingError);
+}
+
 #[test]
 fn ten_thousand_cycles_over_the_bus_allocate_nothing() {
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     // 2 kHz keeps the test at about 5 s; the loop's code path is the same at any period
     config.loop_.period_us = 500;
-    // stall tolerant: the most the config bounds allow (0.25 s of samples; the responder has
-    // no RPDO deadline of its own, so the daemon's bound is set to its ceiling)
-    config.bus.daq_rpdo_deadline_periods = 1000;
-    config.loop_.max_missed_samples = 500;
-    config.loop_.max_consecutive_overruns = 1000;
-    // a stalled (loaded, virtual) machine must not fault the loop out of Running: this test is
-    // about allocations in the running cycle, the fault paths are tested elsewhere
-    config.bus.heartbeat_timeout_ms = 60_000;
-    config.limits.allow_disabled = pneuma_daemon::config::Protections::default()
-        .with(pneuma_daemon::config::Protection::FollowingError);
+    stall_tolerant(&mut config);
     let responder = Responder::start(plant, config.loop_.period_s(), 11, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
 
@@ -138,14 +142,9 @@ fn cycles_over_tcp_with_a_reconnect_allocate_nothing() {
 
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.loop_.period_us = 500;
-    // the most the config bounds allow (as above); a reconnect that loses more samples than
-    // that faults the loop, and the fault path must not allocate either
-    config.bus.daq_rpdo_deadline_periods = 1000;
-    config.loop_.max_missed_samples = 500;
-    config.loop_.max_consecutive_overruns = 1000;
-    config.bus.heartbeat_timeout_ms = 60_000;
-    config.limits.allow_disabled = pneuma_daemon::config::Protections::default()
-        .with(pneuma_daemon::config::Protection::FollowingError);
+    // a reconnect that loses more samples than the tolerance faults the loop, and the fault
+    // path must not allocate either
+    stall_tolerant(&mut config);
     // the DAQ: a TCP server on loopback; the daemon connects through the proxy
     let server =
         io_drivers::cannelloni_tcp::CannelloniTcpBus::listen("127.0.0.1:0".parse().unwrap())
