@@ -32,6 +32,12 @@ type Loop = ControlLoop<CanDaq, SimulatedClock>;
 fn config() -> (DaemonConfig, plant_emulator::PlantConfig) {
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    // The in-cycle TPDO wait is wall-clock (CanDaq checks it before every frame); the in-process
+    // DAQ answers a SYNC while it is sent, integrating the plant over one period. A 10 ms period
+    // with the widest wait leaves 9 ms for that on a loaded machine (it takes tens of
+    // microseconds), so every answer is read in its own cycle and the cycle counts stay exact.
+    config.loop_.period_us = 10_000;
+    config.bus.tpdo_deadline_fraction = 0.9;
     (config, plant)
 }
 
