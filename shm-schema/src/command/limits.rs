@@ -73,25 +73,8 @@ impl CommandLimits {
         peak_speed_mps: f64,
         peak_acceleration_mps2: f64,
     ) -> Result<(), Violation> {
+        self.check_speed_and_acceleration(peak_speed_mps, peak_acceleration_mps2)?;
         let (low, high) = self.window();
-        if !at_most(peak_speed_mps, self.max_speed_mps) {
-            return Err(Violation::above(
-                "peak speed",
-                peak_speed_mps,
-                "m/s",
-                "limits.max_speed_mps",
-                self.max_speed_mps,
-            ));
-        }
-        if !at_most(peak_acceleration_mps2, self.max_acceleration_mps2) {
-            return Err(Violation::above(
-                "peak acceleration",
-                peak_acceleration_mps2,
-                "m/s^2",
-                "limits.max_acceleration_mps2",
-                self.max_acceleration_mps2,
-            ));
-        }
         if !at_most(low.min(start_m), min_m) {
             return Err(Violation::below(
                 "reference position",
@@ -108,6 +91,33 @@ impl CommandLimits {
                 "m",
                 "the window's high end (limits.position_max_m, cylinder stroke less margin)",
                 high,
+            ));
+        }
+        Ok(())
+    }
+
+    /// Checks a reference's peak |speed| and |acceleration| against the limits.
+    pub fn check_speed_and_acceleration(
+        &self,
+        peak_speed_mps: f64,
+        peak_acceleration_mps2: f64,
+    ) -> Result<(), Violation> {
+        if !at_most(peak_speed_mps, self.max_speed_mps) {
+            return Err(Violation::above(
+                "peak speed",
+                peak_speed_mps,
+                "m/s",
+                "limits.max_speed_mps",
+                self.max_speed_mps,
+            ));
+        }
+        if !at_most(peak_acceleration_mps2, self.max_acceleration_mps2) {
+            return Err(Violation::above(
+                "peak acceleration",
+                peak_acceleration_mps2,
+                "m/s^2",
+                "limits.max_acceleration_mps2",
+                self.max_acceleration_mps2,
             ));
         }
         Ok(())

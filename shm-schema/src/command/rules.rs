@@ -45,18 +45,12 @@ impl Command {
                         &format!("omega must be in (0, {}] rad/s", limits.max_omega_rad_s),
                     ));
                 }
-                let peaks = limits.check_peaks(
-                    offset_m,
-                    offset_m - amplitude_m,
-                    offset_m + amplitude_m,
-                    amplitude_m * omega_rad_s,
-                    amplitude_m * omega_rad_s * omega_rad_s,
-                );
-                if let Err(violation) = peaks {
-                    if violation.key.starts_with("limits.max_") {
-                        return Err(Rejection::limit(&violation));
-                    }
-                }
+                limits
+                    .check_speed_and_acceleration(
+                        amplitude_m * omega_rad_s,
+                        amplitude_m * omega_rad_s * omega_rad_s,
+                    )
+                    .map_err(|violation| Rejection::limit(&violation))?;
                 if offset_m - amplitude_m < low || offset_m + amplitude_m > high {
                     return Err(Rejection::new(
                         RejectReason::TrajectoryOutsideStroke,
@@ -340,6 +334,46 @@ mod tests {
     use super::*;
 
     use crate::command::{GainKey, GainSet};
+
+    /// The rules' boundaries: a value exactly at a limit is accepted, one past it refused (the
+    /// window here is [0.25, 0.75] m, binary-exact).
+    #[test]
+    fn limits_are_inclusive_and_each_bound_is_checked_on_its_own() {
+        let limits = CommandLimits {
+            margin_m: 0.25,
+            ..CommandLimits::default()
+        };
+        assert_eq!(limits.window(), (0.25, 0.75));
+        let reason = |command: Command| command.validate(&limits).map_err(|r| r.reason);
+        let sine = |amplitude_m, offset_m| Command::TrajectorySine {
+            amplitude_m,
+            omega_rad_s: 1.0,
+            offset_m,
+        };
+        // a sine spanning the window exactly, and a hold (amplitude 0)
+        assert_eq!(reason(sine(0.25, 0.5)), Ok(()));
+        assert_eq!(reason(sine(0.0, 0.5)), Ok(()));
+        // past the low end only, past the high end only
+        assert_eq!(
+            reason(sine(0.1, 0.3)),
+            Err(RejectReason::TrajectoryOutsideStroke)
+        );
+        assert_eq!(
+            reason(sine(0.1, 0.7)),
+            Err(RejectReason::TrajectoryOutsideStroke)
+        );
+        let to = |to_m, time_s| Command::TrajectoryMove { to_m, time_s };
+        assert_eq!(reason(to(0.25, 1.0)), Ok(()));
+        assert_eq!(reason(to(0.75, 1.0)), Ok(()));
+        assert_eq!(reason(to(0.5, limits.min_move_time_s)), Ok(()));
+        assert_eq!(
+            reason(to(0.5, limits.min_move_time_s * 0.99)),
+            Err(RejectReason::InvalidTrajectory)
+        );
+        // one value not finite is enough
+        assert_eq!(reason(to(0.5, f64::NAN)), Err(RejectReason::NotFinite));
+        assert_eq!(reason(to(f64::INFINITY, 1.0)), Err(RejectReason::NotFinite));
+    }
 
     #[test]
     fn value_rules() {
