@@ -122,44 +122,20 @@ impl Command {
         }
     }
 
+    /// The operator's text for a [`Self::state_reason`] refusal in `state`.
     fn state_rejection(&self, reason: RejectReason, state: MachineState) -> Rejection {
-        let texts: Result<(), Rejection> = match (self, state) {
-            (
-                Self::TrajectorySine { .. } | Self::TrajectoryMove { .. },
-                MachineState::Ready | MachineState::Running,
-            ) => Ok(()),
-            (Self::TrajectorySine { .. } | Self::TrajectoryMove { .. }, other) => {
-                Err(Rejection::new(
-                    RejectReason::WrongState,
-                    &format!(
-                        "rejected in state {}: a trajectory needs Ready or Running",
-                        other.name()
-                    ),
-                ))
-            }
-            (Self::Arm, MachineState::Ready) => Ok(()),
-            (Self::Arm, MachineState::Fault) => Err(Rejection::new(
-                RejectReason::ArmWhileFaulted,
-                "cannot arm while faulted: reset first",
-            )),
-            (Self::Arm, MachineState::Running) => Err(Rejection::new(
-                RejectReason::AlreadyRunning,
-                "already running",
-            )),
-            (Self::Arm, other) => Err(Rejection::new(
-                RejectReason::NotReady,
-                &format!("cannot arm in {}", other.name()),
-            )),
-            (Self::Reset, MachineState::Fault) => Ok(()),
-            (Self::Reset, other) => Err(Rejection::new(
-                RejectReason::NotFaulted,
-                &format!("nothing to reset in {}", other.name()),
-            )),
-            _ => Ok(()),
+        let text = match reason {
+            RejectReason::WrongState => format!(
+                "rejected in state {}: a trajectory needs Ready or Running",
+                state.name()
+            ),
+            RejectReason::ArmWhileFaulted => "cannot arm while faulted: reset first".to_owned(),
+            RejectReason::AlreadyRunning => "already running".to_owned(),
+            RejectReason::NotReady => format!("cannot arm in {}", state.name()),
+            RejectReason::NotFaulted => format!("nothing to reset in {}", state.name()),
+            other => other.name().to_owned(),
         };
-        texts
-            .err()
-            .unwrap_or_else(|| Rejection::new(reason, reason.name()))
+        Rejection::new(reason, &text)
     }
 }
 
@@ -578,6 +554,18 @@ mod tests {
         }
         let r = sine.check_state(Fault).unwrap_err();
         assert!(r.text.contains("state Fault"), "{}", r.text);
+        // each refusal's text says why, naming the state where it matters
+        let text = |c: Command, s: MachineState| c.check_state(s).unwrap_err().text;
+        assert_eq!(text(Command::Reset, Ready), "nothing to reset in Ready");
+        assert_eq!(
+            text(Command::Arm, PreOperational),
+            "cannot arm in PreOperational"
+        );
+        assert_eq!(
+            text(Command::Arm, Fault),
+            "cannot arm while faulted: reset first"
+        );
+        assert_eq!(text(Command::Arm, Running), "already running");
         assert_eq!(
             reason(Command::Arm, Running),
             Err(RejectReason::AlreadyRunning)
