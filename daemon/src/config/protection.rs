@@ -261,3 +261,167 @@ impl DaemonConfig {
         problems
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Sets a value at its limit (`false`) or one step past it (`true`).
+    type Edit = dyn Fn(&mut DaemonConfig, bool);
+
+    /// The keys `protection_problems` names for the default config with `edit` applied.
+    fn refused(edit: impl FnOnce(&mut DaemonConfig)) -> Vec<String> {
+        let mut config = DaemonConfig::default();
+        edit(&mut config);
+        config
+            .protection_problems()
+            .into_iter()
+            .map(|problem| problem.field)
+            .collect()
+    }
+
+    /// Every bound holds at its limit and refuses one step past it, naming its key; a
+    /// protection switched off on purpose lifts its own bound and no other.
+    #[test]
+    fn each_bound_holds_at_its_limit_and_refuses_past_it() {
+        assert!(refused(|_| {}).is_empty());
+        let stroke = DaemonConfig::default().cylinder.stroke_m;
+        let cases: Vec<(&str, Box<Edit>)> = vec![
+            (
+                "loop.max_missed_samples",
+                // the DAQ's deadline of 3 periods (default) bounds it ...
+                Box::new(|c, past| c.loop_.max_missed_samples = if past { 4 } else { 3 }),
+            ),
+            (
+                "loop.max_missed_samples",
+                // ... and 0.25 s does, whatever the deadline
+                Box::new(|c, past| {
+                    c.bus.daq_rpdo_deadline_periods = 1000;
+                    c.loop_.max_missed_samples = if past { 251 } else { 250 };
+                }),
+            ),
+            (
+                "bus.daq_rpdo_deadline_periods",
+                Box::new(|c, past| {
+                    c.bus.daq_rpdo_deadline_periods = if past { 1001 } else { 1000 }
+                }),
+            ),
+            (
+                "bus.daq_rpdo_deadline_periods",
+                Box::new(|c, past| {
+                    c.loop_.max_missed_samples = 0;
+                    c.bus.daq_rpdo_deadline_periods = if past { 0 } else { 1 };
+                }),
+            ),
+            (
+                "loop.max_consecutive_overruns",
+                Box::new(|c, past| {
+                    c.loop_.max_consecutive_overruns = if past { 1001 } else { 1000 }
+                }),
+            ),
+            (
+                "limits.max_following_error_m",
+                Box::new(move |c, past| {
+                    c.limits.max_following_error_m = if past { stroke + 0.01 } else { stroke }
+                }),
+            ),
+            (
+                "limits.following_error_grace_s",
+                Box::new(|c, past| {
+                    c.limits.following_error_grace_s = if past { 10.01 } else { 10.0 }
+                }),
+            ),
+            (
+                "limits.min_pressure_pa",
+                Box::new(|c, past| c.limits.min_pressure_pa = if past { 9_999.0 } else { 1e4 }),
+            ),
+            (
+                "limits.min_pressure_pa",
+                Box::new(|c, past| {
+                    c.limits.min_pressure_pa = if past {
+                        ATMOSPHERE_PA + 1.0
+                    } else {
+                        ATMOSPHERE_PA
+                    }
+                }),
+            ),
+            (
+                "limits.max_pressure_pa",
+                Box::new(|c, past| {
+                    c.limits.max_pressure_pa = if past { 1.1e6 + 1.0 } else { 1.1e6 }
+                }),
+            ),
+            (
+                "limits.position_min_m",
+                Box::new(move |c, past| {
+                    c.limits.position_min_m = -0.05 * stroke - if past { 1e-3 } else { 0.0 }
+                }),
+            ),
+            (
+                "limits.position_max_m",
+                Box::new(move |c, past| {
+                    c.limits.position_max_m = 1.05 * stroke + if past { 1e-3 } else { 0.0 }
+                }),
+            ),
+            (
+                "limits.max_speed_mps",
+                Box::new(|c, past| c.limits.max_speed_mps = if past { 10.01 } else { 10.0 }),
+            ),
+            (
+                "limits.max_speed_mps",
+                Box::new(|c, past| c.limits.max_speed_mps = if past { 0.0 } else { 1e-3 }),
+            ),
+            (
+                "limits.max_acceleration_mps2",
+                Box::new(|c, past| {
+                    c.limits.max_acceleration_mps2 = if past { 1000.1 } else { 1000.0 }
+                }),
+            ),
+            (
+                "limits.gain_ramp_s",
+                Box::new(|c, past| c.limits.gain_ramp_s = if past { 10.01 } else { 10.0 }),
+            ),
+            (
+                "limits.gain_ramp_s",
+                Box::new(|c, past| c.limits.gain_ramp_s = if past { -0.01 } else { 0.0 }),
+            ),
+        ];
+        for (key, edit) in &cases {
+            assert_eq!(
+                refused(|c| edit(c, false)),
+                Vec::<String>::new(),
+                "{key} at its limit"
+            );
+            assert_eq!(
+                refused(|c| edit(c, true)),
+                vec![key.to_string()],
+                "{key} past it"
+            );
+        }
+        // switched off on purpose: that bound is lifted, the others stay
+        let off = |protection| Protections::default().with(protection);
+        assert!(refused(|c| {
+            c.limits.allow_disabled = off(Protection::Overruns);
+            c.loop_.max_consecutive_overruns = u32::MAX;
+        })
+        .is_empty());
+        assert!(refused(|c| {
+            c.limits.allow_disabled = off(Protection::FollowingError);
+            c.limits.max_following_error_m = 1e9;
+            c.limits.following_error_grace_s = 1e9;
+        })
+        .is_empty());
+        assert!(refused(|c| {
+            c.limits.allow_disabled = off(Protection::MinPressure);
+            c.limits.min_pressure_pa = 0.0;
+        })
+        .is_empty());
+        assert_eq!(
+            refused(|c| {
+                c.limits.allow_disabled = off(Protection::Overruns);
+                c.limits.min_pressure_pa = 0.0;
+            }),
+            vec!["limits.min_pressure_pa".to_owned()]
+        );
+    }
+}
