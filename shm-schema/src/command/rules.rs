@@ -351,6 +351,26 @@ mod tests {
         assert_eq!(reason(to(f64::INFINITY, 1.0)), Err(RejectReason::NotFinite));
     }
 
+    /// Every wire code has its own snake_case name (the supervisor prints and the logger
+    /// records them), and the code round-trips.
+    #[test]
+    fn each_reject_reason_has_its_own_snake_case_name() {
+        let reasons: Vec<RejectReason> = (0..64).filter_map(RejectReason::from_code).collect();
+        assert!(reasons.len() >= 20, "{reasons:?}");
+        let mut names: Vec<&str> = reasons.iter().map(|r| r.name()).collect();
+        for (reason, name) in reasons.iter().zip(&names) {
+            assert_eq!(RejectReason::from_code(*reason as u32), Some(*reason));
+            assert!(
+                !name.is_empty() && name.chars().all(|c| c.is_ascii_lowercase() || c == '_'),
+                "{reason:?}: {name:?}"
+            );
+        }
+        assert_eq!(RejectReason::LimitExceeded.name(), "limit_exceeded");
+        names.sort_unstable();
+        names.dedup();
+        assert_eq!(names.len(), reasons.len(), "names are not distinct");
+    }
+
     #[test]
     fn value_rules() {
         let limits = CommandLimits::default();
