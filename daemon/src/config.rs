@@ -476,6 +476,43 @@ impl SimulationFile {
 mod tests {
     use super::*;
 
+    /// `[bus]`'s own ranges, each at its ends and one step past.
+    #[test]
+    fn bus_ranges_hold_at_their_ends_and_refuse_past_them() {
+        let fields = |edit: &dyn Fn(&mut BusConfig)| {
+            let mut bus = BusConfig::default();
+            edit(&mut bus);
+            bus.problems()
+                .into_iter()
+                .map(|p| p.field)
+                .collect::<Vec<_>>()
+        };
+        assert!(fields(&|_| {}).is_empty());
+        for ok in [0.9, 1e-6] {
+            assert!(
+                fields(&|b| b.tpdo_deadline_fraction = ok).is_empty(),
+                "{ok}"
+            );
+        }
+        for bad in [0.0, 0.91, f64::NAN, f64::INFINITY, -0.1] {
+            assert_eq!(
+                fields(&|b| b.tpdo_deadline_fraction = bad),
+                ["tpdo_deadline_fraction"],
+                "{bad}"
+            );
+        }
+        for ok in [150, 60_000] {
+            assert!(fields(&|b| b.heartbeat_timeout_ms = ok).is_empty(), "{ok}");
+        }
+        for bad in [149, 60_001] {
+            assert_eq!(
+                fields(&|b| b.heartbeat_timeout_ms = bad),
+                ["heartbeat_timeout_ms"],
+                "{bad}"
+            );
+        }
+    }
+
     #[test]
     fn empty_file_gives_defaults() {
         let f = SimulationFile::from_toml_str("").unwrap();
