@@ -60,7 +60,10 @@ fn main() {
         config.realtime.priority = PRIORITY;
         config.realtime.lock_memory = true;
         config.realtime.hold_cpu_dma_latency = true;
-        config.loop_.max_missed_samples = 1000;
+        // the bench measures the loop's timing, not its faults: the most the config bounds
+        // allow (0.25 s of samples, the DAQ's deadline stated to match; 1 s of overruns)
+        config.bus.daq_rpdo_deadline_periods = 250;
+        config.loop_.max_missed_samples = 250;
         config.loop_.max_consecutive_overruns = 1000;
         let period_s = config.loop_.period_s();
         let responder = match transport {

@@ -515,8 +515,13 @@ fn vcan_closed_loop_tracks_like_simulate() {
     plant.integrator.step_s = VCAN_PLANT_STEP_S;
     config.loop_.period_us = VCAN_PERIOD_US;
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
+    // a co-simulation: wall-clock overruns mean nothing against the SYNC-stepped responder
+    // (switched off on purpose), and 50 held samples (0.25 s, the bounds' ceiling) need the
+    // DAQ's deadline stated as 50 (the responder's is kept by the held command)
+    config.limits.allow_disabled = pneuma_daemon::config::Protections::default()
+        .with(pneuma_daemon::config::Protection::Overruns);
     config.loop_.max_missed_samples = 50;
-    config.loop_.max_consecutive_overruns = 100_000;
+    config.bus.daq_rpdo_deadline_periods = 50;
     config.bus.tpdo_deadline_fraction = 0.9;
     let address = format!("socketcan:{iface}");
     let daq_bus = io_drivers::open_bus(&address.parse().unwrap()).unwrap();
@@ -578,10 +583,13 @@ fn vcan_a_silent_daq_gets_the_safe_command_within_max_missed_plus_one() {
     config.trajectory.kind = pneumatics::TrajectoryKind::Hold;
     config.loop_.period_us = VCAN_PERIOD_US;
     config.loop_.overrun_policy = pneuma_rt::OverrunPolicy::CatchUp;
-    config.loop_.max_consecutive_overruns = 100_000;
+    config.limits.allow_disabled = pneuma_daemon::config::Protections::default()
+        .with(pneuma_daemon::config::Protection::Overruns);
     // held samples before the fault: a guest stall below 10 periods does not fault the loop
-    // before the silence; the bound below follows the setting
+    // before the silence; the bound below follows the setting (and max_missed_samples x T must
+    // fit the DAQ's RPDO deadline, stated alike)
     config.loop_.max_missed_samples = 10;
+    config.bus.daq_rpdo_deadline_periods = 10;
     config.bus.tpdo_deadline_fraction = 0.9;
     let max_missed = u64::from(config.loop_.max_missed_samples);
     let address = format!("socketcan:{iface}");
