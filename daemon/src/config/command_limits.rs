@@ -100,3 +100,59 @@ impl DaemonConfig {
         problems
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every `[limits]` and `[cylinder]` value commands are checked against reaches them (a
+    /// site's own stroke, window, speed, acceleration and gain ranges, not the defaults).
+    #[test]
+    fn command_limits_carry_the_sites_values() {
+        let mut config = DaemonConfig::default();
+        config.cylinder.stroke_m = 0.5;
+        config.limits.position_min_m = 0.02;
+        config.limits.position_max_m = 0.45;
+        config.limits.max_speed_mps = 1.25;
+        config.limits.max_acceleration_mps2 = 40.0;
+        config.limits.gains.kp = [10.0, 100.0];
+        let limits = config.command_limits();
+        assert_eq!(limits.stroke_m, 0.5);
+        assert_eq!((limits.position_min_m, limits.position_max_m), (0.02, 0.45));
+        assert_eq!(limits.max_speed_mps, 1.25);
+        assert_eq!(limits.max_acceleration_mps2, 40.0);
+        assert_eq!(limits.gains.range(GainKey::Kp), [10.0, 100.0]);
+    }
+
+    /// A gain range must be a positive, ordered pair holding the configured gain; each problem
+    /// names its key.
+    #[test]
+    fn gain_ranges_must_be_ordered_positive_and_hold_the_configured_gain() {
+        let problems = |edit: &dyn Fn(&mut DaemonConfig)| {
+            let mut config = DaemonConfig::default();
+            edit(&mut config);
+            config
+                .gain_range_problems()
+                .into_iter()
+                .map(|p| p.field)
+                .collect::<Vec<_>>()
+        };
+        assert!(problems(&|_| {}).is_empty());
+        let kp = GainRanges::config_key(GainKey::Kp).to_owned();
+        let gain = DaemonConfig::default().controller.k_p_per_s;
+        for bad in [
+            [0.0, 100.0],
+            [50.0, 10.0],
+            [f64::NAN, 100.0],
+            [gain * 2.0, gain * 3.0],
+            [gain / 3.0, gain / 2.0],
+        ] {
+            assert_eq!(
+                problems(&|c| c.limits.gains.kp = bad),
+                [kp.clone()],
+                "{bad:?}"
+            );
+        }
+        assert!(problems(&|c| c.limits.gains.kp = [gain, gain]).is_empty());
+    }
+}
