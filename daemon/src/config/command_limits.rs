@@ -149,7 +149,7 @@ mod tests {
         ] {
             assert_eq!(
                 problems(&|c| c.limits.gains.kp = bad),
-                [kp.clone()],
+                std::slice::from_ref(&kp),
                 "{bad:?}"
             );
         }
