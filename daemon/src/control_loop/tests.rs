@@ -167,3 +167,18 @@ fn overruns_skip_missed_deadlines() {
     assert_eq!(lp.next_cycle(), 3);
     assert_eq!(s.overruns, 2);
 }
+
+/// Traces and summaries name a cycle's faults by the first flag in the schema's order.
+#[test]
+fn the_first_fault_name_follows_the_schemas_order() {
+    assert_eq!(first_fault_name(FaultFlags::NONE), "none");
+    assert_eq!(
+        first_fault_name(FaultFlags::SENSOR_TIMEOUT),
+        "sensor_timeout"
+    );
+    let (first, _) = FaultFlags::NAMED[0];
+    let (_, last_name) = FaultFlags::NAMED[FaultFlags::NAMED.len() - 1];
+    let (last, _) = FaultFlags::NAMED[FaultFlags::NAMED.len() - 1];
+    assert_eq!(first_fault_name(last), last_name);
+    assert_eq!(first_fault_name(first.union(last)), FaultFlags::NAMED[0].1);
+}
