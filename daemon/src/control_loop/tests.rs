@@ -182,3 +182,23 @@ fn the_first_fault_name_follows_the_schemas_order() {
     assert_eq!(first_fault_name(last), last_name);
     assert_eq!(first_fault_name(first.union(last)), FaultFlags::NAMED[0].1);
 }
+
+/// `make_safe` (the shutdown and panic paths) hands the DAQ its safe command at once, outside a
+/// cycle, whatever the state.
+#[test]
+fn make_safe_commands_the_safe_valve_outside_a_cycle() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let daq = FixedDaq {
+        drop_from: u64::MAX,
+        writes: 0,
+        safes: 0,
+    };
+    let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
+    for _ in 0..3 {
+        lp.run_cycle();
+    }
+    let (writes, safes) = (lp.daq().writes, lp.daq().safes);
+    lp.make_safe();
+    assert_eq!((lp.daq().writes, lp.daq().safes), (writes, safes + 1));
+}
