@@ -202,3 +202,31 @@ fn make_safe_commands_the_safe_valve_outside_a_cycle() {
     lp.make_safe();
     assert_eq!((lp.daq().writes, lp.daq().safes), (writes, safes + 1));
 }
+
+/// The sample's clock fields and the missed-sample count: time = cycle x T from the loop's
+/// start, run time from the arm, and one missed sample counted per cycle without one while the
+/// samples are checked (Ready, Running), none in Fault.
+#[test]
+fn time_run_time_and_missed_samples_are_counted_per_cycle() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let period_s = cfg.loop_.period_s();
+    let daq = FixedDaq {
+        drop_from: 5,
+        writes: 0,
+        safes: 0,
+    };
+    let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
+    let samples: Vec<CycleSample> = (0..12).map(|_| lp.run_cycle()).collect();
+    for s in &samples {
+        assert!(
+            (s.time_s - s.cycle as f64 * period_s).abs() < 1e-12,
+            "{}",
+            s.time_s
+        );
+    }
+    assert!((samples[4].run_time_s - samples[4].cycle as f64 * period_s).abs() < 1e-12);
+    let missed: Vec<u64> = samples.iter().map(|s| s.missed_samples).collect();
+    // cycles 5..=8 miss their sample (the 4th latches the fault), then Fault counts none
+    assert_eq!(missed, [0, 0, 0, 0, 0, 1, 2, 3, 4, 4, 4, 4]);
+}
