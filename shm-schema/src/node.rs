@@ -447,25 +447,14 @@ impl ShmNode {
                 .last_state
                 .machine_state()
                 .unwrap_or(MachineState::Boot);
-            let (kind_code, mut response) = match request.decode() {
+            let (kind_code, response) = match request.decode() {
                 Ok(command) => (command.kind() as u32, handler(command)),
                 Err(error) => (
                     request.kind,
                     CommandResponse::rejected(0, current_state, &error.rejection()),
                 ),
             };
-            response.request_id = request.request_id;
-            response.schema_version = SCHEMA_VERSION;
-            if let Err(error) = active_request.send_copy(response) {
-                tracing::debug!(?error, "client left before its answer");
-            }
-            let (event_kind, detail) = if response.is_accepted() {
-                (EventKind::CommandAccepted, 0)
-            } else {
-                (EventKind::CommandRejected, response.reason)
-            };
-            self.publish_event(event_kind, kind_code, detail, response.text.as_str());
-            self.stats.commands_answered += 1;
+            self.send_answer(&active_request, kind_code, request.request_id, response);
             answered += 1;
         }
         Ok(answered)

@@ -5,24 +5,9 @@
 use super::*;
 use shm_schema::Command;
 
-/// A DAQ whose position sensor is stuck at `position_m` (pressures plausible).
-pub(super) struct StuckDaq {
-    pub position_m: f64,
-}
-
-impl DaqPort for StuckDaq {
-    fn read(&mut self, _cycle: u64) -> Result<Measurement, SampleFault> {
-        Ok(Measurement {
-            position_m: self.position_m,
-            pressure_1_pa: 4e5,
-            pressure_2_pa: 4e5,
-            supply_pressure_pa: 7e5,
-            truth: None,
-        })
-    }
-    fn write(&mut self, _cycle: u64, _command: ValveCommand) {}
-    fn safe(&mut self) {}
-}
+/// A DAQ whose position sensor is stuck at `position_m` (pressures plausible): the fuzz
+/// harness's DAQ, its position left where it is set.
+use crate::command_harness::HarnessDaq as StuckDaq;
 
 /// A sine command every 0.4 s (shorter than the 0.5 s grace) with the position sensor stuck at
 /// the sine's centre: following-error supervision starts at the arm and is not restarted by
