@@ -22,6 +22,7 @@
 pub mod address;
 pub mod bus;
 pub mod bus_state;
+pub mod canopen;
 pub mod cannelloni;
 pub mod cannelloni_tcp;
 pub mod cannelloni_tcp_connector;
