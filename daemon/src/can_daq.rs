@@ -132,7 +132,7 @@ impl CanDaq {
             bus,
             node: node_id,
             checker: E2eChecker::new(node_id),
-            scaling: config.scaling,
+            scaling: config.scaling.sensors(),
             tpdo_wait: Duration::from_nanos((period_ns as f64 * tpdo_deadline_fraction) as u64),
             heartbeat_timeout_ns: u64::from(heartbeat_timeout_ms) * 1_000_000,
             nmt_start,

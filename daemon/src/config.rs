@@ -11,7 +11,7 @@
 //! splits those two off and parses the rest as a [`DaemonConfig`], so the two schemas cannot
 //! drift apart.
 
-use io_drivers::{BusAddress, NodeId, SensorScaling};
+use io_drivers::{BusAddress, NodeId};
 use pneuma_rt::{OverrunPolicy, RtConfig};
 use pneumatics::model::{CylinderParams, InvalidParam};
 use pneumatics::{
@@ -20,13 +20,21 @@ use pneumatics::{
 };
 use serde::{Deserialize, Serialize};
 
+mod cia401;
 mod command_limits;
 mod limits;
 mod protection;
+mod scaling;
+
+pub use cia401::{
+    cia401_problems, BusProfile, Cia401Config, Cia401Inputs, ValveScaling,
+    MAX_CONSUMER_HEARTBEAT_MS,
+};
 
 pub use command_limits::GainRangesConfig;
 pub use limits::LimitsConfig;
 pub use protection::{Protection, Protections};
+pub use scaling::ScalingConfig;
 
 /// A configuration that cannot be used: the dotted key and why, or a TOML syntax/type error.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -95,6 +103,9 @@ impl Default for LoopConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BusConfig {
+    /// The DAQ's protocol: "pneuma" (default; pneuma-daq.dbc) or "cia401" (a standard
+    /// CiA 301 / CiA 401 I/O module, set up over SDO from `[cia401]`, docs/cia401.md).
+    pub profile: BusProfile,
     /// Where the DAQ is (io-drivers' address syntax): `socketcan:IFACE`,
     /// `cannelloni:LOCAL_IP:LOCAL_PORT:REMOTE_IP:REMOTE_PORT`, `cannelloni-tcp-server:IP:PORT`
     /// or `cannelloni-tcp:IP:PORT`. Default `cannelloni:127.0.0.1:20001:127.0.0.1:20000`
@@ -168,6 +179,7 @@ impl Default for BusConfig {
                 local: std::net::SocketAddr::from(([127, 0, 0, 1], 20001)),
                 remote: std::net::SocketAddr::from(([127, 0, 0, 1], 20000)),
             },
+            profile: BusProfile::Pneuma,
             node_id: NodeId::default(),
             tpdo_deadline_fraction: 0.4,
             heartbeat_timeout_ms: 350,
@@ -253,8 +265,11 @@ pub struct DaemonConfig {
     pub bus: BusConfig,
     /// `[realtime]`: RT setup of the loop thread (`pneumad run`).
     pub realtime: RtConfig,
-    /// `[scaling]`: raw DAQ counts to SI (`pneumad run`; defaults: pneuma-daq.dbc).
-    pub scaling: SensorScaling,
+    /// `[cia401]`: the CiA 401 module's set-up (`bus.profile = "cia401"` only).
+    pub cia401: Cia401Config,
+    /// `[scaling]`: raw DAQ counts to SI (`pneumad run`; defaults: pneuma-daq.dbc), and the
+    /// CiA 401 valve output (`[scaling.valve]`).
+    pub scaling: ScalingConfig,
     /// `[shm]`: shared-memory publishing and commands (`pneumad run`).
     pub shm: ShmConfig,
 }
@@ -335,11 +350,17 @@ impl DaemonConfig {
                 e.reason,
             )));
         }
-        if let Err(e) = self.scaling.validate() {
+        if let Err(e) = self.scaling.sensors().validate() {
             problems.push(ConfigError::Invalid(InvalidParam::new(
                 format!("scaling.{}", e.field),
                 e.reason,
             )));
+        }
+        for e in self.scaling.valve.problems() {
+            problems.push(prefixed("scaling.valve", e));
+        }
+        if self.bus.profile == BusProfile::Cia401 {
+            problems.extend(cia401_problems(self).into_iter().map(ConfigError::Invalid));
         }
         if let Err(e) = shm_schema::AxisName::new(&self.shm.axis) {
             problems.push(ConfigError::Invalid(InvalidParam::new(

@@ -20,6 +20,8 @@
 //!   Fault), pure;
 //! - [`can_daq`]: the DAQ over a CAN bus ([`can_daq::CanDaq`]: SYNC, TPDO wait with E2E
 //!   checks, RPDO, heartbeat, EMCY, NMT);
+//! - [`cia401`]: a standard CiA 401 I/O module as the DAQ (`bus.profile = "cia401"`: SDO
+//!   start-up, [`cia401::Cia401Daq`]); [`bus_daq`]: the port `run` builds by profile;
 //! - [`run`]: `pneumad run`: the RT thread, the service thread, signals, shutdown;
 //! - [`service`]: the non-RT service thread (shm publishing, commands, diagnostics, notify);
 //! - [`notify`]: the systemd notify protocol (sd_notify over `$NOTIFY_SOCKET`);
@@ -29,7 +31,9 @@
 //! - [`sim_trace`]: simulate's trace rows, summary and CSV, plain data;
 //! - [`plots`]: PNG figures in the style of the paper's figures 3-8.
 
+pub mod bus_daq;
 pub mod can_daq;
+pub mod cia401;
 pub mod clock;
 pub mod command_harness;
 pub mod config;

@@ -22,8 +22,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Run the control loop in real time against the DAQ on the CAN bus of [bus], publishing
-    /// over shared memory and serving commands; stops on SIGTERM/SIGINT/SIGHUP/SIGQUIT/SIGABRT or after --duration,
+    /// Run the control loop in real time against the DAQ on the CAN bus of [bus] (bus.profile
+    /// "pneuma": the pneuma DAQ; "cia401": a CiA 401 I/O module, set up over SDO from
+    /// [cia401] first, daemon/pneumad.cia401.example.toml), publishing over shared memory and serving commands; stops on SIGTERM/SIGINT/SIGHUP/SIGQUIT/SIGABRT or after --duration,
     /// with the valve at the safe command.
     Run(RunArgs),
     /// Check a config file: exit 0 and a summary when valid, exit 2 and one line per problem
@@ -220,12 +221,35 @@ fn check_config(args: CheckConfigArgs) -> Result<(), Failure> {
         config.loop_.max_consecutive_overruns
     );
     println!(
-        "  bus: {} node 0x{:02X}, TPDO deadline {} T, heartbeat timeout {} ms",
+        "  bus: {:?} profile, {} node 0x{:02X}, TPDO deadline {} T, heartbeat timeout {} ms",
+        config.bus.profile,
         config.bus.address,
         config.bus.node_id.get(),
         config.bus.tpdo_deadline_fraction,
         config.bus.heartbeat_timeout_ms
     );
+    if config.bus.profile == pneuma_daemon::config::BusProfile::Cia401 {
+        let c = &config.cia401;
+        println!(
+            "  cia401: master node 0x{:02X} heartbeat {} ms; module heartbeat {} ms (lost after \
+             {} ms), consumer {} ms -> error value {}; TPDO{} type {}, RPDO{} type {}, SYNC {}",
+            c.master_node_id.get(),
+            c.master_heartbeat_ms,
+            c.module_heartbeat_ms,
+            c.heartbeat_timeout_ms(),
+            c.module_consumer_heartbeat_ms,
+            config.cia401_valve_error_value(),
+            c.tpdo,
+            c.tpdo_transmission_type,
+            c.rpdo,
+            c.rpdo_transmission_type,
+            if c.sync_counter {
+                "with counter"
+            } else {
+                "DLC 0"
+            }
+        );
+    }
     println!(
         "  realtime: SCHED_FIFO {} cpus {:?} lock_memory {} require_realtime {}",
         config.realtime.priority,

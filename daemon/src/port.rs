@@ -125,6 +125,9 @@ pub struct DaqCounters {
     pub bus_state_changes: u64,
     /// Time from sending SYNC to sending the valve command in the last cycle, ns (0: none).
     pub sync_to_command_ns: u64,
+    /// CiA 401 profile: TPDOs received outside their SYNC window (before this cycle's SYNC
+    /// or after its in-cycle deadline), not used as a sample.
+    pub stale_tpdos: u64,
 }
 
 /// The loop's I/O: one DAQ with sensors and the valve. Per cycle the loop calls `read` once,

@@ -4,7 +4,8 @@
 //! Threads:
 //! - the **RT thread** (SCHED_FIFO, memory locked, stack prefaulted, pinned, from `[realtime]`;
 //!   a refusal runs on at normal priority with a loud warning, or fails the start with
-//!   `require_realtime = true`) owns `ControlLoop<CanDaq, RtClock>` and runs the cycles; after
+//!   `require_realtime = true`) owns `ControlLoop<BusDaq, RtClock>` (the pneuma DAQ, or a CiA 401 module set up over SDO
+//!   first, by `bus.profile`) and runs the cycles; after
 //!   each it pushes the sample into a lock-free SPSC ring (never blocking: a full ring drops
 //!   and counts), bumps the cycle counter (an `AtomicU64` the watchdog reads) and applies the
 //!   validated commands waiting in another ring. The whole loop runs under `catch_unwind`: on a
@@ -28,9 +29,11 @@ use io_drivers::{open_bus, BusAddress};
 use pneuma_rt::{monotonic_now_ns, RtReport};
 use shm_schema::{AxisName, RejectReason, ShmNode, ShmNodeOptions};
 
+use crate::bus_daq::BusDaq;
 use crate::can_daq::CanDaq;
+use crate::cia401::{start_module, Cia401Daq, StartupError};
 use crate::clock::RtClock;
-use crate::config::DaemonConfig;
+use crate::config::{BusProfile, DaemonConfig};
 use crate::control_loop::ControlLoop;
 use crate::notify::Notifier;
 use crate::port::{CycleClock, DaqPort};
@@ -81,6 +84,9 @@ pub enum RunError {
     /// The RT thread panicked (the valve was put to the safe command first).
     #[error("the RT thread panicked: {0}")]
     Panicked(String),
+    /// The CiA 401 module could not be set up (`bus.profile = "cia401"`).
+    #[error("{0}")]
+    Cia401Startup(#[from] StartupError),
     /// Anything else (bus, shm, threads), with context.
     #[error("{0:#}")]
     Other(#[from] anyhow::Error),
@@ -206,7 +212,19 @@ pub fn run(
     let bus = open_bus(&config.bus.address)
         .with_context(|| format!("opening bus {}", config.bus.address))?;
     tracing::info!(bus = %config.bus.address, node_id = config.bus.node_id.get(), "bus open");
-    let daq = CanDaq::new(bus, config).context("setting the bus's receive filters")?;
+    let daq = match config.bus.profile {
+        BusProfile::Pneuma => {
+            BusDaq::Pneuma(CanDaq::new(bus, config).context("setting the bus's receive filters")?)
+        }
+        BusProfile::Cia401 => {
+            let mut bus = bus;
+            // SDO set-up before the loop (blocking, logging; never on the RT thread)
+            let layout = start_module(bus.as_mut(), config)?;
+            BusDaq::Cia401(
+                Cia401Daq::new(bus, config, layout).context("setting the bus's receive filters")?,
+            )
+        }
+    };
 
     let (mut sample_tx, sample_rx) = rtrb::RingBuffer::<RingSample>::new(SAMPLE_RING_CAPACITY);
     let (command_tx, mut command_rx) =

@@ -321,3 +321,53 @@ fn the_old_sample_time_spelling_is_accepted_with_a_deprecation_warning() {
         );
     }
 }
+
+const CIA401_EXAMPLE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/pneumad.cia401.example.toml");
+
+#[test]
+fn check_config_accepts_the_cia401_example_and_names_each_bad_cia401_key() {
+    let out = pneumad(&["check-config", CIA401_EXAMPLE]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("Cia401 profile"), "{stdout}");
+    assert!(
+        stdout.contains("consumer 100 ms -> error value 16384"),
+        "{stdout}"
+    );
+
+    let tmp = tempfile::tempdir().unwrap();
+    let bad = tmp.path().join("bad.toml");
+    let example = std::fs::read_to_string(CIA401_EXAMPLE).unwrap();
+    let text = example
+        .replace("master_node_id = 1", "master_node_id = 16")
+        .replace(
+            "module_consumer_heartbeat_ms = 100",
+            "module_consumer_heartbeat_ms = 5000",
+        )
+        .replace("error_behaviour = 0", "error_behaviour = 1")
+        .replace(
+            "rpdo_transmission_type = 255",
+            "rpdo_transmission_type = 250",
+        )
+        .replace("# valve_error_value = 16384", "valve_error_value = 0")
+        .replace("half_range = 16383", "half_range = 0");
+    std::fs::write(&bad, text).unwrap();
+    let out = pneumad(&["check-config", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8(out.stderr).unwrap();
+    for key in [
+        "cia401.master_node_id",
+        "cia401.module_consumer_heartbeat_ms",
+        "cia401.error_behaviour",
+        "cia401.rpdo_transmission_type",
+        "cia401.valve_error_value",
+        "scaling.valve.half_range",
+    ] {
+        let lines = stderr.lines().filter(|l| l.contains(key)).count();
+        assert_eq!(lines, 1, "{key} should be named on one line:\n{stderr}");
+    }
+}
