@@ -56,6 +56,8 @@ pub struct RunAccumulator {
     tracking_count: u64,
     tracking_max_mm: f64,
     final_state: MachineState,
+    q_hat: QHatKgps,
+    stale_tpdos: u64,
 }
 
 impl Default for RunAccumulator {
@@ -87,6 +89,8 @@ impl RunAccumulator {
             tracking_count: 0,
             tracking_max_mm: 0.0,
             final_state: MachineState::Boot,
+            q_hat: QHatKgps::default(),
+            stale_tpdos: 0,
         }
     }
 
@@ -98,7 +102,12 @@ impl RunAccumulator {
         self.e2e_errors = sample.daq.e2e_errors;
         self.rpdo_rejected_reports = sample.daq.rpdo_rejected_reports;
         self.foreign_rpdos = sample.daq.foreign_rpdos;
+        self.stale_tpdos = sample.daq.stale_tpdos;
         self.final_state = sample.state;
+        if sample.state == MachineState::Running {
+            self.q_hat
+                .record(sample.run_time_s, sample.output.q_hat_kgps);
+        }
         self.wake_latency
             .record(sample.cycle, sample.wake_latency_ns);
         self.exec_time.record(sample.cycle, sample.execution_ns);
@@ -173,6 +182,8 @@ impl RunAccumulator {
                 max_after_2s: self.tracking_max_mm,
             },
             realtime,
+            q_hat_kgps: self.q_hat,
+            stale_tpdos: self.stale_tpdos,
         }
     }
 
@@ -254,6 +265,42 @@ pub struct RunStats {
     pub tracking_error_mm: TrackingErrorMm,
     /// Real-time setup fully granted (SCHED_FIFO, memory locked, affinity as asked).
     pub realtime: bool,
+    /// Q_hat [Q1_fill, Q1_exh, Q2_fill, Q2_exh] while Running, kg/s.
+    pub q_hat_kgps: QHatKgps,
+    /// CiA 401 profile: TPDOs received outside their SYNC window.
+    pub stale_tpdos: u64,
+}
+
+/// Q_hat [Q1_fill, Q1_exh, Q2_fill, Q2_exh] of a run, kg/s (while Running, by trajectory
+/// time): at 1 s, its range from 1 s on, and the last value. Plain data.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+pub struct QHatKgps {
+    /// The first Running cycle at or after 1 s (`None`: the run did not get there).
+    pub at_1s: Option<[f64; 4]>,
+    /// Smallest of each from 1 s on (0 until then).
+    pub min_after_1s: [f64; 4],
+    /// Largest of each from 1 s on.
+    pub max_after_1s: [f64; 4],
+    /// The last Running cycle's.
+    pub last: [f64; 4],
+}
+
+impl QHatKgps {
+    fn record(&mut self, run_time_s: f64, q_hat: [f64; 4]) {
+        self.last = q_hat;
+        if run_time_s < 1.0 - 1e-9 {
+            return;
+        }
+        if self.at_1s.is_none() {
+            self.at_1s = Some(q_hat);
+            self.min_after_1s = q_hat;
+            self.max_after_1s = q_hat;
+        }
+        for (i, q) in q_hat.iter().enumerate() {
+            self.min_after_1s[i] = self.min_after_1s[i].min(*q);
+            self.max_after_1s[i] = self.max_after_1s[i].max(*q);
+        }
+    }
 }
 
 /// The `--timing-json` document: full latency summaries and the in-cycle time.

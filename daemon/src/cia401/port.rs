@@ -32,7 +32,6 @@
 
 use std::time::{Duration, Instant};
 
-use io_drivers::canopen::PdoField;
 use io_drivers::protocol::{
     next_counter, Nmt, NmtCommand, NmtState, COB_EMCY_BASE, COB_HEARTBEAT_BASE, COB_SYNC,
     EMCY_NO_ERROR,

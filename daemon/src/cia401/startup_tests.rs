@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use io_drivers::canopen::od::MAX_OBJECT_LEN;
 use io_drivers::canopen::{ObjectDictionary, SdoAbortCode, SdoServer};
