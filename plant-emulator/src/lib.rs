@@ -20,7 +20,17 @@
 //! CANopen-style DAQ node on the bus (pure state machine behind `pneuma-plant serve`), its
 //! fault injection and the serve config. `daq_node`, `daq_faults` and `serve_config` are its
 //! old paths, kept as re-exports.
+//!
+//! Beside it, the plant as a standard CANopen CiA 301 / CiA 401 I/O module (module
+//! [`cia401`]): [`cia401::Cia401Node`] behind `pneuma-plant serve --profile cia401`, with an
+//! object dictionary served by SDO, configurable PDOs (CiA 401 predefined connection set:
+//! TPDO2 = 0x6401:1..4 analog inputs position, p1, p2, supply; RPDO2 = 0x6411:1 the valve),
+//! NMT, heartbeat producer and consumer (the consumer timeout drives the output to
+//! 0x6444:1, the closed centre by default) and EMCY; its EDS is
+//! `plant-emulator/pneuma-plant-cia401.eds`. The shell drives either node through
+//! [`serve_node::ServeNode`].
 
+pub mod cia401;
 pub mod command;
 pub mod config;
 pub mod daq;
@@ -29,6 +39,7 @@ pub mod offline;
 pub mod plant;
 pub mod rng;
 pub mod sensors;
+pub mod serve_node;
 pub mod valve;
 
 pub use daq::serve_config;

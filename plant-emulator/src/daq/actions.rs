@@ -41,11 +41,11 @@ impl Actions {
         self.len
     }
 
-    pub(super) fn is_full(&self) -> bool {
+    pub(crate) fn is_full(&self) -> bool {
         self.len == MAX_ACTION_FRAMES
     }
 
-    pub(super) fn push(&mut self, frame: CanFrame) -> bool {
+    pub(crate) fn push(&mut self, frame: CanFrame) -> bool {
         if self.is_full() {
             return false;
         }

@@ -42,7 +42,7 @@ impl ClockMode {
 
 /// The whole number of integrator steps of `step_s` in a period, if it is one (then a period
 /// is integrated as that many `Plant::step_by` calls, bit-identical to `run_offline`).
-pub(super) fn whole_steps_per_period(period_s: f64, step_s: f64) -> Option<u64> {
+pub(crate) fn whole_steps_per_period(period_s: f64, step_s: f64) -> Option<u64> {
     let steps = period_s / step_s;
     if (steps - steps.round()).abs() < 1e-9 * steps && steps >= 1.0 {
         Some(steps.round() as u64)

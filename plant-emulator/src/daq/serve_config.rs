@@ -1,5 +1,6 @@
 //! The config file of `pneuma-plant serve`: the plant config (every section of
-//! `plant.example.toml`) plus a `[daq]` table for the node (see `serve.example.toml`, which
+//! `plant.example.toml`) plus a `[daq]` table for the node and a `[cia401]` table for the
+//! scalings of `--profile cia401` ([`Cia401Config`]) (see `serve.example.toml`, which
 //! lists every key with its default; a test keeps the two equal). Every key is optional;
 //! unknown keys are errors; problems name their dotted key (`daq.period_s: ...`).
 
@@ -10,6 +11,7 @@ use serde::{Deserialize, Serialize};
 use super::clock::ClockMode;
 use super::fault_spec::FaultSpec;
 use super::settings::NodeSettings;
+use crate::cia401::{Cia401Config, Cia401ConfigProblem};
 use crate::config::{ConfigError, PlantConfig};
 
 /// Longest nominal period accepted, s.
@@ -132,8 +134,11 @@ impl DaqConfig {
             );
         }
         for (i, spec) in self.faults.iter().enumerate() {
+            // either profile's grammar (`serve` parses them again for its --profile)
             if let Err(e) = FaultSpec::parse(spec) {
-                bad(&format!("faults[{i}]"), e.to_string());
+                if crate::cia401::Cia401FaultSpec::parse(spec).is_err() {
+                    bad(&format!("faults[{i}]"), e.to_string());
+                }
             }
         }
         for problem in self.realtime.problems() {
@@ -156,11 +161,13 @@ impl DaqConfig {
     }
 }
 
-/// The whole serve config: `[daq]` and the plant.
+/// The whole serve config: `[daq]`, `[cia401]` and the plant.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ServeConfig {
     /// The node.
     pub daq: DaqConfig,
+    /// The CiA 401 profile's scalings (used by `--profile cia401` only).
+    pub cia401: Cia401Config,
     /// The plant (as `pneuma-plant offline --config` reads it).
     pub plant: PlantConfig,
 }
@@ -174,6 +181,9 @@ pub enum ServeConfigError {
     /// Out-of-range values in `[daq]`.
     #[error("serve config: {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
     Invalid(Vec<DaqConfigProblem>),
+    /// Out-of-range values in `[cia401]`.
+    #[error("serve config: {}", .0.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
+    InvalidCia401(Vec<Cia401ConfigProblem>),
     /// The plant sections.
     #[error(transparent)]
     Plant(#[from] ConfigError),
@@ -194,10 +204,20 @@ impl ServeConfig {
         if !problems.is_empty() {
             return Err(ServeConfigError::Invalid(problems));
         }
+        let cia401 = match table.remove("cia401") {
+            Some(value) => value
+                .try_into::<Cia401Config>()
+                .map_err(|e| ServeConfigError::Parse(format!("[cia401]: {e}")))?,
+            None => Cia401Config::default(),
+        };
+        let problems = cia401.problems();
+        if !problems.is_empty() {
+            return Err(ServeConfigError::InvalidCia401(problems));
+        }
         // the rest is the plant config, validated (and its keys named) by PlantConfig
         let rest = toml::to_string(&table).map_err(|e| ServeConfigError::Parse(e.to_string()))?;
         let plant = PlantConfig::from_toml_str(&rest)?;
-        Ok(ServeConfig { daq, plant })
+        Ok(ServeConfig { daq, cia401, plant })
     }
 }
 
@@ -252,6 +272,11 @@ mod tests {
             ("[daq.realtime]\npriority = 0", "daq.realtime.priority"),
             ("[cylinder]\nmass_kg = -1.0", "cylinder.mass_kg"),
             ("[cylinder\n", "serve config"),
+            (
+                "[cia401]\nvalve_half_range_raw = 0",
+                "cia401.valve_half_range_raw",
+            ),
+            ("[cia401]\nspeed = 1", "unknown field"),
         ] {
             let error = ServeConfig::from_toml_str(text).unwrap_err().to_string();
             assert!(error.contains(needle), "{text}: {error}");

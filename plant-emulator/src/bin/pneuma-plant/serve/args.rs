@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 
 use io_drivers::{BusAddress, NodeId};
+use plant_emulator::cia401::Cia401FaultSpec;
 use plant_emulator::daq_faults::FaultControl;
 use plant_emulator::{ClockMode, FaultSpec, ServeConfig};
 
@@ -32,11 +33,49 @@ DURATION: a number with us, ms or s (bare number = s). Kinds:
   second-master               once: an RPDO1 from this node, as another master would send
 Examples: drop-tpdo:0.1  delay-tpdo:300us  offset-sensor:p1:20000  corrupt-crc@1.5s
 At run time faults are switched by the fault control frame on 0x680+node id (0x690):
-`pneuma-plant fault-frame SPEC` prints it for `pneuma-can send`.";
+`pneuma-plant fault-frame SPEC` prints it for `pneuma-can send`.
+Under --profile cia401: corrupt-crc, freeze-counter, ignore-enable, safe-state and
+second-master are refused (pneuma-profile frames only); drop-tpdo, duplicate-tpdo and
+delay-tpdo act on every TPDO; one more kind:
+  ignore-consumer             the heartbeat consumer (0x1016) never fires
+(control frame kind code 17: 690#0111000000000000 switches it on for node 0x10).";
+
+const PROFILE_HELP: &str = "\
+Profile of the node on the bus:
+  pneuma  the reference DAQ firmware (io-drivers/pneuma-daq.dbc: E2E-protected TPDO1/TPDO2,
+          RPDO1 with enable bit and deadline; docs/design.md#the-can-protocol). Default.
+  cia401  a standard CANopen CiA 301 / CiA 401 I/O module (docs/cia401.md; EDS
+          plant-emulator/pneuma-plant-cia401.eds): SDO server; analog inputs 0x6401:1..4
+          (position, p1, p2, supply; raw 0..32767 = 0..stroke m and 0..1e6 Pa abs), analog
+          output 0x6411:1 (valve; u = (raw - 16384) / 16383); TPDO2 (0x280+id) = 0x6401:1..4
+          every 10 ms, RPDO2 (0x300+id) = 0x6411:1 (predefined connection set); heartbeat
+          0x1017 = 100 ms; heartbeat consumer 0x1016 -> EMCY 0x8130, output to 0x6444:1
+          (16384, closed) and 0x1029 (to pre-operational). No RPDO deadline. Scalings: the
+          [cia401] table of --config. --rpdo-deadline-periods and daq.heartbeat_interval_s do
+          not apply.";
+
+/// The node profile of `serve --profile`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Profile {
+    /// The pneuma DAQ protocol (io-drivers/pneuma-daq.dbc).
+    Pneuma,
+    /// A CANopen CiA 401 I/O module.
+    Cia401,
+}
+
+/// The `--fault` specs, parsed for the profile.
+#[derive(Debug, Clone)]
+pub(super) enum SettledFaults {
+    Pneuma(Vec<FaultSpec>),
+    Cia401(Vec<Cia401FaultSpec>),
+}
 
 /// Arguments of `pneuma-plant serve`.
 #[derive(Debug, clap::Args)]
 pub struct ServeArgs {
+    /// Node profile: pneuma (default) or cia401 (a CANopen CiA 401 I/O module).
+    #[arg(long, value_enum, default_value = "pneuma", long_help = PROFILE_HELP)]
+    pub(super) profile: Profile,
     /// Bus address: socketcan:IFACE | cannelloni:LOCAL_IP:LOCAL_PORT:REMOTE_IP:REMOTE_PORT |
     /// cannelloni-tcp-server:LISTEN_IP:PORT | cannelloni-tcp:SERVER_IP:PORT (or daq.bus in
     /// the config).
@@ -148,7 +187,7 @@ pub fn fault_frame(args: &FaultFrameArgs) -> anyhow::Result<()> {
 /// Builds the config from the file and the options; errors are `BadInput`.
 pub(super) fn settle_config(
     args: &ServeArgs,
-) -> anyhow::Result<(ServeConfig, Vec<FaultSpec>, BusAddress)> {
+) -> anyhow::Result<(ServeConfig, SettledFaults, BusAddress)> {
     let mut config = match &args.config {
         Some(path) => {
             let text = std::fs::read_to_string(path)
@@ -192,10 +231,24 @@ pub(super) fn settle_config(
         };
         return Err(BadInput(format!("{option}: {problem}")).into());
     }
-    let mut faults = Vec::new();
-    for text in daq.faults.iter().chain(&args.faults) {
-        faults.push(FaultSpec::parse(text).map_err(|e| BadInput(format!("--fault {e}")))?);
-    }
+    let faults = match args.profile {
+        Profile::Pneuma => {
+            let mut faults = Vec::new();
+            for text in daq.faults.iter().chain(&args.faults) {
+                faults.push(FaultSpec::parse(text).map_err(|e| BadInput(format!("--fault {e}")))?);
+            }
+            SettledFaults::Pneuma(faults)
+        }
+        Profile::Cia401 => {
+            let mut faults = Vec::new();
+            for text in daq.faults.iter().chain(&args.faults) {
+                faults.push(
+                    Cia401FaultSpec::parse(text).map_err(|e| BadInput(format!("--fault {e}")))?,
+                );
+            }
+            SettledFaults::Cia401(faults)
+        }
+    };
     let bus_text = match (&args.bus, &daq.bus) {
         (Some(text), _) => text.clone(),
         (None, Some(address)) => address.to_string(),

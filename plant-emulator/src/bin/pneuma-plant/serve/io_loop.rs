@@ -1,5 +1,5 @@
 //! The I/O thread of `pneuma-plant serve` (`pneuma-plant-io`): it owns the bus and the node
-//! and runs one of the two clock loops (see the [parent module](super) for both), carrying out
+//! (either profile's, through [`ServeNode`]) and runs one of the two clock loops (see the [parent module](super) for both), carrying out
 //! the node's [`Actions`]: frames to the bus, rows to the trace.
 
 use std::io::{BufWriter, Write};
@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use io_drivers::{Bus, CanFrame};
-use plant_emulator::{Actions, DaqNode};
+use plant_emulator::serve_node::ServeNode;
+use plant_emulator::Actions;
 use pneuma_rt::monotonic_now_ns;
 
 /// What the I/O thread counted.
@@ -26,9 +27,9 @@ pub(super) struct IoCounts {
 }
 
 /// The I/O thread's state.
-pub(super) struct IoLoop {
+pub(super) struct IoLoop<N: ServeNode> {
     pub(super) bus: Box<dyn Bus>,
-    pub(super) node: DaqNode,
+    pub(super) node: N,
     pub(super) trace: Option<BufWriter<std::fs::File>>,
     pub(super) counts: IoCounts,
     pub(super) stop: Arc<AtomicBool>,
@@ -41,7 +42,7 @@ const LONGEST_WAIT: Duration = Duration::from_millis(50);
 /// Most frames handled in one stall catch-up (see `catch_up_before_rpdo_deadline`).
 const MAX_CATCH_UP_FRAMES: usize = 256;
 
-impl IoLoop {
+impl<N: ServeNode> IoLoop<N> {
     fn now_ns(&self) -> u64 {
         self.started.elapsed().as_nanos() as u64
     }

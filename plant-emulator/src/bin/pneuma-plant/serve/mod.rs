@@ -1,5 +1,7 @@
-//! `pneuma-plant serve`: the imperative shell around [`plant_emulator::DaqNode`]: the bus,
-//! the clocks, signals, the trace file and the exit summary.
+//! `pneuma-plant serve`: the imperative shell around the node of `--profile`:
+//! [`plant_emulator::DaqNode`] (pneuma, the default) or [`plant_emulator::cia401::Cia401Node`]
+//! (cia401), both through [`ServeNode`]: the bus, the clocks, signals, the trace file and the
+//! exit summary.
 //!
 //! One I/O thread (`pneuma-plant-io`, RT setup from `[daq.realtime]`) owns the bus and the
 //! node; the main thread waits for it. The thread stops on SIGINT/SIGTERM or after
@@ -30,20 +32,22 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
-use io_drivers::open_bus;
-use plant_emulator::{ClockMode, DaqNode, NodeSummary, Plant, CSV_HEADER};
+use io_drivers::{open_bus, Bus};
+use plant_emulator::cia401::Cia401Node;
+use plant_emulator::serve_node::ServeNode;
+use plant_emulator::{ClockMode, DaqNode, Plant, CSV_HEADER};
 use serde::Serialize;
 
 use crate::BadInput;
-use args::settle_config;
+use args::{settle_config, SettledFaults};
 use io_loop::{IoCounts, IoLoop};
 
 /// The exit summary: the node's counters plus the shell's.
 #[derive(Debug, Serialize)]
-struct ServeSummary {
+struct ServeSummary<S: Serialize> {
     bus: String,
     #[serde(flatten)]
-    node: NodeSummary,
+    node: S,
     /// Frames sent successfully by the transport.
     frames_out: u64,
     send_errors: u64,
@@ -68,7 +72,7 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
     let (config, faults, address) = settle_config(args)?;
     let plant = Plant::new(config.plant).map_err(|e| BadInput(e.to_string()))?;
     let settings = config.daq.node_settings();
-    let mut trace = match &args.trace_csv {
+    let trace = match &args.trace_csv {
         Some(path) => {
             let file = std::fs::File::create(path)
                 .with_context(|| format!("creating {}", path.display()))?;
@@ -85,25 +89,128 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
             .context("installing the SIGTERM/SIGINT handler")?;
     }
     let bus = open_bus(&address).with_context(|| format!("opening the bus {address}"))?;
-    tracing::info!(
-        bus = %address,
-        node_id = format!("0x{:02X}", settings.node_id.get()),
-        clock = settings.clock.name(),
-        period_s = settings.period_s,
-        rpdo_deadline_periods = settings.rpdo_deadline_periods,
-        faults = faults.len(),
-        "DAQ node starting"
-    );
-    let node = DaqNode::new(plant, settings, &faults);
-    let rt_config = config.daq.realtime.clone();
-    let tick_ns = (config.daq.realtime_tick_s * 1e9).round().max(1.0) as u64;
-    let duration = args.duration.map(Duration::from_secs_f64);
-    let thread_stop = Arc::clone(&stop);
-    let started = Instant::now();
-    let io = std::thread::Builder::new()
-        .name("pneuma-plant-io".into())
-        .spawn(
-            move || -> anyhow::Result<(DaqNode, IoCounts, Option<BufWriter<std::fs::File>>)> {
+    let run = Run {
+        bus,
+        trace,
+        rt_config: config.daq.realtime.clone(),
+        tick_ns: (config.daq.realtime_tick_s * 1e9).round().max(1.0) as u64,
+        duration: args.duration.map(Duration::from_secs_f64),
+        stop,
+    };
+    match faults {
+        SettledFaults::Pneuma(faults) => {
+            tracing::info!(
+                bus = %address,
+                node_id = format!("0x{:02X}", settings.node_id.get()),
+                clock = settings.clock.name(),
+                period_s = settings.period_s,
+                rpdo_deadline_periods = settings.rpdo_deadline_periods,
+                faults = faults.len(),
+                "DAQ node starting"
+            );
+            let node = DaqNode::new(plant, settings, &faults);
+            let (summary, frames_out, wall_s) =
+                run.drive(node, &address, |s: &plant_emulator::NodeSummary| {
+                    s.frames_in
+                })?;
+            let n = &summary.node;
+            tracing::info!(
+                frames_in = n.frames_in,
+                frames_out,
+                send_errors = summary.send_errors,
+                syncs = n.syncs,
+                tpdo_sent = n.tpdo_sent,
+                rpdo_valid = n.rpdo_valid,
+                rpdo_rejected = n.rpdo_rejected.total(),
+                faults_injected = n.faults_injected,
+                safe_state_events = n.safe_state_events,
+                emcy_sent = n.emcy_sent,
+                node_time_s = n.node_time_s,
+                wall_s,
+                "DAQ node stopped"
+            );
+            write_summary(&summary, args)
+        }
+        SettledFaults::Cia401(faults) => {
+            tracing::info!(
+                bus = %address,
+                node_id = format!("0x{:02X}", settings.node_id.get()),
+                clock = settings.clock.name(),
+                period_s = settings.period_s,
+                faults = faults.len(),
+                "CiA 401 node starting"
+            );
+            let node = Cia401Node::new(plant, settings, config.cia401, &faults);
+            let (summary, frames_out, wall_s) = run.drive(
+                node,
+                &address,
+                |s: &plant_emulator::cia401::Cia401Summary| s.frames_in,
+            )?;
+            let n = &summary.node;
+            tracing::info!(
+                frames_in = n.frames_in,
+                frames_out,
+                send_errors = summary.send_errors,
+                syncs = n.syncs,
+                tpdo_sent = n.tpdo_sent,
+                rpdo_applied = n.rpdo_applied,
+                sdo_requests = n.sdo_requests,
+                heartbeat_consumer_timeouts = n.heartbeat_consumer_timeouts,
+                faults_injected = n.faults_injected,
+                emcy_sent = n.emcy_sent,
+                node_time_s = n.node_time_s,
+                wall_s,
+                "CiA 401 node stopped"
+            );
+            write_summary(&summary, args)
+        }
+    }
+}
+
+/// Prints the summary as one JSON line and writes it to `--summary-json`.
+fn write_summary<S: Serialize>(summary: &ServeSummary<S>, args: &ServeArgs) -> anyhow::Result<()> {
+    let json = serde_json::to_string(summary).context("serializing the summary")?;
+    println!("{json}");
+    if let Some(path) = &args.summary_json {
+        std::fs::write(path, format!("{json}\n"))
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// What the I/O thread needs besides the node.
+struct Run {
+    bus: Box<dyn Bus>,
+    trace: Option<BufWriter<std::fs::File>>,
+    rt_config: pneuma_rt::RtConfig,
+    tick_ns: u64,
+    duration: Option<Duration>,
+    stop: Arc<AtomicBool>,
+}
+
+type Trace = Option<BufWriter<std::fs::File>>;
+
+impl Run {
+    /// Runs `node` on the I/O thread until stopped; the summary, frames out and wall time.
+    fn drive<N: ServeNode + 'static>(
+        self,
+        node: N,
+        address: &io_drivers::BusAddress,
+        frames_in: impl Fn(&N::Summary) -> u64,
+    ) -> anyhow::Result<(ServeSummary<N::Summary>, u64, f64)> {
+        let Run {
+            bus,
+            trace,
+            rt_config,
+            tick_ns,
+            duration,
+            stop,
+        } = self;
+        let thread_stop = Arc::clone(&stop);
+        let started = Instant::now();
+        let io = std::thread::Builder::new()
+            .name("pneuma-plant-io".into())
+            .spawn(move || -> anyhow::Result<(N, IoCounts, Trace)> {
                 let mut io = IoLoop {
                     bus,
                     node,
@@ -117,66 +224,44 @@ pub fn run(args: &ServeArgs) -> anyhow::Result<()> {
                     Ok(report) => io.counts.realtime_thread = report.realtime,
                     Err(error) => return Err(anyhow::Error::new(error).context("RT setup")),
                 }
-                match io.node.settings().clock {
+                match io.node.clock() {
                     ClockMode::SyncStepped => io.run_sync_stepped()?,
                     ClockMode::Realtime => io.run_realtime(tick_ns)?,
                 }
                 Ok((io.node, io.counts, io.trace))
+            })
+            .context("starting the I/O thread")?;
+        let (mut node, mut counts, mut trace) = io
+            .join()
+            .map_err(|_| anyhow::anyhow!("the I/O thread panicked"))??;
+        let wall_s = started.elapsed().as_secs_f64();
+        if let (Some(row), Some(writer)) = (node.finish(), trace.as_mut()) {
+            writeln!(writer, "{}", row.csv_line()).context("writing the trace")?;
+            counts.trace_rows += 1;
+        }
+        if let Some(mut writer) = trace {
+            writer.flush().context("writing the trace")?;
+        }
+        let node_summary = node.summary();
+        let frames_out = counts.frames_out;
+        let summary = ServeSummary {
+            bus: address.to_string(),
+            frames_out: counts.frames_out,
+            send_errors: counts.send_errors,
+            receive_errors: counts.receive_errors,
+            trace_rows: counts.trace_rows,
+            wall_s,
+            frames_per_s: if wall_s > 0.0 {
+                (frames_in(&node_summary) + counts.frames_out) as f64 / wall_s
+            } else {
+                0.0
             },
-        )
-        .context("starting the I/O thread")?;
-    let (mut node, mut counts, trace_back) = io
-        .join()
-        .map_err(|_| anyhow::anyhow!("the I/O thread panicked"))??;
-    trace = trace_back;
-    let wall_s = started.elapsed().as_secs_f64();
-    if let (Some(row), Some(writer)) = (node.finish(), trace.as_mut()) {
-        writeln!(writer, "{}", row.csv_line()).context("writing the trace")?;
-        counts.trace_rows += 1;
+            realtime_thread: counts.realtime_thread,
+            ticks: counts.ticks,
+            max_tick_lateness_us: counts.max_tick_lateness_ns as f64 / 1e3,
+            stall_catch_ups: counts.stall_catch_ups,
+            node: node_summary,
+        };
+        Ok((summary, frames_out, wall_s))
     }
-    if let Some(mut writer) = trace {
-        writer.flush().context("writing the trace")?;
-    }
-    let node_summary = node.summary();
-    let summary = ServeSummary {
-        bus: address.to_string(),
-        frames_out: counts.frames_out,
-        send_errors: counts.send_errors,
-        receive_errors: counts.receive_errors,
-        trace_rows: counts.trace_rows,
-        wall_s,
-        frames_per_s: if wall_s > 0.0 {
-            (node_summary.frames_in + counts.frames_out) as f64 / wall_s
-        } else {
-            0.0
-        },
-        realtime_thread: counts.realtime_thread,
-        ticks: counts.ticks,
-        max_tick_lateness_us: counts.max_tick_lateness_ns as f64 / 1e3,
-        stall_catch_ups: counts.stall_catch_ups,
-        node: node_summary,
-    };
-    let n = &summary.node;
-    tracing::info!(
-        frames_in = n.frames_in,
-        frames_out = summary.frames_out,
-        send_errors = summary.send_errors,
-        syncs = n.syncs,
-        tpdo_sent = n.tpdo_sent,
-        rpdo_valid = n.rpdo_valid,
-        rpdo_rejected = n.rpdo_rejected.total(),
-        faults_injected = n.faults_injected,
-        safe_state_events = n.safe_state_events,
-        emcy_sent = n.emcy_sent,
-        node_time_s = n.node_time_s,
-        wall_s,
-        "DAQ node stopped"
-    );
-    let json = serde_json::to_string(&summary).context("serializing the summary")?;
-    println!("{json}");
-    if let Some(path) = &args.summary_json {
-        std::fs::write(path, format!("{json}\n"))
-            .with_context(|| format!("writing {}", path.display()))?;
-    }
-    Ok(())
 }
