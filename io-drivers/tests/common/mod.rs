@@ -1,6 +1,6 @@
 //! Helpers of the transport tests: free ports, sequence-numbered frames, and a peer in a second
 //! process (this test binary re-run with `--ignored --exact <entry>` and the role in env vars).
-#![allow(dead_code)] // each test binary uses a different part
+#![allow(dead_code, unused_imports)] // each test binary uses a different part
 
 use std::io::{BufRead, BufReader};
 use std::net::TcpListener;
@@ -8,6 +8,8 @@ use std::process::{Child, ChildStdout, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use io_drivers::{Bus, CanFrame};
+
+pub mod dictionary;
 
 /// The identifier of the test's sequence frames.
 pub const SEQUENCE_ID: u32 = 0x190;
