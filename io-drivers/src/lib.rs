@@ -11,25 +11,30 @@
 //! - [`bus`]: the [`Bus`] trait and its types (errors, counters, filters, state).
 //! - transports: [`socketcan_bus`], [`cannelloni_udp`], [`cannelloni_tcp`] (its connections made
 //!   on [`cannelloni_tcp_connector`]'s thread, frames written without waiting by
-//!   [`tcp_output`]); [`bus_state`]: the controller state from error frames.
+//!   [`tcp_output`]); [`bus_state`]: the controller state from error frames;
+//!   [`memory_bus`]: two connected in-process ends, for tests and start-up checks.
 //! - [`address`]: the one bus address syntax [`BusAddress`] and [`open_bus`].
 //! - [`protocol`]: the DAQ protocol's typed messages, COB-IDs, CRC-8 and counters;
 //!   [`e2e`]: the receiving side's check; [`signals`]: the DBC's signal table for tools;
 //!   [`scaling`]: raw counts to SI from config.
+//! - [`canopen`]: CANopen CiA 301 services (SDO codec, server and blocking client; PDO
+//!   mappings) and the CiA 401 objects, for standard CAN I/O modules.
 //!
-//! The `pneuma-can` binary (dump, send, encode, decode) is built on this library.
+//! The `pneuma-can` binary (dump, send, encode, decode, SDO read and write) is built on this
+//! library.
 
 pub mod address;
 pub mod bus;
 pub mod bus_state;
-pub mod canopen;
 pub mod cannelloni;
 pub mod cannelloni_tcp;
 pub mod cannelloni_tcp_connector;
 pub mod cannelloni_udp;
+pub mod canopen;
 pub mod e2e;
 pub mod error_frame;
 pub mod frame;
+pub mod memory_bus;
 pub mod protocol;
 pub mod readiness;
 pub mod scaling;
@@ -41,6 +46,7 @@ pub use address::{open_bus, BusAddress, BusAddressError};
 pub use bus::{Bus, BusCounters, BusError, BusState, CanFilter};
 pub use e2e::E2eChecker;
 pub use frame::CanFrame;
+pub use memory_bus::MemoryBus;
 pub use protocol::{DaqMessage, NodeId};
 pub use scaling::SensorScaling;
 
