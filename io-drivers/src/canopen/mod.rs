@@ -13,6 +13,8 @@
 //! - [`pdo`]: [`PdoMapping`] (up to 8 mapped objects, 64 bits), [`PdoField`] (where one
 //!   object sits in a PDO's bytes), and the SDO writes that configure a PDO.
 //! - [`objects`]: the CiA 301 and CiA 401 object indices pneuma uses.
+//! - [`traffic`]: [`Cia301Frame`], any frame of a CiA 301 network classified by its COB-ID,
+//!   and the one-line texts of frames for tools (`pneuma-can dump --profile cia401`).
 
 pub mod objects;
 pub mod od;
@@ -20,9 +22,11 @@ pub mod pdo;
 pub mod sdo;
 pub mod sdo_client;
 pub mod sdo_server;
+pub mod traffic;
 
 pub use od::ObjectDictionary;
-pub use pdo::{MappedObject, PdoDirection, PdoField, PdoMapping};
+pub use pdo::{MappedObject, PdoDirection, PdoField, PdoMapping, PdoMappingError, SdoWrite};
 pub use sdo::{SdoAbortCode, COB_SDO_RX_BASE, COB_SDO_TX_BASE};
 pub use sdo_client::{SdoClient, SdoError};
 pub use sdo_server::SdoServer;
+pub use traffic::Cia301Frame;
