@@ -1,13 +1,21 @@
-//! `pneuma-can`: look at and talk to the DAQ bus.
+//! `pneuma-can`: look at and talk to the DAQ bus and CANopen (CiA 301 / CiA 401) nodes.
 //!
 //! - `pneuma-can dump --bus BUS` prints every frame candump-style (`(TIME) IFACE ID#DATA`),
-//!   decoded with `pneuma-daq.dbc` (signal=value unit) and the E2E check result.
+//!   decoded with `pneuma-daq.dbc` (signal=value unit) and the E2E check result; with
+//!   `--profile cia401` decoded as CiA 301 traffic instead, PDOs by `--tpdo`/`--rpdo`
+//!   mappings ([`cia401`]).
 //! - `pneuma-can send --bus BUS ID#HEXDATA...` sends frames.
 //! - `pneuma-can encode MESSAGE SIGNAL=VALUE...` prints `ID#HEXDATA`, counter and CRC filled in.
 //! - `pneuma-can decode ID#HEXDATA` prints the signals and the check result.
+//! - `pneuma-can sdo read|write --bus BUS --node ID INDEX:SUB [VALUE]` reads or writes one
+//!   object of a node's SDO server ([`sdo`]).
 //!
-//! Exit codes: 0 success; 1 a runtime failure, or `decode` of a frame that fails its check;
-//! 2 bad arguments (the message names the argument).
+//! Exit codes: 0 success; 1 a runtime failure, `decode` of a frame that fails its check, or
+//! an SDO transfer the node aborted; 2 bad arguments (the message names the argument);
+//! 3 `sdo`: the bus cannot be opened or the node does not answer.
+
+mod cia401;
+mod sdo;
 
 use std::io::Write;
 use std::process::ExitCode;
@@ -25,10 +33,12 @@ use io_drivers::{open_bus, Bus, BusAddress, BusError, CanFilter, CanFrame};
 #[command(
     name = "pneuma-can",
     version,
-    about = "Dump, send, encode and decode frames of the pneuma DAQ bus (pneuma-daq.dbc)."
+    about = "Dump, send, encode and decode frames of the pneuma DAQ bus (pneuma-daq.dbc); \
+             read and write objects of CANopen nodes."
 )]
 struct Cli {
-    /// Node id of the DAQ (1..127, decimal or 0x hex): selects the COB-IDs TPDO1 = 0x180+id etc.
+    /// Node id of the DAQ or CANopen node (1..127, decimal or 0x hex): selects the COB-IDs
+    /// TPDO1 = 0x180+id, SDO 0x600+id etc.
     #[arg(long, global = true, default_value = "0x10", value_parser = parse_node)]
     node: NodeId,
     #[command(subcommand)]
@@ -55,6 +65,16 @@ enum Command {
         /// Receive only these identifiers: ID (hex, exact standard ID) or ID:MASK (hex).
         #[arg(long = "filter", value_parser = parse_filter)]
         filters: Vec<CanFilter>,
+        /// How to decode: the DAQ protocol (pneuma-daq.dbc) or CiA 301 / CiA 401 traffic.
+        #[arg(long, value_enum, default_value_t = Profile::Daq)]
+        profile: Profile,
+        /// cia401: decode the PDO on COBID with this mapping (hex): COBID=ENTRY,ENTRY,...
+        /// e.g. 0x185=0x64010110,0x64010210 (0x6401 sub 1 and 2, 16 bits each).
+        #[arg(long = "tpdo", value_parser = cia401::parse_tpdo)]
+        tpdos: Vec<cia401::PdoSpec>,
+        /// cia401: as --tpdo, for a PDO the node receives.
+        #[arg(long = "rpdo", value_parser = cia401::parse_rpdo)]
+        rpdos: Vec<cia401::PdoSpec>,
     },
     /// Send frames (cansend syntax: 123#DEADBEEF, 12345678#00, 123#R, 123##1AABB).
     Send {
@@ -86,6 +106,30 @@ enum Command {
         #[arg(value_parser = parse_frame)]
         frame: CanFrame,
     },
+    /// Read or write an object of a CANopen node's SDO server (the node is --node).
+    Sdo {
+        #[command(subcommand)]
+        command: sdo::SdoCommand,
+    },
+}
+
+/// How `dump` decodes frames.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+enum Profile {
+    /// The DAQ protocol of pneuma-daq.dbc, E2E-checked.
+    Daq,
+    /// CiA 301 services and CiA 401 PDOs.
+    Cia401,
+}
+
+/// What `dump` prints and how it decodes.
+struct DumpOptions<'a> {
+    count: Option<u64>,
+    duration: Option<f64>,
+    raw: bool,
+    filters: &'a [CanFilter],
+    profile: Profile,
+    pdos: Vec<cia401::PdoSpec>,
 }
 
 fn parse_number(text: &str) -> Result<u32, String> {
@@ -194,14 +238,15 @@ fn decode_for_dump(frame: &CanFrame, checker: &mut E2eChecker) -> String {
     }
 }
 
-fn dump(
-    bus: &BusAddress,
-    node: NodeId,
-    count: Option<u64>,
-    duration: Option<f64>,
-    raw: bool,
-    filters: &[CanFilter],
-) -> anyhow::Result<()> {
+fn dump(bus: &BusAddress, node: NodeId, options: &DumpOptions<'_>) -> anyhow::Result<()> {
+    let DumpOptions {
+        count,
+        duration,
+        raw,
+        filters,
+        profile,
+        ref pdos,
+    } = *options;
     let mut can = open_bus(bus).with_context(|| format!("opening {bus}"))?;
     can.set_filters(filters).context("setting the filters")?;
     let iface = match bus {
@@ -232,7 +277,10 @@ fn dump(
         );
         if !raw {
             line.push_str("  ");
-            line.push_str(&decode_for_dump(&frame, &mut checker));
+            match profile {
+                Profile::Daq => line.push_str(&decode_for_dump(&frame, &mut checker)),
+                Profile::Cia401 => line.push_str(&cia401::describe(&frame, pdos)),
+            }
         }
         let mut out = stdout.lock();
         if writeln!(out, "{line}").and_then(|_| out.flush()).is_err() {
@@ -326,9 +374,21 @@ fn main() -> ExitCode {
             duration,
             raw,
             filters,
+            profile,
+            tpdos,
+            rpdos,
         } => {
-            dump(bus, cli.node, *count, *duration, *raw, filters).map_err(pneuma_cli::Failure::from)
+            let options = DumpOptions {
+                count: *count,
+                duration: *duration,
+                raw: *raw,
+                filters,
+                profile: *profile,
+                pdos: tpdos.iter().chain(rpdos).copied().collect(),
+            };
+            dump(bus, cli.node, &options).map_err(pneuma_cli::Failure::from)
         }
+        Command::Sdo { command } => sdo::run(command, cli.node),
         Command::Send {
             bus,
             frames,
