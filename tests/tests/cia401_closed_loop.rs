@@ -135,3 +135,71 @@ fn cia401_closed_loop_tracks_the_paper_trajectory_and_adapts() {
         100.0 * range
     );
 }
+
+#[test]
+fn cia401_master_killed_the_module_drives_the_error_value() {
+    let _serial = exclusive();
+    let stack = Stack::udp("cia401-kill");
+    let (mut config, _, _, plant_path) = cia401_files(&stack);
+    co_simulation(&mut config);
+    let consumer_ms = config.cia401.module_consumer_heartbeat_ms;
+    let daemon_path = write_config(&stack, &config);
+    let emulator = stack
+        .emulator(EmulatorClock::SyncStepped)
+        .config(&plant_path)
+        .args(["--profile", "cia401"])
+        .spawn();
+    std::thread::sleep(Duration::from_millis(300));
+    let daemon = stack.daemon(&daemon_path).duration_s(30.0).spawn();
+    // until the daemon runs the trajectory (its log says it armed), at most 20 s
+    let started = Instant::now();
+    while !stack.daemon_log().contains("-> Running") && started.elapsed() < Duration::from_secs(20)
+    {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    let log_before_kill = stack.daemon_log();
+    testkit::process::signal(&daemon, libc::SIGKILL);
+    let killed_at = Instant::now();
+    let mut daemon = daemon;
+    let _ = daemon.wait();
+    // the consumer time is wall time in the emulator; then a margin for a loaded machine
+    std::thread::sleep(Duration::from_millis(u64::from(consumer_ms)) + Duration::from_secs(1));
+    stop(emulator, libc::SIGTERM);
+    let summary = stack.read_json("plant.json");
+    eprintln!(
+        "killed {:?} ago; emulator summary {summary}",
+        killed_at.elapsed()
+    );
+    assert!(
+        log_before_kill.contains("CiA 401: configured"),
+        "{log_before_kill}"
+    );
+    assert_eq!(
+        summary["heartbeat_consumer_timeouts"].as_u64(),
+        Some(1),
+        "{summary}"
+    );
+    assert!(
+        summary["error_value_applied"].as_u64() >= Some(1),
+        "{summary}"
+    );
+    assert_eq!(summary["output_raw"].as_i64(), Some(16384), "{summary}");
+    assert_eq!(summary["valve_opening"].as_f64(), Some(0.0), "{summary}");
+    let plant_log = stack.read("plant.stderr.log");
+    testkit::report::measured(
+        "cia401_master_killed_the_module_drives_the_error_value",
+        &format!(
+            "after SIGKILL: consumer timeouts {}, error value applied {} times, output raw {} \
+             (consumer time {consumer_ms} ms); emulator log: {}",
+            summary["heartbeat_consumer_timeouts"],
+            summary["error_value_applied"],
+            summary["output_raw"],
+            plant_log
+                .lines()
+                .filter(|l| l.contains("consumer"))
+                .collect::<Vec<_>>()
+                .join(" | ")
+        ),
+    );
+}
