@@ -22,6 +22,7 @@ use pneuma_daemon::config::BusProfile;
 use pneuma_daemon::control_loop::ControlLoop;
 use pneuma_daemon::service::RingSample;
 use pneuma_daemon::stats::RunAccumulator;
+use pneuma_daemon::DaqPort;
 use shm_schema::MachineState;
 
 #[global_allocator]

@@ -237,7 +237,7 @@ fn configure_pdo(
     tracing::info!(
         ?direction,
         number,
-        cob_id,
+        cob_id = format_args!("{cob_id:#05X}"),
         transmission_type,
         "CiA 401: PDO configured"
     );

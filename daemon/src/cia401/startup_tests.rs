@@ -161,14 +161,14 @@ fn config() -> DaemonConfig {
     config
 }
 
-fn start(
-    faults: Faults,
-    config: &DaemonConfig,
-) -> (
+/// The start-up's result, the module's dictionary and the NMT commands it received.
+type Started = (
     Result<Cia401Layout, StartupError>,
     Arc<Mutex<Dictionary>>,
     Arc<Mutex<Vec<[u8; 2]>>>,
-) {
+);
+
+fn start(faults: Faults, config: &DaemonConfig) -> Started {
     let (mut daemon, module) = channel_pair();
     let (od, nmt) = spawn_module(module, faults);
     let result = start_module(&mut daemon, config);
