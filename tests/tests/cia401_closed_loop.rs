@@ -161,6 +161,7 @@ fn cia401_master_killed_the_module_drives_the_error_value() {
     let log_before_kill = stack.daemon_log();
     testkit::process::signal(&daemon, libc::SIGKILL);
     let killed_at = Instant::now();
+    let killed_utc = utc_time_of_day(std::time::SystemTime::now());
     let mut daemon = daemon;
     let _ = daemon.wait();
     // the consumer time is wall time in the emulator; then a margin for a loaded machine
@@ -190,8 +191,8 @@ fn cia401_master_killed_the_module_drives_the_error_value() {
     testkit::report::measured(
         "cia401_master_killed_the_module_drives_the_error_value",
         &format!(
-            "after SIGKILL: consumer timeouts {}, error value applied {} times, output raw {} \
-             (consumer time {consumer_ms} ms); emulator log: {}",
+            "SIGKILL at {killed_utc} UTC: consumer timeouts {}, error value applied {} times, \
+             output raw {} (consumer time {consumer_ms} ms); emulator log: {}",
             summary["heartbeat_consumer_timeouts"],
             summary["error_value_applied"],
             summary["output_raw"],
@@ -202,4 +203,19 @@ fn cia401_master_killed_the_module_drives_the_error_value() {
                 .join(" | ")
         ),
     );
+}
+
+/// `HH:MM:SS.ffffff` of `time` (UTC), to read against the emulator's log timestamps.
+fn utc_time_of_day(time: std::time::SystemTime) -> String {
+    let since = time
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default();
+    let day_s = since.as_secs() % 86_400;
+    format!(
+        "{:02}:{:02}:{:02}.{:06}",
+        day_s / 3600,
+        day_s / 60 % 60,
+        day_s % 60,
+        since.subsec_micros()
+    )
 }
