@@ -108,12 +108,13 @@ fn emcy(code: u16) -> CanFrame {
     CanFrame::new_standard(0x080 + u32::from(NODE), &[c[0], c[1], 0, 0, 0, 0, 0, 0]).unwrap()
 }
 
+/// The frames the port sent.
+type Sent = Arc<Mutex<Vec<CanFrame>>>;
+/// A port, what it sent, and its module's script (to change it mid-test).
+type Port = (Cia401Daq, Sent, Arc<Mutex<Script>>);
+
 /// The port against `script`, with `queued` frames already waiting; the frames it sends.
-fn port(
-    config: &DaemonConfig,
-    queued: Vec<CanFrame>,
-    script: Script,
-) -> (Cia401Daq, Arc<Mutex<Vec<CanFrame>>>, Arc<Mutex<Script>>) {
+fn port(config: &DaemonConfig, queued: Vec<CanFrame>, script: Script) -> Port {
     let sent = Arc::new(Mutex::new(Vec::new()));
     let script = Arc::new(Mutex::new(script));
     let now = Instant::now();

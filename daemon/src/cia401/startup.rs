@@ -360,7 +360,6 @@ pub fn start_module(
             "CiA 401: written and read back"
         );
     }
-    drop(sdo);
 
     let field = |mapping: &PdoMapping, pdo, object: MappedObject| {
         mapping

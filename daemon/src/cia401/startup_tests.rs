@@ -102,12 +102,12 @@ struct Faults {
 
 const NODE: u8 = 0x10;
 
+/// The module's dictionary and the NMT commands it received.
+type Module = (Arc<Mutex<Dictionary>>, Arc<Mutex<Vec<[u8; 2]>>>);
+
 /// Runs the module on `bus` until the other end hangs up; its dictionary and the NMT
 /// commands it received.
-fn spawn_module(
-    mut bus: ChannelBus,
-    faults: Faults,
-) -> (Arc<Mutex<Dictionary>>, Arc<Mutex<Vec<[u8; 2]>>>) {
+fn spawn_module(mut bus: ChannelBus, faults: Faults) -> Module {
     let mut od = Dictionary {
         sticky: faults.sticky,
         ..Dictionary::default()
@@ -162,17 +162,12 @@ fn config() -> DaemonConfig {
 }
 
 /// The start-up's result, the module's dictionary and the NMT commands it received.
-type Started = (
-    Result<Cia401Layout, StartupError>,
-    Arc<Mutex<Dictionary>>,
-    Arc<Mutex<Vec<[u8; 2]>>>,
-);
+type Started = (Result<Cia401Layout, StartupError>, Module);
 
 fn start(faults: Faults, config: &DaemonConfig) -> Started {
     let (mut daemon, module) = channel_pair();
-    let (od, nmt) = spawn_module(module, faults);
-    let result = start_module(&mut daemon, config);
-    (result, od, nmt)
+    let module = spawn_module(module, faults);
+    (start_module(&mut daemon, config), module)
 }
 
 fn object_u32(od: &Dictionary, index: u16, sub: u8) -> u32 {
@@ -184,7 +179,7 @@ fn object_u32(od: &Dictionary, index: u16, sub: u8) -> u32 {
 
 #[test]
 fn start_up_maps_the_pdos_writes_the_safety_objects_and_starts_the_module() {
-    let (result, od, nmt) = start(Faults::default(), &config());
+    let (result, (od, nmt)) = start(Faults::default(), &config());
     let layout = result.expect("start-up");
     let od = od.lock().unwrap();
     // TPDO1: the four inputs in the config's order, synchronous every SYNC, enabled
@@ -224,7 +219,7 @@ fn the_inputs_are_mapped_in_the_configured_order() {
     config.cia401.inputs.position = 4;
     config.cia401.inputs.supply = 1;
     config.cia401.tpdo = 3;
-    let (result, od, _) = start(Faults::default(), &config);
+    let (result, (od, _)) = start(Faults::default(), &config);
     result.expect("start-up");
     let od = od.lock().unwrap();
     assert_eq!(object_u32(&od, 0x1A02, 1), 0x6401_0410);
@@ -243,7 +238,7 @@ fn a_wrong_device_type_is_refused_quoting_the_value_read() {
             device_type: Some(value),
             ..Faults::default()
         };
-        let (result, od, nmt) = start(faults, &config());
+        let (result, (od, nmt)) = start(faults, &config());
         let text = result.expect_err("refused").to_string();
         assert!(text.contains(&format!("{value:#010X}")), "{text}");
         assert!(text.contains(says), "{text}");
@@ -260,7 +255,7 @@ fn a_value_that_does_not_read_back_is_refused_naming_the_object() {
         sticky: Some((0x1017, 0)),
         ..Faults::default()
     };
-    let (result, _, nmt) = start(faults, &config());
+    let (result, (_, nmt)) = start(faults, &config());
     let error = result.expect_err("refused");
     assert!(
         matches!(
@@ -287,7 +282,7 @@ fn an_sdo_timeout_names_the_object() {
         silent_index: Some(0x1016),
         ..Faults::default()
     };
-    let (result, _, nmt) = start(faults, &config());
+    let (result, (_, nmt)) = start(faults, &config());
     let text = result.expect_err("timeout").to_string();
     assert!(text.contains("0x1016:1"), "{text}");
     assert!(text.contains("no answer"), "{text}");
@@ -300,7 +295,7 @@ fn a_missing_boot_up_and_a_wrong_identity_are_refused() {
         no_boot_up: true,
         ..Faults::default()
     };
-    let (result, _, _) = start(faults, &config());
+    let (result, (_, _)) = start(faults, &config());
     assert!(
         matches!(result, Err(StartupError::NoBootUp { node: NODE, .. })),
         "{result:?}"
@@ -309,7 +304,7 @@ fn a_missing_boot_up_and_a_wrong_identity_are_refused() {
     let mut config = config();
     config.cia401.expected_vendor_id = Some(0x0A0B);
     config.cia401.expected_product_code = Some(0x0402);
-    let (result, _, _) = start(Faults::default(), &config);
+    let (result, (_, _)) = start(Faults::default(), &config);
     let text = result.expect_err("wrong product").to_string();
     assert!(
         text.contains("product_code") && text.contains("0x00000401"),
