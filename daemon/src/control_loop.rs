@@ -408,9 +408,10 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         if self.arm_when_ready && step.state == MachineState::Ready {
             self.arm_when_ready = false;
             let previous = self.machine.state();
+            // Ready was reached in this step, so this cycle's faults are empty: the arm step
+            // sees the same inputs with the request added.
             let armed = self.machine.step(&SafetyInputs {
                 request: Some(StateRequest::Arm),
-                faults: FaultFlags::NONE,
                 ..inputs
             });
             self.on_transition(previous, armed.state, cycle);

@@ -22,11 +22,11 @@
 pub mod address;
 pub mod bus;
 pub mod bus_state;
-pub mod canopen;
 pub mod cannelloni;
 pub mod cannelloni_tcp;
 pub mod cannelloni_tcp_connector;
 pub mod cannelloni_udp;
+pub mod canopen;
 pub mod e2e;
 pub mod error_frame;
 pub mod frame;

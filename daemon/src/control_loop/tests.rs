@@ -230,3 +230,110 @@ fn time_run_time_and_missed_samples_are_counted_per_cycle() {
     // cycles 5..=8 miss their sample (the 4th latches the fault), then Fault counts none
     assert_eq!(missed, [0, 0, 0, 0, 0, 1, 2, 3, 4, 4, 4, 4]);
 }
+
+/// The following-error check trips only past the limit: |y - y_d| equal to
+/// `limits.max_following_error_m` is no fault, a step beyond it is (exact binary fractions,
+/// no rounding).
+#[test]
+fn the_following_error_limit_is_exclusive() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    cfg.limits.max_following_error_m = 0.125;
+    let daq = FixedDaq {
+        drop_from: u64::MAX,
+        writes: 0,
+        safes: 0,
+    };
+    let lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
+    let at_rest = |position_m: f64| Measurement {
+        position_m,
+        pressure_1_pa: 4e5,
+        pressure_2_pa: 4e5,
+        supply_pressure_pa: 7e5,
+        truth: None,
+    };
+    let reference = pneumatics::Reference::hold(0.25);
+    let after_grace_s = cfg.limits.following_error_grace_s;
+    assert_eq!(
+        lp.limit_faults(&at_rest(0.375), &reference, after_grace_s),
+        FaultFlags::NONE
+    );
+    assert_eq!(
+        lp.limit_faults(&at_rest(0.375 + 1.0 / 1024.0), &reference, after_grace_s),
+        FaultFlags::FOLLOWING_ERROR
+    );
+    // inside the grace period nothing trips
+    assert_eq!(
+        lp.limit_faults(&at_rest(0.5), &reference, after_grace_s * 0.5),
+        FaultFlags::NONE
+    );
+}
+
+/// `loop.max_consecutive_overruns` late cycles in a row are tolerated; one more latches
+/// `overruns`.
+#[test]
+fn the_overrun_tolerance_is_exclusive() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let daq = FixedDaq {
+        drop_from: u64::MAX,
+        writes: 0,
+        safes: 0,
+    };
+    let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
+    lp.run_cycle();
+    lp.consecutive_overruns = lp.max_consecutive_overruns;
+    let s = lp.run_cycle();
+    assert_eq!(s.state, MachineState::Running, "at the tolerance: {s:?}");
+    lp.consecutive_overruns = lp.max_consecutive_overruns + 1;
+    let s = lp.run_cycle();
+    assert_eq!(s.state, MachineState::Fault);
+    assert!(lp.machine.faults().contains(FaultFlags::OVERRUNS));
+}
+
+/// A DAQ whose sample clock stands still or steps back (a broken DAQ clock): the controller
+/// integrates over the nominal period, never over zero or a wrapped interval.
+struct StuckClockDaq {
+    sample_times_ns: [u64; 4],
+    reads: usize,
+}
+
+impl DaqPort for StuckClockDaq {
+    fn read(&mut self, _cycle: u64) -> Result<Measurement, SampleFault> {
+        self.reads += 1;
+        Ok(Measurement {
+            position_m: 0.5,
+            pressure_1_pa: 4e5,
+            pressure_2_pa: 4e5,
+            supply_pressure_pa: 7e5,
+            truth: None,
+        })
+    }
+    fn sample_time_ns(&self) -> Option<u64> {
+        let i = self
+            .reads
+            .saturating_sub(1)
+            .min(self.sample_times_ns.len() - 1);
+        Some(self.sample_times_ns[i])
+    }
+    fn write(&mut self, _cycle: u64, _command: ValveCommand) {}
+    fn safe(&mut self) {}
+}
+
+#[test]
+fn a_standing_or_backward_sample_clock_integrates_over_the_period() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let period_s = cfg.loop_.period_s();
+    let daq = StuckClockDaq {
+        // forward one period, stands still, steps back
+        sample_times_ns: [10_000_000, 11_000_000, 11_000_000, 10_500_000],
+        reads: 0,
+    };
+    let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
+    let intervals: Vec<f64> = (0..4).map(|_| lp.run_cycle().sample_interval_s).collect();
+    assert_eq!(intervals[0], period_s, "first sample: the nominal period");
+    assert!((intervals[1] - 1e-3).abs() < 1e-12, "{intervals:?}");
+    assert_eq!(intervals[2], period_s, "a standing clock: {intervals:?}");
+    assert_eq!(intervals[3], period_s, "a backward clock: {intervals:?}");
+}

@@ -10,7 +10,12 @@ pub const MAX_OBJECT_LEN: usize = 64;
 pub trait ObjectDictionary {
     /// The value of `index:sub` into `out`; its length. Abort codes: object does not exist
     /// ([`SdoAbortCode::OBJECT_DOES_NOT_EXIST`]), sub-index does not exist, write-only.
-    fn read(&self, index: u16, sub: u8, out: &mut [u8; MAX_OBJECT_LEN]) -> Result<usize, SdoAbortCode>;
+    fn read(
+        &self,
+        index: u16,
+        sub: u8,
+        out: &mut [u8; MAX_OBJECT_LEN],
+    ) -> Result<usize, SdoAbortCode>;
     /// Writes `data` to `index:sub`. Abort codes: read-only, wrong length, value out of
     /// range, not writable in the current state (e.g. a mapping of an enabled PDO).
     fn write(&mut self, index: u16, sub: u8, data: &[u8]) -> Result<(), SdoAbortCode>;

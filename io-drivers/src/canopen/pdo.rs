@@ -28,7 +28,11 @@ impl MappedObject {
     }
     /// The object of a 32-bit mapping entry.
     pub fn from_entry(entry: u32) -> Self {
-        MappedObject { index: (entry >> 16) as u16, sub: (entry >> 8) as u8, bits: entry as u8 }
+        MappedObject {
+            index: (entry >> 16) as u16,
+            sub: (entry >> 8) as u8,
+            bits: entry as u8,
+        }
     }
 }
 
@@ -74,7 +78,10 @@ impl PdoMapping {
     }
     /// The mapped objects, in order.
     pub fn objects(&self) -> impl Iterator<Item = MappedObject> + '_ {
-        self.entries[..usize::from(self.count)].iter().flatten().copied()
+        self.entries[..usize::from(self.count)]
+            .iter()
+            .flatten()
+            .copied()
     }
     /// The PDO's length in bytes.
     pub fn byte_len(&self) -> usize {

@@ -57,15 +57,29 @@ impl std::fmt::Display for SdoAbortCode {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SdoRequest {
     /// Initiate download (ccs 1): expedited with up to 4 bytes, or segmented with the size.
-    InitiateDownload { index: u16, sub: u8, expedited: Option<([u8; 4], u8)>, size: Option<u32> },
+    InitiateDownload {
+        index: u16,
+        sub: u8,
+        expedited: Option<([u8; 4], u8)>,
+        size: Option<u32>,
+    },
     /// Download segment (ccs 0): up to 7 bytes, toggle, last.
-    DownloadSegment { toggle: bool, data: [u8; 7], len: u8, last: bool },
+    DownloadSegment {
+        toggle: bool,
+        data: [u8; 7],
+        len: u8,
+        last: bool,
+    },
     /// Initiate upload (ccs 2).
     InitiateUpload { index: u16, sub: u8 },
     /// Upload segment request (ccs 3).
     UploadSegment { toggle: bool },
     /// Abort (cs 4).
-    Abort { index: u16, sub: u8, code: SdoAbortCode },
+    Abort {
+        index: u16,
+        sub: u8,
+        code: SdoAbortCode,
+    },
 }
 
 /// A server -> client SDO frame, decoded.
@@ -76,11 +90,25 @@ pub enum SdoResponse {
     /// Download segment response (scs 1).
     DownloadSegmentAck { toggle: bool },
     /// Initiate upload response (scs 2): expedited data, or the size of a segmented upload.
-    InitiateUpload { index: u16, sub: u8, expedited: Option<([u8; 4], u8)>, size: Option<u32> },
+    InitiateUpload {
+        index: u16,
+        sub: u8,
+        expedited: Option<([u8; 4], u8)>,
+        size: Option<u32>,
+    },
     /// Upload segment response (scs 0).
-    UploadSegment { toggle: bool, data: [u8; 7], len: u8, last: bool },
+    UploadSegment {
+        toggle: bool,
+        data: [u8; 7],
+        len: u8,
+        last: bool,
+    },
     /// Abort (cs 4).
-    Abort { index: u16, sub: u8, code: SdoAbortCode },
+    Abort {
+        index: u16,
+        sub: u8,
+        code: SdoAbortCode,
+    },
 }
 
 /// A frame that is not a valid SDO of the expected direction.

@@ -14,15 +14,39 @@ use crate::protocol::NodeId;
 #[derive(Debug, thiserror::Error)]
 pub enum SdoError {
     #[error("SDO {index:#06x}:{sub}: node {node} aborted: {code}")]
-    Aborted { node: u8, index: u16, sub: u8, code: SdoAbortCode },
+    Aborted {
+        node: u8,
+        index: u16,
+        sub: u8,
+        code: SdoAbortCode,
+    },
     #[error("SDO {index:#06x}:{sub}: no answer from node {node} within {timeout:?}")]
-    Timeout { node: u8, index: u16, sub: u8, timeout: Duration },
+    Timeout {
+        node: u8,
+        index: u16,
+        sub: u8,
+        timeout: Duration,
+    },
     #[error("SDO {index:#06x}:{sub}: node {node} answered out of protocol: {reason}")]
-    Protocol { node: u8, index: u16, sub: u8, reason: String },
+    Protocol {
+        node: u8,
+        index: u16,
+        sub: u8,
+        reason: String,
+    },
     #[error("SDO {index:#06x}:{sub}: bad frame from node {node}: {source}")]
-    Frame { node: u8, index: u16, sub: u8, source: SdoFrameError },
+    Frame {
+        node: u8,
+        index: u16,
+        sub: u8,
+        source: SdoFrameError,
+    },
     #[error("SDO {index:#06x}:{sub}: bus: {source}")]
-    Bus { index: u16, sub: u8, source: BusError },
+    Bus {
+        index: u16,
+        sub: u8,
+        source: BusError,
+    },
 }
 
 /// A blocking SDO client of one node on a bus it borrows. Frames that are not this node's
@@ -38,7 +62,12 @@ pub struct SdoClient<'bus> {
 impl<'bus> SdoClient<'bus> {
     /// A client of `node`'s server with `timeout` for each response.
     pub fn new(bus: &'bus mut dyn Bus, node: NodeId, timeout: Duration) -> Self {
-        SdoClient { bus, node, timeout, skipped_frames: 0 }
+        SdoClient {
+            bus,
+            node,
+            timeout,
+            skipped_frames: 0,
+        }
     }
     /// Reads `index:sub` (expedited or segmented, as the server answers).
     pub fn upload(&mut self, index: u16, sub: u8) -> Result<Vec<u8>, SdoError> {

@@ -18,7 +18,10 @@ pub struct SdoServer {
 impl SdoServer {
     /// The server of `node` (listens on 0x600 + node, answers on 0x580 + node).
     pub fn new(node: NodeId) -> Self {
-        SdoServer { node, buffer: [0; MAX_OBJECT_LEN] }
+        SdoServer {
+            node,
+            buffer: [0; MAX_OBJECT_LEN],
+        }
     }
     /// The COB-ID this server listens on.
     pub fn request_cob_id(&self) -> u32 {
@@ -26,7 +29,11 @@ impl SdoServer {
     }
     /// Handles one frame: `None` unless it is addressed to this server; otherwise the
     /// response (data, acknowledge or abort).
-    pub fn on_frame(&mut self, frame: &CanFrame, od: &mut dyn ObjectDictionary) -> Option<CanFrame> {
+    pub fn on_frame(
+        &mut self,
+        frame: &CanFrame,
+        od: &mut dyn ObjectDictionary,
+    ) -> Option<CanFrame> {
         let _ = (frame, od, &self.buffer);
         todo!()
     }
