@@ -2,7 +2,9 @@
 //! against the in-test DAQ, with `pneuma-logger record` and the `pneuma-supervisor watch` TUI
 //! attached and SIGKILLed mid-run, then both attached again. The loop keeps cycling (this
 //! test's own subscriber sees every cycle number), latches no fault, skips no sizeable share
-//! of its deadlines, and the re-attached logger records and the supervisor reports.
+//! of its deadlines, and the re-attached logger records and the supervisor reports. The share
+//! of skipped deadlines is a wall-clock figure: a run that breaks it is rerun only on a host
+//! stall the stall watcher saw (`testkit::stall`), and every rerun is printed in the report.
 
 mod common;
 
@@ -48,9 +50,38 @@ fn follow(
     seen
 }
 
+/// A run whose skipped deadlines exceed 5 % runs again (noted in the test report) only when
+/// the stall watcher saw the machine itself stall for at least this long in it: a host stall
+/// delays the loop and every client alike. Without one the failure stands at once: a client
+/// slowing the loop down is the regression this test is for.
+const HOST_STALL_FOR_RERUN_US: f64 = 5_000.0;
+
 #[test]
 fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     let _serial = common::exclusive();
+    const RUNS: u32 = 3;
+    for attempt in 1..=RUNS {
+        let watcher = testkit::stall::Watcher::start();
+        let outcome = clients_come_and_go(attempt);
+        let host_stall_us = watcher.stop();
+        let Err(problem) = outcome else {
+            return;
+        };
+        if host_stall_us < HOST_STALL_FOR_RERUN_US || attempt == RUNS {
+            panic!("{problem} (longest host stall {host_stall_us:.0} us, run {attempt})");
+        }
+        testkit::report::rerun(
+            "shm_clients::sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach",
+            attempt + 1,
+            RUNS,
+            &format!("{problem}; the stall watcher saw the host stall {host_stall_us:.0} us"),
+        );
+    }
+}
+
+/// One run of the test above. Every check panics but the share of skipped deadlines, which
+/// is returned as an error for the caller to tell a host stall from a regression.
+fn clients_come_and_go(attempt: u32) -> Result<(), String> {
     let (mut config, plant) = scenario_config("paper-vsc-under50-estimated");
     // this shared 2-vCPU VM stalls a whole vCPU for up to ~20 ms now and then (cyclictest's
     // max here): hold through such stalls; the point is what the clients do
@@ -60,7 +91,7 @@ fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     config.bus.daq_rpdo_deadline_periods = 20;
     config.loop_.max_consecutive_overruns = 50;
     config.shm.enabled = true;
-    config.shm.axis = format!("killtest{}", std::process::id());
+    config.shm.axis = format!("killtest{}r{attempt}", std::process::id());
     let axis = AxisName::new(&config.shm.axis).unwrap();
     let responder = Responder::start(plant, config.loop_.period_s(), 4, Behaviour::default());
     config.bus.address = responder.daemon_address().parse().unwrap();
@@ -202,11 +233,14 @@ fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     // cycles run plus those skipped)
     let deadlines_with_clients =
         (attached.len() + after_kill.len() + reattached.len()) as u64 + during;
-    assert!(
-        during * 20 <= deadlines_with_clients,
-        "{during} deadlines skipped of {deadlines_with_clients} with clients (more than 5 %; \
-         {baseline} in the quiet second)"
-    );
+    let skipped_share = if during * 20 <= deadlines_with_clients {
+        Ok(())
+    } else {
+        Err(format!(
+            "{during} deadlines skipped of {deadlines_with_clients} with clients (more than 5 %; \
+             {baseline} in the quiet second)"
+        ))
+    };
     assert!(logger_status.success());
     assert!(std::fs::metadata(&mcap2)
         .map(|m| m.len() > 1000)
@@ -218,6 +252,7 @@ fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     );
     let text = String::from_utf8_lossy(&status.stdout);
     assert!(text.contains("Running"), "{text}");
+    skipped_share
 }
 
 /// A SIGKILLed daemon leaves its shm resources behind; the next start on the same axis
