@@ -123,6 +123,11 @@ fn sdo_failures_have_their_exit_code_and_the_abort_text() {
 #[test]
 fn dump_decodes_cia401_traffic() {
     let (dump_bus, send_bus) = testkit::ports::cannelloni_udp_pair();
+    // the RPDO's mapping from a pneumad config: 0x6411 sub 2 on RPDO 1 of node 0x21
+    let config =
+        std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("pneuma_can_sdo_cia401.toml");
+    let config_text = "[bus]\nprofile = \"cia401\"\nnode_id = 0x21\n[cia401]\nvalve_output = 2\n";
+    std::fs::write(&config, config_text).unwrap();
     let dump = Command::new(PNEUMA_CAN)
         .args([
             "dump",
@@ -131,11 +136,12 @@ fn dump_decodes_cia401_traffic() {
             "--profile",
             "cia401",
             "--count",
-            "6",
+            "7",
             "--duration",
             "20",
         ])
-        .args(["--tpdo", "0x1A1=0x64010110,0x64010210"])
+        .args(["--tpdo", "0x1A1=0x64010110,0x64010210", "--mapping"])
+        .arg(&config)
         .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
@@ -153,6 +159,7 @@ fn dump_decodes_cia401_traffic() {
         .encode(node),
         CanFrame::new_standard(0x5A1, &[0x80, 0x18, 0x10, 0x01, 0x00, 0x00, 0x02, 0x06]).unwrap(),
         CanFrame::new_standard(0x1A1, &[0x18, 0xFC, 0xFA, 0x00]).unwrap(),
+        CanFrame::new_standard(0x221, &[0x00, 0x40]).unwrap(),
     ];
     let mut sender = open_bus(&send_bus.parse().unwrap()).unwrap();
     for frame in &frames {
@@ -168,6 +175,7 @@ fn dump_decodes_cia401_traffic() {
         "621#4018100100000000  SDO request node 33 upload 0x1018:1",
         "5A1#8018100100000206  SDO response node 33 abort 0x1018:1 0x06020000 (object does not exist in the object dictionary)",
         "1A1#18FCFA00  TPDO1 node 33 0x6401:1=-1000 0x6401:2=250",
+        "221#0040  RPDO1 node 33 0x6411:2=16384",
     ];
     assert_eq!(lines.len(), expected.len(), "{out}");
     for (line, expected) in lines.iter().zip(expected) {

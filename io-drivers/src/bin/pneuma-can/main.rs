@@ -15,6 +15,7 @@
 //! 3 `sdo`: the bus cannot be opened or the node does not answer.
 
 mod cia401;
+mod mapping_file;
 mod sdo;
 
 use std::io::Write;
@@ -75,6 +76,10 @@ enum Command {
         /// cia401: as --tpdo, for a PDO the node receives.
         #[arg(long = "rpdo", value_parser = cia401::parse_rpdo)]
         rpdos: Vec<cia401::PdoSpec>,
+        /// cia401: the PDO mappings of a pneumad config (its [cia401] table) or of an EDS/DCF
+        /// file (by extension); --tpdo/--rpdo come first for the same COB-ID.
+        #[arg(long)]
+        mapping: Option<std::path::PathBuf>,
     },
     /// Send frames (cansend syntax: 123#DEADBEEF, 12345678#00, 123#R, 123##1AABB).
     Send {
@@ -377,14 +382,34 @@ fn main() -> ExitCode {
             profile,
             tpdos,
             rpdos,
+            mapping,
         } => {
+            let mut pdos: Vec<cia401::PdoSpec> = tpdos.iter().chain(rpdos).copied().collect();
+            if let Some(path) = mapping {
+                match mapping_file::load(path, cli.node) {
+                    Ok(specs) => {
+                        if specs.is_empty() {
+                            tracing::warn!(file = %path.display(), "no PDO of the file maps an object");
+                        }
+                        pdos.extend(specs)
+                    }
+                    Err(message) => {
+                        return pneuma_cli::exit(
+                            "pneuma-can",
+                            Err(pneuma_cli::Failure::bad_input(anyhow::anyhow!(
+                                "--mapping {message}"
+                            ))),
+                        )
+                    }
+                }
+            }
             let options = DumpOptions {
                 count: *count,
                 duration: *duration,
                 raw: *raw,
                 filters,
                 profile: *profile,
-                pdos: tpdos.iter().chain(rpdos).copied().collect(),
+                pdos,
             };
             dump(bus, cli.node, &options).map_err(pneuma_cli::Failure::from)
         }
