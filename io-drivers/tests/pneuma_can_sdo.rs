@@ -107,6 +107,14 @@ fn sdo_failures_have_their_exit_code_and_the_abort_text() {
         "{}",
         text(&output.stderr)
     );
+    // without --size the present value's length is read first: a write-only object has none
+    let output = sdo(&bus, &["write", "0x2000:0", "5"]);
+    assert_eq!(output.status.code(), Some(1));
+    let stderr = text(&output.stderr);
+    assert!(
+        stderr.contains("give --size") && stderr.contains("write only"),
+        "{stderr}"
+    );
     server.stop();
 
     // nobody answers: unavailable
@@ -117,6 +125,33 @@ fn sdo_failures_have_their_exit_code_and_the_abort_text() {
         text(&output.stderr).contains("no answer from node 33 within 100ms"),
         "{}",
         text(&output.stderr)
+    );
+}
+
+#[test]
+fn dump_refuses_a_mapping_file_it_cannot_use() {
+    let (dump_bus, _) = testkit::ports::cannelloni_udp_pair();
+    let config = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("pneuma_can_sdo_daq.toml");
+    std::fs::write(&config, "[bus]\nprofile = \"daq\"\n").unwrap();
+    let output = Command::new(PNEUMA_CAN)
+        .args([
+            "dump",
+            "--bus",
+            &dump_bus,
+            "--profile",
+            "cia401",
+            "--count",
+            "1",
+            "--mapping",
+        ])
+        .arg(&config)
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(2));
+    let stderr = text(&output.stderr);
+    assert!(
+        stderr.contains("--mapping") && stderr.contains("not \"cia401\""),
+        "{stderr}"
     );
 }
 

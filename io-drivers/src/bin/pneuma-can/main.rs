@@ -3,7 +3,8 @@
 //! - `pneuma-can dump --bus BUS` prints every frame candump-style (`(TIME) IFACE ID#DATA`),
 //!   decoded with `pneuma-daq.dbc` (signal=value unit) and the E2E check result; with
 //!   `--profile cia401` decoded as CiA 301 traffic instead, PDOs by `--tpdo`/`--rpdo`
-//!   mappings ([`cia401`]).
+//!   mappings ([`cia401`]) or those of a pneumad config or EDS file (`--mapping`,
+//!   [`mapping_file`]).
 //! - `pneuma-can send --bus BUS ID#HEXDATA...` sends frames.
 //! - `pneuma-can encode MESSAGE SIGNAL=VALUE...` prints `ID#HEXDATA`, counter and CRC filled in.
 //! - `pneuma-can decode ID#HEXDATA` prints the signals and the check result.
