@@ -1,5 +1,6 @@
 //! The steady-state send/receive path allocates nothing: a counting global allocator watches
-//! this thread while frames go back and forth over cannelloni UDP and TCP on loopback, and the
+//! this thread while frames go back and forth over cannelloni UDP and TCP on loopback and over
+//! a MemoryBus pair, and the
 //! E2E check and codec of one cycle run.
 
 use std::net::SocketAddr;
@@ -111,4 +112,14 @@ fn steady_state_udp_and_tcp_cycles_do_not_allocate() {
 
     // The counter itself works: a Vec allocates.
     assert!(allocations_during(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
+}
+
+#[test]
+fn memory_bus_cycles_do_not_allocate() {
+    let (mut daemon, mut daq) = io_drivers::MemoryBus::pair();
+    assert_eq!(
+        run_cycles(&mut daemon, &mut daq),
+        0,
+        "MemoryBus: allocations in 1000 cycles"
+    );
 }
