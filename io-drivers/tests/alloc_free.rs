@@ -1,7 +1,6 @@
 //! The steady-state send/receive path allocates nothing: a counting global allocator watches
 //! this thread while frames go back and forth over cannelloni UDP and TCP on loopback and over
-//! a MemoryBus pair, and the
-//! E2E check and codec of one cycle run.
+//! a MemoryBus pair, and the E2E check and codec of one cycle run.
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
