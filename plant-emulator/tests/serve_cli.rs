@@ -33,6 +33,8 @@ fn help_documents_the_options_and_the_fault_grammar() {
         "stuck-valve",
         "0x690",
         "@START",
+        "--profile",
+        "ignore-consumer",
     ] {
         assert!(
             text.contains(needle),
@@ -74,6 +76,22 @@ fn bad_input_exits_2_and_names_the_problem() {
             "sync-stepped or realtime",
         ),
         (vec!["serve", "--bus", udp, "--duration", "0"], "--duration"),
+        (
+            vec![
+                "serve",
+                "--bus",
+                udp,
+                "--profile",
+                "cia401",
+                "--fault",
+                "corrupt-crc",
+            ],
+            "--profile cia401",
+        ),
+        (
+            vec!["serve", "--bus", udp, "--profile", "canopen"],
+            "--profile",
+        ),
         (vec!["fault-frame", "corrupt-crc@1s"], "@START"),
         (vec!["fault-frame", "stuck-sensor:p9"], "unknown channel"),
     ] {

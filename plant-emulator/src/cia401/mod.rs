@@ -47,6 +47,8 @@ mod pdo_io;
 pub mod summary;
 
 #[cfg(test)]
+mod sdo_tests;
+#[cfg(test)]
 mod tests;
 
 pub use config::{Cia401Config, Cia401ConfigProblem};

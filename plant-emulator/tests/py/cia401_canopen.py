@@ -10,9 +10,10 @@ of the node's cannelloni TCP server). canopen reads the node's EDS
 3. NMT start, SYNC every 10 ms: TPDO1 answers each SYNC with a plant at rest (position
    near its initial 0.5 m, p1 and p2 near (p_s + p_atm) / 2, supply near 7e5 Pa);
 4. RPDO1 = 24000 (u > 0): the position rises;
-5. consumer heartbeat 0x1016:1 = master << 16 | 200 ms, the master's heartbeat every 50 ms;
-   the master then stops its heartbeat: EMCY 0x8130, 0x6411:1 reads the error value 16384
-   (closed centre), the node is pre-operational, the piston stops;
+5. consumer heartbeat 0x1016:1 = master << 16 | 200 ms, the master's heartbeat every 50 ms,
+   RPDO1 = 15000 (u < 0, the piston moves in); the master then stops its heartbeat: EMCY
+   0x8130, 0x6411:1 reads the error value 16384 (closed centre), the node is
+   pre-operational, the piston stops;
 6. every EDS object with a default equals the node's SDO answer (objects the master changed
    and the analog inputs skipped).
 
@@ -153,16 +154,18 @@ def main():
             steps.check("at rest: p1, p2 near (p_s + p_atm)/2",
                         abs(p1 - P_MID_PA) < 2e4 and abs(p2 - P_MID_PA) < 2e4, f"{p1:.0f} Pa, {p2:.0f} Pa")
             steps.check("at rest: supply near p_s", abs(ps - SUPPLY_PA) < 1e3, f"{ps:.0f} Pa")
-            # one TPDO per SYNC
+            # one TPDO per SYNC (cannelloni frames carry no timestamps: count them)
+            received = []
+            tpdo1.add_callback(lambda _map: received.append(time.monotonic()))
             time.sleep(0.5)
-            period = tpdo1.period
-            steps.check("TPDO1 period = the SYNC period", period is not None and 0.005 < period < 0.02,
-                        f"{period}")
+            tpdo1.callbacks.clear()
+            steps.check("one TPDO1 per SYNC (10 ms)", 35 <= len(received) <= 60,
+                        f"{len(received)} in 0.5 s")
 
         # 4. the valve through the RPDO
         rpdo1[0].raw = 24000
         rpdo1.transmit()
-        time.sleep(0.3)
+        time.sleep(0.1)
         moved = inputs(node)
         output = node.sdo[0x6411][1].raw
         steps.check("0x6411:1 = the RPDO's value", output == 24000, str(output))
@@ -170,19 +173,23 @@ def main():
             steps.check("raw 24000 (u > 0) moves the piston out", moved[0] > rest[0] + 30,
                         f"{position_m(rest[0]):.4f} -> {position_m(moved[0]):.4f} m")
 
-        # 5. heartbeat consumer: the master goes quiet
+        # 5. heartbeat consumer: the master goes quiet while the piston moves (slowly in)
         heartbeat = Heartbeat(network, 0.05)
         heartbeat.start()
         node.nmt.state = "PRE-OPERATIONAL"
         node.sdo[0x1016][1].raw = (MASTER << 16) | 200
-        rpdo1[0].raw = 24000
+        rpdo1[0].raw = 15000
         node.nmt.state = "OPERATIONAL"
         time.sleep(0.05)
         rpdo1.transmit()
-        time.sleep(0.5)
+        time.sleep(0.4)
         steps.check("with the master's heartbeat: still operational",
-                    node.nmt.state == "OPERATIONAL" and node.sdo[0x6411][1].raw == 24000,
+                    node.nmt.state == "OPERATIONAL" and node.sdo[0x6411][1].raw == 15000,
                     f"{node.nmt.state}")
+        a = inputs(node)[0]
+        time.sleep(0.1)
+        b = inputs(node)[0]
+        steps.check("before the timeout the piston moves in", b < a - 30, f"{a} -> {b}")
         node.emcy.reset()
         heartbeat.running.clear()
         heartbeat.join()
@@ -201,11 +208,13 @@ def main():
         except Exception:
             pass
         steps.check("error behaviour: pre-operational", node.nmt.state == "PRE-OPERATIONAL", node.nmt.state)
-        # the piston stops: the position settles over 0.3 s (no TPDOs now: read by SDO)
+        # the piston stops (no TPDOs in pre-operational: read 0x6401:1 by SDO)
+        time.sleep(0.3)
         a = node.sdo[0x6401][1].raw
         time.sleep(0.3)
         b = node.sdo[0x6401][1].raw
-        steps.check("the piston stops at the error value", abs(b - a) <= 30, f"{a} -> {b}")
+        steps.check("the piston stops at the error value", abs(b - a) <= 30 and 0 < b < RAW_FULL,
+                    f"{position_m(a):.4f} -> {position_m(b):.4f} m")
         network.sync.stop()
 
         # 6. the EDS against the node
