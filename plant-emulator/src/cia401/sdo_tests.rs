@@ -2,7 +2,8 @@
 //! server): expedited and segmented uploads, downloads that take effect (0x1017, 0x1016), the
 //! PDO parameters' state rule, and no answer in stopped.
 
-use io_drivers::canopen::{SdoAbortCode, SdoRequest, SdoResponse};
+use io_drivers::canopen::sdo::{SdoRequest, SdoResponse};
+use io_drivers::canopen::SdoAbortCode;
 use io_drivers::CanFrame;
 
 use super::*;
