@@ -142,9 +142,8 @@ fn every_eds_object_matches_the_emulator_and_every_object_is_in_the_eds() {
         let len = od
             .read(index, sub, &mut out)
             .unwrap_or_else(|e| panic!("{name}: the emulator aborts a read: {e:?}"));
-        match type_len(data_type) {
-            Some(expected) => assert_eq!(len, expected, "{name}: length of its data type"),
-            None => {}
+        if let Some(expected) = type_len(data_type) {
+            assert_eq!(len, expected, "{name}: length of its data type");
         }
         match s.get("DefaultValue") {
             Some(default) => match type_len(data_type) {
