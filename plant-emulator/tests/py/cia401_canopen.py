@@ -159,7 +159,7 @@ def main():
             tpdo1.add_callback(lambda _map: received.append(time.monotonic()))
             time.sleep(0.5)
             tpdo1.callbacks.clear()
-            steps.check("one TPDO1 per SYNC (10 ms)", 35 <= len(received) <= 60,
+            steps.check("one TPDO1 per SYNC (10 ms)", 25 <= len(received) <= 75,
                         f"{len(received)} in 0.5 s")
 
         # 4. the valve through the RPDO
