@@ -17,7 +17,7 @@ for module in canopen can can_cannelloni; do
 done
 PORT=$("$PY" -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 SUMMARY=$(mktemp)
-"$BIN" serve --profile cia401 --clock realtime --bus "cannelloni-tcp-server:127.0.0.1:$PORT" \
+RUST_LOG=${RUST_LOG:-warn} "$BIN" serve --profile cia401 --clock realtime --bus "cannelloni-tcp-server:127.0.0.1:$PORT" \
   --duration 120 --summary-json "$SUMMARY" >/dev/null &
 EMULATOR=$!
 stop_emulator() {

@@ -103,12 +103,15 @@ def main():
         node.sdo.RESPONSE_TIMEOUT = 1.0
 
         # 1. boot-up and identity
+        # the boot-up may come before a wait_for_bootup() would start listening: collect
+        # the heartbeat states from before the reset on
+        states = []
+        node.nmt.add_heartbeat_callback(states.append)
         node.nmt.state = "RESET COMMUNICATION"
-        try:
-            node.nmt.wait_for_bootup(5)
-            steps.check("boot-up after reset communication", True)
-        except Exception as error:
-            steps.check("boot-up after reset communication", False, str(error))
+        end = time.monotonic() + 5.0
+        while 0 not in states and time.monotonic() < end:
+            time.sleep(0.01)
+        steps.check("boot-up after reset communication", 0 in states, f"states {states[:5]}")
         device_type = node.sdo[0x1000].raw
         steps.check("0x1000 device type is CiA 401", device_type & 0xFFFF == 0x0191,
                     f"0x{device_type:08X}")
