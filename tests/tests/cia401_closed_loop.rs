@@ -60,6 +60,9 @@ fn co_simulation(config: &mut DaemonConfig) {
     config.loop_.max_missed_samples = 20;
     config.bus.daq_rpdo_deadline_periods = 20;
     config.bus.sample_time = SampleTime::SyncStepped;
+    // the in-cycle TPDO deadline is wall time: 0.9 T leaves a loaded host's emulator time to
+    // answer (the plant waits for each SYNC, so a later answer costs nothing but the wait)
+    config.bus.tpdo_deadline_fraction = 0.9;
     // the module's heartbeat runs on the SYNC-stepped clock too; a VM stall must not lose it
     config.cia401.heartbeat_timeout_ms = Some(2000);
 }
