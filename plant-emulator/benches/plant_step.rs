@@ -1,11 +1,14 @@
 //! Cost of the plant: one RK4 integrator step, one second of simulated time (100 000 steps at
 //! the default 10 us), for both valve laws, moving at speed under a sine command; and the
-//! 10 s offline run of `pneuma-plant offline --command sine:0.3,1.0 --duration 10` (CSV rows
-//! formatted into a sink), whose time gives `realtime_factor = 10 s / time`.
+//! 10 s offline runs of `pneuma-plant offline --command sine:{0.1,0.3},1.0 --duration 10`
+//! (command held per 1 ms, CSV rows formatted into a sink) with both integrators, `dopri5`
+//! and the reference `rk4`, whose times give `realtime_factor = 10 s / time`.
 //! Run: `cargo bench -p plant-emulator --bench plant_step`.
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use plant_emulator::{run_offline, CommandProfile, Plant, PlantConfig, ValveKind};
+use plant_emulator::{
+    run_offline, CommandProfile, IntegratorMethod, Plant, PlantConfig, ValveKind,
+};
 
 fn plant(kind: ValveKind) -> Plant {
     let mut config = PlantConfig::default();
@@ -53,16 +56,24 @@ fn bench_plant(c: &mut Criterion) {
         });
         group.finish();
     }
-    let plant = plant(ValveKind::Polynomial);
-    let profile = CommandProfile::Sine {
-        amplitude: 0.3,
-        frequency_hz: 1.0,
-    };
     let mut group = c.benchmark_group("offline_10s");
     group.sample_size(10);
-    group.bench_function("sine_0.3_1hz_csv_every_1ms", |b| {
-        b.iter(|| run_offline(&plant, &profile, 10.0, 100, &mut std::io::sink()).map(black_box))
-    });
+    for method in [IntegratorMethod::Dopri5, IntegratorMethod::Rk4] {
+        let mut plant = plant(ValveKind::Polynomial);
+        plant.set_integrator_method(method);
+        for (name, amplitude) in [("sine_0.1_1hz", 0.1), ("sine_0.3_1hz", 0.3)] {
+            let profile = CommandProfile::Sine {
+                amplitude,
+                frequency_hz: 1.0,
+            };
+            group.bench_function(format!("{}/{name}_csv_every_1ms", method.name()), |b| {
+                b.iter(|| {
+                    run_offline(&plant, &profile, 10.0, 1e-3, 1, &mut std::io::sink())
+                        .map(black_box)
+                })
+            });
+        }
+    }
     group.finish();
 }
 

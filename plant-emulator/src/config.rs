@@ -12,18 +12,80 @@ use crate::valve::{SpoolConfig, ValveConfig};
 use pneumatics::model::{require_positive, CylinderParams, InvalidParam};
 use serde::{Deserialize, Serialize};
 
-/// The fixed-step integrator.
+/// How [`crate::Plant::advance`] integrates (docs/model.md#plant).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum IntegratorMethod {
+    /// Classical RK4 at the fixed `step_s` (sub-stepped where stiff): the reference method.
+    Rk4,
+    /// Dormand-Prince 5(4) with error control: one adaptive sequence of steps per call of
+    /// `Plant::advance` (one control period), restarted at each call since the held command
+    /// changes there (the default: >= 10x faster than `rk4` at 10 us, equally accurate).
+    #[default]
+    Dopri5,
+}
+
+impl IntegratorMethod {
+    /// The name used in TOML and on the command line (`rk4`, `dopri5`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rk4 => "rk4",
+            Self::Dopri5 => "dopri5",
+        }
+    }
+}
+
+/// The integrator: its method and that method's step or tolerances.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IntegratorConfig {
-    /// RK4 step, s (default 10 us). The plant splits a step into equal sub-steps where the
-    /// dynamics are stiffer than the step allows (see `Plant`), so any step stays stable.
+    /// `"rk4"` (the reference) or `"dopri5"` (the default).
+    pub method: IntegratorMethod,
+    /// RK4 step, s (default 10 us): the step of `method = "rk4"` (and of `Plant::step`), and
+    /// the step the stiffness check of `Plant::new` is made at. The plant splits a step into
+    /// equal sub-steps where the dynamics are stiffer than the step allows.
     pub step_s: f64,
+    /// Dopri5 local error allowed per step, as a fraction of each variable's scale (stroke,
+    /// 1 m/s, p_s - p_atm, F_s / sigma0, 1, spool omega): default 1e-6, in (0, 1e-2].
+    pub tolerance: f64,
+    /// Dopri5 smallest step, s (default 1e-7): a step this short is accepted whatever its
+    /// error (an end-stop contact is a discontinuity no step resolves), in (0, 1e-4].
+    pub min_step_s: f64,
 }
+
+/// Default [`IntegratorConfig::tolerance`].
+pub const DEFAULT_TOLERANCE: f64 = 1.0e-6;
 
 impl Default for IntegratorConfig {
     fn default() -> Self {
-        Self { step_s: 1.0e-5 }
+        Self {
+            method: IntegratorMethod::default(),
+            step_s: 1.0e-5,
+            tolerance: DEFAULT_TOLERANCE,
+            min_step_s: 1.0e-7,
+        }
+    }
+}
+
+impl IntegratorConfig {
+    /// Every problem found, each naming its key relative to this section (e.g. `tolerance`).
+    pub fn problems(&self) -> Vec<InvalidParam> {
+        let mut out = Vec::new();
+        for (name, value, max) in [
+            ("step_s", self.step_s, 1e-3),
+            ("tolerance", self.tolerance, 1e-2),
+            ("min_step_s", self.min_step_s, 1e-4),
+        ] {
+            if let Err(e) = require_positive(name, value) {
+                out.push(e);
+            } else if value > max {
+                out.push(InvalidParam::new(
+                    name,
+                    format!("must be <= {max:e}, got {value}"),
+                ));
+            }
+        }
+        out
     }
 }
 
@@ -73,7 +135,7 @@ pub struct PlantConfig {
     pub spool: SpoolConfig,
     /// Sensor ranges and noise.
     pub sensors: SensorConfig,
-    /// Integrator step.
+    /// Integrator method and step or tolerances.
     pub integrator: IntegratorConfig,
     /// Initial state.
     pub initial: InitialConfig,
@@ -142,14 +204,7 @@ impl PlantConfig {
         out.extend(prefixed("friction", self.friction.problems()));
         out.extend(prefixed("spool", self.spool.problems()));
         out.extend(prefixed("sensors", self.sensors.problems()));
-        if let Err(e) = require_positive("integrator.step_s", self.integrator.step_s) {
-            out.push(e);
-        } else if self.integrator.step_s > 1e-3 {
-            out.push(InvalidParam::new(
-                "integrator.step_s",
-                format!("must be <= 1e-3 s, got {}", self.integrator.step_s),
-            ));
-        }
+        out.extend(prefixed("integrator", self.integrator.problems()));
         let init = &self.initial;
         let stroke = self.cylinder.stroke_m;
         if !(init.position_m.is_finite() && init.position_m >= 0.0 && init.position_m <= stroke) {
@@ -303,6 +358,9 @@ mod tests {
             ),
             ("[integrator]\nstep_s = 0.0", "integrator.step_s"),
             ("[integrator]\nstep_s = 0.01", "integrator.step_s"),
+            ("[integrator]\ntolerance = 0.0", "integrator.tolerance"),
+            ("[integrator]\ntolerance = 0.5", "integrator.tolerance"),
+            ("[integrator]\nmin_step_s = -1.0", "integrator.min_step_s"),
             ("[initial]\nposition_m = 1.5", "initial.position_m"),
             ("[initial]\np2_pa = -3.0", "initial.p2_pa"),
             ("external_force_n = nan", "external_force_n"),
@@ -322,6 +380,10 @@ mod tests {
         let err = PlantConfig::from_toml_str("[cylinder]\nmas_kg = 1.0").unwrap_err();
         assert!(matches!(err, ConfigError::Parse(_)));
         assert!(err.to_string().contains("mas_kg"), "{err}");
+        let err = PlantConfig::from_toml_str("[integrator]\nmethod = \"euler\"").unwrap_err();
+        assert!(err.to_string().contains("euler"), "{err}");
+        let parsed = PlantConfig::from_toml_str("[integrator]\nmethod = \"rk4\"").unwrap();
+        assert_eq!(parsed.integrator.method, IntegratorMethod::Rk4);
         let err = PlantConfig::from_toml_str("[valve]\nkind = \"magic\"").unwrap_err();
         assert!(err.to_string().contains("magic"), "{err}");
         let parsed = PlantConfig::from_toml_str("[valve]\nkind = \"iso6358\"").unwrap();

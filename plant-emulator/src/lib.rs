@@ -49,7 +49,7 @@ pub mod daq_faults {
 }
 
 pub use command::{CommandProfile, CommandSampler, CommandSpecError};
-pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
+pub use config::{ConfigError, InitialConfig, IntegratorConfig, IntegratorMethod, PlantConfig};
 pub use daq::{
     Actions, ClockMode, DaqConfig, DaqNode, FaultCode, FaultControl, FaultKind, FaultSpec,
     FaultSpecError, NodeSettings, NodeSummary, ServeConfig, ServeConfigError, TraceRow,

@@ -3,7 +3,8 @@
 //! stick-slip, spool dynamics, and convergence of the integrator.
 
 use plant_emulator::{
-    run_offline, CommandProfile, EndStop, Plant, PlantConfig, PlantState, ValveKind,
+    run_offline, CommandProfile, EndStop, IntegratorMethod, Plant, PlantConfig, PlantState,
+    ValveKind,
 };
 
 fn plant(config: PlantConfig) -> Plant {
@@ -319,11 +320,19 @@ fn spool_dynamics_follow_a_second_order_lag() {
 /// The runs of the convergence test: y and p1 after `duration_s` of `spec` at a step.
 fn final_state(config: PlantConfig, spec: &str, duration_s: f64, step_s: f64) -> PlantState {
     let mut plant = plant(config);
+    plant.set_integrator_method(IntegratorMethod::Rk4);
     plant.set_step_s(step_s);
     let profile = CommandProfile::parse(spec).unwrap();
-    run_offline(&plant, &profile, duration_s, u64::MAX, &mut std::io::sink())
-        .expect("a sink does not fail")
-        .final_state
+    run_offline(
+        &plant,
+        &profile,
+        duration_s,
+        1e-3,
+        u64::MAX,
+        &mut std::io::sink(),
+    )
+    .expect("a sink does not fail")
+    .final_state
 }
 
 /// The integrator's accuracy (docs/model.md#plant): y and p1 after 2 s of `sine:0.3,1.0` at the default step agree with a step 10x

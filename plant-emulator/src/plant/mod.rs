@@ -13,21 +13,29 @@
 //! the stop is 0; after each step the position is clamped to [0, L] and a velocity into the
 //! stop is zeroed. The piston never passes through.
 //!
-//! Integration: classical RK4 with the configured step `h` (default 10 us), the command held
-//! constant over the step (zero-order hold, as the DAQ does), sub-stepped where the dynamics
-//! are stiffer than the step allows (module `stiffness`).
+//! Integration ([`Plant::advance`], the command held over the call: zero-order hold, as the
+//! DAQ does), by `integrator.method`:
+//! - `dopri5` (default): Dormand-Prince 5(4) with error control, one adaptive sequence of
+//!   steps per call (module `integrator`);
+//! - `rk4` (the reference): classical RK4 at the configured step `h` (default 10 us),
+//!   sub-stepped where the dynamics are stiffer than the step allows (module `stiffness`).
 //!
+//! [`Plant::step`] and [`Plant::step_by`] are single RK4 steps whatever the method.
+//!
+//! - `integrator`: Dopri5 and the end-stop clamp shared with RK4;
 //! - `state`: the plain data ([`PlantState`], [`EndStop`], [`PlantSignals`]);
 //! - `stiffness`: the sub-step rule and the stiffness check of [`Plant::new`];
 //! - `validate`: what a valid [`PlantConfig`] is (its fields, then the plant's stiffness).
 
+mod integrator;
 mod state;
 mod stiffness;
 mod validate;
 
+pub use integrator::StepCounts;
 pub use state::{EndStop, PlantSignals, PlantState};
 
-use crate::config::{ConfigError, PlantConfig};
+use crate::config::{ConfigError, IntegratorMethod, PlantConfig};
 use crate::friction::LuGre;
 use crate::sensors::SensorModel;
 use crate::valve::{OpeningGains, Valve};
@@ -192,20 +200,48 @@ impl Plant {
         }
     }
 
-    /// Advances `state` by `duration_s` at the command `command` (held constant), in fixed
-    /// steps of [`Self::step_s`] (the last one shortened to land on the duration). A
-    /// non-finite command counts as 0 (closed centre). Allocation-free.
-    pub fn advance(&self, state: &mut PlantState, command: f64, duration_s: f64) {
+    /// The integration method of [`Self::advance`].
+    pub fn integrator_method(&self) -> IntegratorMethod {
+        self.config.integrator.method
+    }
+
+    /// Changes the integration method of [`Self::advance`].
+    pub fn set_integrator_method(&mut self, method: IntegratorMethod) {
+        self.config.integrator.method = method;
+    }
+
+    /// Advances `state` by `duration_s` at the command `command` (held constant), with the
+    /// configured method: `rk4` in fixed steps of [`Self::step_s`] (the last one shortened to
+    /// land on the duration), `dopri5` in one adaptive sequence of steps (module docs). A
+    /// non-finite command counts as 0 (closed centre). Allocation-free. Returns the steps
+    /// taken (RK4 steps, or Dopri5's accepted and rejected ones).
+    pub fn advance(&self, state: &mut PlantState, command: f64, duration_s: f64) -> StepCounts {
         if !(duration_s.is_finite() && duration_s > 0.0) {
-            return;
+            return StepCounts::default();
         }
-        let h = self.step_s();
-        // number of steps, tolerant of rounding (1e-3 / 1e-5 = 100.00000000000001)
-        let steps = ((duration_s / h - 1e-6).ceil() as u64).max(1);
-        for _ in 1..steps {
-            self.step_by(state, command, h);
+        match self.config.integrator.method {
+            IntegratorMethod::Rk4 => {
+                let h = self.step_s();
+                // number of steps, tolerant of rounding (1e-3 / 1e-5 = 100.00000000000001)
+                let steps = ((duration_s / h - 1e-6).ceil() as u64).max(1);
+                for _ in 1..steps {
+                    self.step_by(state, command, h);
+                }
+                self.step_by(state, command, duration_s - (steps - 1) as f64 * h);
+                StepCounts {
+                    accepted: steps,
+                    rejected: 0,
+                }
+            }
+            IntegratorMethod::Dopri5 => {
+                let command = held_command(command);
+                let mut x = to_vector(state, command, self.config.spool.enabled);
+                let counts = self.dopri5(&mut x, command, duration_s);
+                from_vector(state, &x);
+                state.time_s += duration_s;
+                counts
+            }
         }
-        self.step_by(state, command, duration_s - (steps - 1) as f64 * h);
     }
 
     /// One integrator step of [`Self::step_s`].
@@ -220,11 +256,7 @@ impl Plant {
         if !(h.is_finite() && h > 0.0) {
             return;
         }
-        let command = if command.is_finite() {
-            command.clamp(-1.0, 1.0)
-        } else {
-            0.0
-        };
+        let command = held_command(command);
         let mut x = to_vector(state, command, self.config.spool.enabled);
         let substeps = self.substeps(&x, h);
         let sub_h = h / f64::from(substeps);
@@ -249,17 +281,7 @@ impl Plant {
             x[i] += sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
         }
         // inelastic end stops: no pass-through, velocity into the stop is lost
-        let stroke = self.cylinder.stroke_m;
-        if x[Y] <= 0.0 {
-            x[Y] = 0.0;
-            x[V] = x[V].max(0.0);
-        } else if x[Y] >= stroke {
-            x[Y] = stroke;
-            x[V] = x[V].min(0.0);
-        }
-        if self.piston_locked {
-            x[V] = 0.0;
-        }
+        self.clamp(x);
     }
 
     /// The state derivative at `x` and the quantities it is made of; `command_gains` are the
@@ -342,11 +364,7 @@ impl Plant {
 
     /// The true signals at `state` under `command` (what the state derivative is made of).
     pub fn signals(&self, state: &PlantState, command: f64) -> PlantSignals {
-        let command = if command.is_finite() {
-            command.clamp(-1.0, 1.0)
-        } else {
-            0.0
-        };
+        let command = held_command(command);
         let x = to_vector(state, command, self.config.spool.enabled);
         let e = self.evaluate(&x, command, &self.valve.opening_gains(command));
         let detail = self.valve.flow_detail(x[P1], x[P2], e.opening);
@@ -382,6 +400,16 @@ fn pressure_rates(
         // eq. (3)
         rrt_over_v2 * q2_kgps + rav_over_v2 * p2_pa,
     )
+}
+
+/// The command as the valve sees it: clamped to [-1, 1], 0 (closed centre) when not finite.
+#[inline]
+fn held_command(command: f64) -> f64 {
+    if command.is_finite() {
+        command.clamp(-1.0, 1.0)
+    } else {
+        0.0
+    }
 }
 
 #[inline]

@@ -140,7 +140,7 @@ impl Plant {
     /// chamber pressure `(r R T |dq/dp| + r A |v|) / V_i`, LuGre bristles `sigma0 |v| / F_c`,
     /// mechanical `sqrt(k/M) + (sigma1 + sigma2)/M` with the bristle and gas-spring stiffness
     /// `k = sigma0 + r p A^2 (1/V1 + 1/V2)`, and the spool's natural frequency.
-    fn local_rate_per_s(&self, x: &Vector, v1: f64, v2: f64) -> f64 {
+    pub(super) fn local_rate_per_s(&self, x: &Vector, v1: f64, v2: f64) -> f64 {
         let c = &self.cylinder;
         let speed = x[V].abs();
         let pneumatic = (self.pneumatic_gain_bound + c.heat_ratio * c.area_m2 * speed) / v1.min(v2);

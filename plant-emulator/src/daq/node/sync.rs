@@ -5,6 +5,7 @@ use super::super::actions::Actions;
 use super::super::clock::ClockMode;
 use super::super::NS_PER_S;
 use super::DaqNode;
+use crate::config::IntegratorMethod;
 use io_drivers::protocol::NmtState;
 
 impl DaqNode {
@@ -79,15 +80,17 @@ impl DaqNode {
             self.summary.fault_effects.stuck_valve_steps += 1;
         }
         match self.steps_per_period {
-            Some(steps) => {
+            // RK4 in whole steps per period (Dopri5 takes the period as one call)
+            Some(steps) if self.plant.integrator_method() == IntegratorMethod::Rk4 => {
                 let h = self.plant.step_s();
                 for _ in 0..steps {
                     self.plant.step_by(&mut self.state, opening, h);
                 }
             }
-            None => self
-                .plant
-                .advance(&mut self.state, opening, self.settings.period_s),
+            _ => {
+                self.plant
+                    .advance(&mut self.state, opening, self.settings.period_s);
+            }
         }
         self.node_time_ns += self.period_ns;
         // time from the period count, not from summing steps (no drift)
