@@ -148,8 +148,16 @@ fn simulate(args: SimulateArgs) -> Result<(), Failure> {
     let wall_s = started.elapsed().as_secs_f64();
     let written = sim::write_outputs(&result, &file, &out).map_err(Failure::runtime)?;
     let s = &result.summary;
+    // simulated seconds per wall-clock second of the loop and the plant (outputs excluded)
+    let realtime_factor = if wall_s > 0.0 {
+        file.simulation.duration_s / wall_s
+    } else {
+        f64::INFINITY
+    };
     tracing::info!(
         wall_s,
+        realtime_factor,
+        integrator = file.plant.integrator.method.name(),
         max_abs_err_mm_after_2s = s.max_abs_err_mm_after_2s,
         rms_err_mm_after_2s = s.rms_err_mm_after_2s,
         u_total_variation = s.u_total_variation,

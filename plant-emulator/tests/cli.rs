@@ -28,7 +28,14 @@ fn offline_writes_the_csv_trace_and_ends_stdout_with_a_json_summary() {
     let dir = tempfile::tempdir().unwrap();
     let output = offline(
         dir.path(),
-        &["--command", "sine:0.3,1.0", "--duration", "0.5"],
+        &[
+            "--command",
+            "sine:0.3,1.0",
+            "--duration",
+            "0.5",
+            "--integrator",
+            "rk4",
+        ],
     );
     assert!(output.status.success(), "{}", stderr(&output));
     let stdout = String::from_utf8(output.stdout).unwrap();
@@ -36,6 +43,7 @@ fn offline_writes_the_csv_trace_and_ends_stdout_with_a_json_summary() {
     let summary: serde_json::Value = serde_json::from_str(last).expect("the last line is JSON");
     assert!(summary["realtime_factor"].as_f64().unwrap() > 0.0);
     assert_eq!(summary["steps"], 50_000);
+    assert_eq!(summary["integrator"], "rk4");
     assert_eq!(summary["rows"], 501);
     assert_eq!(summary["sample_interval_s"], 0.001);
 
@@ -83,6 +91,8 @@ fn offline_takes_a_config_a_step_and_a_profile_file() {
             "20",
             "--sample-us",
             "10000",
+            "--integrator",
+            "rk4",
         ],
     );
     assert!(output.status.success(), "{}", stderr(&output));
@@ -103,6 +113,35 @@ fn offline_takes_a_config_a_step_and_a_profile_file() {
         (row[0] - 0.05).abs() < 1e-12 && (row[1] - 0.25).abs() < 1e-9,
         "{row:?}"
     );
+}
+
+#[test]
+fn reference_runs_rk4_beside_dopri5_and_reports_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = offline(
+        dir.path(),
+        &[
+            "--command",
+            "sine:0.1,1.0",
+            "--duration",
+            "0.5",
+            "--reference",
+        ],
+    );
+    assert!(output.status.success(), "{}", stderr(&output));
+    let stdout = String::from_utf8(output.stdout).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(summary["integrator"], "dopri5");
+    assert_eq!(summary["period_s"], 0.001);
+    // Dopri5: about one step per 1 ms period; RK4: 100 per period
+    assert!(summary["steps"].as_u64().unwrap() < 1500, "{summary}");
+    let reference = &summary["reference"];
+    assert_eq!(reference["integrator"], "rk4");
+    assert_eq!(reference["steps"], 50_000);
+    assert!(reference["realtime_factor"].as_f64().unwrap() > 0.0);
+    assert!(reference["speedup"].as_f64().unwrap() > 0.0);
+    assert!(reference["max_position_error_of_stroke"].as_f64().unwrap() <= 1e-4);
+    assert!(reference["max_pressure_error_of_range"].as_f64().unwrap() <= 1e-4);
 }
 
 #[test]
@@ -195,6 +234,28 @@ fn bad_input_exits_2_naming_the_problem() {
             ],
             "--config",
         ),
+        (
+            vec![
+                "--command",
+                "const:0.1",
+                "--duration",
+                "1",
+                "--integrator",
+                "euler",
+            ],
+            "unknown integrator 'euler'",
+        ),
+        (
+            vec![
+                "--command",
+                "const:0.1",
+                "--duration",
+                "1",
+                "--period-us",
+                "0",
+            ],
+            "--period-us",
+        ),
         (vec!["--command", "const:0.1"], "--duration"),
         (
             vec!["--command", "const:0.1", "--duration", "abc"],
@@ -230,6 +291,9 @@ fn help_describes_the_subcommands() {
         "--config",
         "--step-us",
         "--sample-us",
+        "--period-us",
+        "--integrator",
+        "--reference",
         "--csv",
     ] {
         assert!(text.contains(option), "{option} missing from: {text}");

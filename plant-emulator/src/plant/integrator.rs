@@ -15,9 +15,11 @@
 //! End stops: after each accepted step the state is clamped exactly as after an RK4 step
 //! (position into [0, L], velocity into the stop zeroed, locked piston held). A clamp changes
 //! the state, so the next step re-evaluates its first stage instead of reusing the last one
-//! (FSAL). A contact inside a step is a discontinuity the error estimate sees: the controller
-//! shrinks the step towards it, and a step of `min_step_s` is accepted whatever its error, so
-//! the controller never fights the clamp.
+//! (FSAL). A contact inside a step is an event: a step that would carry the piston past a
+//! stop is redone shortened to end just past the contact (y interpolated linearly, repeated
+//! until the travel past the contact lasts less than `min_step_s`), so the contact instant is
+//! resolved to `min_step_s` and the clamp takes only that sliver; and a step of `min_step_s`
+//! is accepted whatever its error, so the controller never fights the clamp.
 //!
 //! Pure (`&self`, state in and out), allocation-free (fixed-size arrays), deterministic.
 
@@ -117,6 +119,17 @@ impl Plant {
                 h = remaining;
             }
             let (next, k7, error) = self.dopri5_step(x, &k1, h, command, &gains, &inverse_scales);
+            // an end-stop contact inside the step is an event: retry the step shortened to
+            // end just past the contact (linear in y), until the travel past it is shorter
+            // than min_step_s; then the clamp below takes the rest, as after an RK4 step
+            if let Some(to_contact_s) = self.time_to_contact_s(x, &next, h) {
+                if h - to_contact_s > min_step_s {
+                    counts.rejected += 1;
+                    h = (to_contact_s + 0.5 * min_step_s).max(min_step_s);
+                    rejected_last = true;
+                    continue;
+                }
+            }
             if error <= 1.0 || h <= min_step_s {
                 counts.accepted += 1;
                 elapsed = if last { duration_s } else { elapsed + h };
@@ -191,6 +204,22 @@ impl Plant {
             };
         }
         (next, k7, error)
+    }
+
+    /// When a step of `h` from `x` to `next` crosses an end stop from inside the stroke: the
+    /// time to the contact, s, interpolating y linearly over the step (in [0, h]).
+    #[inline]
+    fn time_to_contact_s(&self, x: &Vector, next: &Vector, h: f64) -> Option<f64> {
+        let stroke = self.cylinder.stroke_m;
+        let stop = if x[Y] < stroke && next[Y] > stroke {
+            stroke
+        } else if x[Y] > 0.0 && next[Y] < 0.0 {
+            0.0
+        } else {
+            return None;
+        };
+        let fraction = ((stop - x[Y]) / (next[Y] - x[Y])).clamp(0.0, 1.0);
+        Some(fraction * h)
     }
 
     /// The end-stop clamp after a step (see the module docs of `plant`); `true` when it
