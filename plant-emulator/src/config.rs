@@ -46,7 +46,7 @@ pub struct IntegratorConfig {
     /// equal sub-steps where the dynamics are stiffer than the step allows.
     pub step_s: f64,
     /// Dopri5 local error allowed per step, as a fraction of each variable's scale (stroke,
-    /// 1 m/s, p_s - p_atm, F_s / sigma0, 1, spool omega): default 1e-6, in (0, 1e-2].
+    /// 1 m/s, p_s - p_atm, F_s / sigma0, 1, spool omega): default 1e-8, in (0, 1e-2].
     pub tolerance: f64,
     /// Dopri5 smallest step, s (default 1e-7): a step this short is accepted whatever its
     /// error (an end-stop contact is a discontinuity no step resolves), in (0, 1e-4].
@@ -54,7 +54,7 @@ pub struct IntegratorConfig {
 }
 
 /// Default [`IntegratorConfig::tolerance`].
-pub const DEFAULT_TOLERANCE: f64 = 1.0e-6;
+pub const DEFAULT_TOLERANCE: f64 = 1.0e-8;
 
 impl Default for IntegratorConfig {
     fn default() -> Self {

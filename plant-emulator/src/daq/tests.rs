@@ -81,14 +81,13 @@ fn sync_steps_exactly_one_period_and_samples_after_it() {
     );
     rpdo(&mut node, 1, 0.5, true);
     let second = sync(&mut node, 2);
-    for _ in 0..100 {
-        plant.step_by(&mut expected, node.valve_opening(), 1e-5);
-    }
+    // the default integrator (Dopri5) advances the period as one call
+    plant.advance(&mut expected, node.valve_opening(), 1e-3);
     expected.time_s = 1e-3;
     assert_eq!(
         node.plant_state(),
         &expected,
-        "100 steps of 10 us, bit-identical"
+        "one period of Plant::advance, bit-identical"
     );
     let row = second.trace_row.expect("the first period's row");
     assert_eq!(
