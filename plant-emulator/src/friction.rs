@@ -10,8 +10,8 @@
 //!
 //! The bristle state is stiff at speed: its relaxation rate is `sigma0 |v| / g(v)`, up to
 //! `sigma0 |v| / F_c` (about 9000 1/s at 0.9 m/s with the reference values). The plant's
-//! integrator bounds `rate * step` by sub-stepping (see `plant`), so the explicit RK4 step stays
-//! accurate for any configured step.
+//! integrators handle it explicitly (see `plant`): Dopri5's error control shortens its steps
+//! where it matters, RK4 bounds `rate * step` by sub-stepping.
 
 use pneumatics::model::{require_positive, InvalidParam};
 use serde::{Deserialize, Serialize};

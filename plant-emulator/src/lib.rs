@@ -56,7 +56,7 @@ pub use daq::{
 };
 pub use friction::{FrictionConfig, LuGre};
 pub use offline::{run_offline, OfflineSummary, CSV_HEADER};
-pub use plant::{EndStop, Plant, PlantSignals, PlantState};
+pub use plant::{EndStop, Plant, PlantSignals, PlantState, StepCounts};
 pub use sensors::{
     parse_fault_spec, SensorChannel, SensorConfig, SensorCounts, SensorFault, SensorModel,
     SensorReadings,

@@ -182,8 +182,10 @@ fn spool_dynamics_and_a_load_stay_within_the_bound() {
     let mut config = PlantConfig::default();
     config.spool.enabled = true;
     check("spool on", config, "sine:0.3,1.0", 3.0);
-    let mut config = PlantConfig::default();
-    config.external_force_n = 80.0;
+    let config = PlantConfig {
+        external_force_n: 80.0,
+        ..PlantConfig::default()
+    };
     check("80 N load", config, "step:0.4@0.2", 2.0);
 }
 
