@@ -21,7 +21,11 @@ fn node_with(settings: NodeSettings, faults: &[&str]) -> DaqNode {
 }
 
 fn operational(settings: NodeSettings, faults: &[&str]) -> DaqNode {
-    let mut node = node_with(settings, faults);
+    started(node_with(settings, faults))
+}
+
+/// `node` booted and started (NMT operational).
+fn started(mut node: DaqNode) -> DaqNode {
     node.boot(0);
     let start = Nmt {
         command: NmtCommand::Start,
@@ -65,6 +69,26 @@ fn boot_up_then_heartbeats_on_a_grid_without_bursts() {
     assert_eq!(node.on_tick(455 * MS).frame_count(), 1);
     assert_eq!(node.on_tick(456 * MS).frame_count(), 0);
     assert_eq!(node.next_wakeup_ns(), 505 * MS);
+}
+
+#[test]
+fn an_rk4_plant_advances_a_period_in_whole_rk4_steps() {
+    let mut plant = Plant::new(PlantConfig::default()).unwrap();
+    plant.set_integrator_method(crate::config::IntegratorMethod::Rk4);
+    let mut node = started(DaqNode::new(plant.clone(), NodeSettings::default(), &[]));
+    let mut expected = plant.initial_state();
+    sync(&mut node, 1);
+    rpdo(&mut node, 1, 0.5, true);
+    sync(&mut node, 2);
+    for _ in 0..100 {
+        plant.step_by(&mut expected, node.valve_opening(), 1e-5);
+    }
+    expected.time_s = 1e-3;
+    assert_eq!(
+        node.plant_state(),
+        &expected,
+        "100 steps of 10 us, bit-identical"
+    );
 }
 
 #[test]
