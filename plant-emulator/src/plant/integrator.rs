@@ -4,8 +4,8 @@
 //! Why this method: callers advance the plant once per control period (1 ms) under a command
 //! held over the period (zero-order hold), so the right-hand side is smooth inside a period and
 //! jumps at its boundaries. One adaptive sequence per period, restarted at the boundary (fresh
-//! first stage; first attempt the whole period, shortened from its error estimate when
-//! rejected), never steps across a jump. Inside, the fastest dynamics
+//! first stage; first attempt the whole period or the stability limit on the bristle rate,
+//! shortened from its error estimate when rejected), never steps across a jump. Inside, the fastest dynamics
 //! (LuGre bristles, about 260 rad/s; bristle relaxation `sigma0 |v| / g(v)`, up to ~1e4 1/s at
 //! speed; the gas spring near the stops) set steps of tens to hundreds of microseconds where
 //! RK4 takes 10 us everywhere: the error control keeps the local error below `tolerance`
@@ -66,6 +66,9 @@ const MAX_GROWTH: f64 = 10.0;
 const MIN_SHRINK: f64 = 0.2;
 /// Lower bound of the previous error in the PI term (as in Hairer's DOPRI5).
 const ERROR_FLOOR: f64 = 1.0e-4;
+/// `lambda h` of the first attempt of a period on the bristle relaxation rate lambda: below
+/// Dopri5's stability limit on the negative real axis (about 3.3).
+const BRISTLE_STABILITY_LIMIT: f64 = 3.0;
 /// Velocity scale of the error norm, m/s.
 const VELOCITY_SCALE_MPS: f64 = 1.0;
 
@@ -106,8 +109,14 @@ impl Plant {
         let mut counts = StepCounts::default();
         let mut k1 = self.rates(x, command, &gains);
         // first attempt: the whole period (most periods of smooth motion take one step; a
-        // rejection's error estimate sets the next try)
-        let mut h = duration_s;
+        // rejection's error estimate sets the next try), at most Dopri5's stability limit on
+        // the bristle relaxation rate sigma0 |v| / F_c (a step beyond it is always rejected)
+        let bristle_rate = self.friction.stiffness_bound_per_s(x[V].abs());
+        let mut h = if bristle_rate * duration_s > BRISTLE_STABILITY_LIMIT {
+            (BRISTLE_STABILITY_LIMIT / bristle_rate).max(min_step_s)
+        } else {
+            duration_s
+        };
         let mut previous_error = ERROR_FLOOR;
         let mut elapsed = 0.0;
         let mut rejected_last = false;
