@@ -60,14 +60,14 @@ pub mod daq_faults {
 }
 
 pub use command::{CommandProfile, CommandSampler, CommandSpecError};
-pub use config::{ConfigError, InitialConfig, IntegratorConfig, PlantConfig};
+pub use config::{ConfigError, InitialConfig, IntegratorConfig, IntegratorMethod, PlantConfig};
 pub use daq::{
     Actions, ClockMode, DaqConfig, DaqNode, FaultCode, FaultControl, FaultKind, FaultSpec,
     FaultSpecError, NodeSettings, NodeSummary, ServeConfig, ServeConfigError, TraceRow,
 };
 pub use friction::{FrictionConfig, LuGre};
 pub use offline::{run_offline, OfflineSummary, CSV_HEADER};
-pub use plant::{EndStop, Plant, PlantSignals, PlantState};
+pub use plant::{EndStop, Plant, PlantSignals, PlantState, StepCounts};
 pub use sensors::{
     parse_fault_spec, SensorChannel, SensorConfig, SensorCounts, SensorFault, SensorModel,
     SensorReadings,

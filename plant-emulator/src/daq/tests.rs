@@ -21,7 +21,11 @@ fn node_with(settings: NodeSettings, faults: &[&str]) -> DaqNode {
 }
 
 fn operational(settings: NodeSettings, faults: &[&str]) -> DaqNode {
-    let mut node = node_with(settings, faults);
+    started(node_with(settings, faults))
+}
+
+/// `node` booted and started (NMT operational).
+fn started(mut node: DaqNode) -> DaqNode {
     node.boot(0);
     let start = Nmt {
         command: NmtCommand::Start,
@@ -68,6 +72,26 @@ fn boot_up_then_heartbeats_on_a_grid_without_bursts() {
 }
 
 #[test]
+fn an_rk4_plant_advances_a_period_in_whole_rk4_steps() {
+    let mut plant = Plant::new(PlantConfig::default()).unwrap();
+    plant.set_integrator_method(crate::config::IntegratorMethod::Rk4);
+    let mut node = started(DaqNode::new(plant.clone(), NodeSettings::default(), &[]));
+    let mut expected = plant.initial_state();
+    sync(&mut node, 1);
+    rpdo(&mut node, 1, 0.5, true);
+    sync(&mut node, 2);
+    for _ in 0..100 {
+        plant.step_by(&mut expected, node.valve_opening(), 1e-5);
+    }
+    expected.time_s = 1e-3;
+    assert_eq!(
+        node.plant_state(),
+        &expected,
+        "100 steps of 10 us, bit-identical"
+    );
+}
+
+#[test]
 fn sync_steps_exactly_one_period_and_samples_after_it() {
     let mut node = operational(NodeSettings::default(), &[]);
     let plant = Plant::new(PlantConfig::default()).unwrap();
@@ -81,14 +105,13 @@ fn sync_steps_exactly_one_period_and_samples_after_it() {
     );
     rpdo(&mut node, 1, 0.5, true);
     let second = sync(&mut node, 2);
-    for _ in 0..100 {
-        plant.step_by(&mut expected, node.valve_opening(), 1e-5);
-    }
+    // the default integrator (Dopri5) advances the period as one call
+    plant.advance(&mut expected, node.valve_opening(), 1e-3);
     expected.time_s = 1e-3;
     assert_eq!(
         node.plant_state(),
         &expected,
-        "100 steps of 10 us, bit-identical"
+        "one period of Plant::advance, bit-identical"
     );
     let row = second.trace_row.expect("the first period's row");
     assert_eq!(
