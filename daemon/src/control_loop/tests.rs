@@ -337,3 +337,34 @@ fn a_standing_or_backward_sample_clock_integrates_over_the_period() {
     assert_eq!(intervals[2], period_s, "a standing clock: {intervals:?}");
     assert_eq!(intervals[3], period_s, "a backward clock: {intervals:?}");
 }
+
+/// Either chamber out of `[limits.min_pressure_pa, limits.max_pressure_pa]` latches
+/// `pressure_limit`, the other in range or not.
+#[test]
+fn one_chamber_out_of_its_pressure_range_is_a_pressure_limit() {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let daq = FixedDaq {
+        drop_from: u64::MAX,
+        writes: 0,
+        safes: 0,
+    };
+    let lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
+    let too_high = cfg.limits.max_pressure_pa * 1.01;
+    let chambers = |p1: f64, p2: f64| Measurement {
+        position_m: 0.5,
+        pressure_1_pa: p1,
+        pressure_2_pa: p2,
+        supply_pressure_pa: 7e5,
+        truth: None,
+    };
+    let reference = pneumatics::Reference::hold(0.5);
+    let check = |m: Measurement| lp.limit_faults(&m, &reference, 0.0);
+    assert_eq!(check(chambers(4e5, 4e5)), FaultFlags::NONE);
+    assert_eq!(check(chambers(too_high, 4e5)), FaultFlags::PRESSURE_LIMIT);
+    assert_eq!(check(chambers(4e5, too_high)), FaultFlags::PRESSURE_LIMIT);
+    assert_eq!(
+        check(chambers(too_high, too_high)),
+        FaultFlags::PRESSURE_LIMIT
+    );
+}

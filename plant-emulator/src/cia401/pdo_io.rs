@@ -77,17 +77,13 @@ impl Cia401Node {
         if self.faults.stuck_valve.is_some() {
             self.summary.fault_effects.stuck_valve_steps += 1;
         }
-        match self.steps_per_period {
-            Some(steps) => {
-                let h = self.plant.step_s();
-                for _ in 0..steps {
-                    self.plant.step_by(&mut self.state, opening, h);
-                }
-            }
-            None => self
-                .plant
-                .advance(&mut self.state, opening, self.settings.period_s),
-        }
+        crate::daq::clock::advance_one_period(
+            &self.plant,
+            &mut self.state,
+            opening,
+            self.settings.period_s,
+            self.steps_per_period,
+        );
         self.node_time_ns += self.period_ns;
         self.state.time_s = self.node_time_ns as f64 / super::node::NS_PER_S;
     }

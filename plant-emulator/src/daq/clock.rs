@@ -20,6 +20,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::IntegratorMethod;
+use crate::plant::{Plant, PlantState};
+
 /// How the node's plant time moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -48,5 +51,30 @@ pub(crate) fn whole_steps_per_period(period_s: f64, step_s: f64) -> Option<u64> 
         Some(steps.round() as u64)
     } else {
         None
+    }
+}
+
+/// Advances `state` by one nominal period `period_s` under `opening` (zero-order hold), as
+/// both DAQ nodes do at a sync-stepped SYNC: with RK4 and a whole number of steps per period
+/// (`whole_steps`, from [`whole_steps_per_period`]) as that many `Plant::step_by` calls,
+/// bit-identical to `run_offline`; otherwise (Dopri5 takes the period as one call, or a
+/// period that is no whole number of steps) by `Plant::advance`.
+pub(crate) fn advance_one_period(
+    plant: &Plant,
+    state: &mut PlantState,
+    opening: f64,
+    period_s: f64,
+    whole_steps: Option<u64>,
+) {
+    match whole_steps {
+        Some(steps) if plant.integrator_method() == IntegratorMethod::Rk4 => {
+            let h = plant.step_s();
+            for _ in 0..steps {
+                plant.step_by(state, opening, h);
+            }
+        }
+        _ => {
+            plant.advance(state, opening, period_s);
+        }
     }
 }

@@ -2,10 +2,9 @@
 //! SYNC is the sample instant; in realtime mode the shell moves the plant with the wall clock.
 
 use super::super::actions::Actions;
-use super::super::clock::ClockMode;
+use super::super::clock::{advance_one_period, ClockMode};
 use super::super::NS_PER_S;
 use super::DaqNode;
-use crate::config::IntegratorMethod;
 use io_drivers::protocol::NmtState;
 
 impl DaqNode {
@@ -79,19 +78,13 @@ impl DaqNode {
         if self.faults.stuck_valve.is_some() {
             self.summary.fault_effects.stuck_valve_steps += 1;
         }
-        match self.steps_per_period {
-            // RK4 in whole steps per period (Dopri5 takes the period as one call)
-            Some(steps) if self.plant.integrator_method() == IntegratorMethod::Rk4 => {
-                let h = self.plant.step_s();
-                for _ in 0..steps {
-                    self.plant.step_by(&mut self.state, opening, h);
-                }
-            }
-            _ => {
-                self.plant
-                    .advance(&mut self.state, opening, self.settings.period_s);
-            }
-        }
+        advance_one_period(
+            &self.plant,
+            &mut self.state,
+            opening,
+            self.settings.period_s,
+            self.steps_per_period,
+        );
         self.node_time_ns += self.period_ns;
         // time from the period count, not from summing steps (no drift)
         self.state.time_s = self.node_time_ns as f64 / NS_PER_S;
