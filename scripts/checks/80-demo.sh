@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# scripts/demo on this machine: completes, exits 0, prints the summary, writes its files, and
-# leaves no process and no shm file behind (iceoryx2's /dev/shm/iox2_* and /tmp/iceoryx2 entries
+# scripts/demo on this machine, with the pneuma profile and then with --profile cia401:
+# completes, exits 0, prints the summary, writes its files, and leaves no process and no shm file behind (iceoryx2's /dev/shm/iox2_* and /tmp/iceoryx2 entries
 # compared before and after; run it when no other pneuma process runs).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -14,8 +14,17 @@ done
 grep -q 'pneuma demo summary' "$out/demo.log" || { echo "demo check: no summary printed"; exit 1; }
 grep -q 'tracking error after 2 s' "$out/demo.log" || { echo "demo check: summary lacks the tracking error"; exit 1; }
 python3 scripts/lib/demo_stats_check.py "$out/run/stats.json"
+echo "--- scripts/demo --profile cia401 (the emulator as a CiA 401 module, set up over SDO)"
+scripts/demo --no-build --profile cia401 --duration "${DEMO_CIA401_SECONDS:-6}" --out "$out/cia401" \
+  | tee "$out/demo-cia401.log"
+for f in stats.json run.mcap pneumad.log plant.log; do
+  [ -s "$out/cia401/$f" ] || { echo "demo check (cia401): $f missing or empty"; exit 1; }
+done
+grep -q 'tracking error after 2 s' "$out/demo-cia401.log" || { echo "demo check (cia401): no summary"; exit 1; }
+grep -q 'CiA 401: device type checked' "$out/cia401/pneumad.log" \
+  || { echo "demo check (cia401): the daemon's log does not show the CiA 401 start-up"; exit 1; }
 sleep 0.5
-left=$(pgrep -af "$out/run" || true)
+left=$(pgrep -af "$out/" || true)
 [ -z "$left" ] || { echo "demo check: processes left behind:"; echo "$left"; exit 1; }
 after=$(shm_list)
 new=$(comm -13 <(echo "$before") <(echo "$after") | grep -v '^$' || true)

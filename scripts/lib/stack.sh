@@ -10,10 +10,8 @@
 #                                       STACK_DAEMON_BUS, STACK_PLANT_BUS and, for cannelloni,
 #                                       STACK_PLANT_PORT, STACK_DAEMON_PORT.
 #   stack_config DST SECTION.KEY=VALUE...
-#                                       $STACK_CONFIG_BASE (default daemon/pneumad.example.toml;
-#                                       daemon/pneumad.cia401.example.toml for the CiA 401
-#                                       profile) with these keys set (TOML literals), written to
-#                                       DST; sets STACK_CONFIG.
+#                                       daemon/pneumad.example.toml with these keys set (TOML
+#                                       literals), written to DST; sets STACK_CONFIG.
 #   stack_plant|stack_daemon|stack_logger [--timeout S] OUT ERR ARGS...
 #                                       `pneuma-plant serve --bus $STACK_PLANT_BUS ARGS`,
 #                                       `pneumad run --config $STACK_CONFIG ARGS`,
@@ -69,7 +67,7 @@ stack_bus() {
 
 stack_config() {
   local dst=$1; shift
-  python3 "$STACK_LIB/stack.py" config "${STACK_CONFIG_BASE:-$STACK_ROOT/daemon/pneumad.example.toml}" "$dst" "$@" || return 1
+  python3 "$STACK_LIB/stack.py" config "$STACK_ROOT/daemon/pneumad.example.toml" "$dst" "$@" || return 1
   STACK_CONFIG=$dst
 }
 
