@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # scripts/demo on this machine, with the pneuma profile and then with --profile cia401:
-# completes, exits 0, prints the summary, writes its files, and leaves no process and no shm file behind (iceoryx2's /dev/shm/iox2_* and /tmp/iceoryx2 entries
-# compared before and after; run it when no other pneuma process runs).
+# completes, exits 0, prints the summary, writes its files, and leaves no process and no shm
+# file behind (iceoryx2's /dev/shm/iox2_* and /tmp/iceoryx2 entries compared before and after;
+# run it when no other pneuma process runs).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 out=$(mktemp -d); trap 'rm -rf "$out"' EXIT
