@@ -168,8 +168,27 @@ impl Stack {
     /// axis, no mlockall or CPU latency hold of the test machine, and `edits` as
     /// (section, key, value).
     pub fn daemon_config_from_example(&self, edits: &[(&str, &str, toml::Value)]) -> PathBuf {
-        let example = Path::new(env!("CARGO_MANIFEST_DIR")).join("../daemon/pneumad.example.toml");
-        let text = std::fs::read_to_string(example).expect("daemon/pneumad.example.toml");
+        self.daemon_config_from("pneumad.example.toml", edits)
+    }
+
+    /// `pneumad.toml` for a CiA 401 module (`bus.profile = "cia401"`, against `pneuma-plant
+    /// serve --profile cia401`): `daemon/pneumad.cia401.example.toml` (its `[bus]`, `[cia401]`
+    /// and i16 `[scaling]`, every other default) with this stack's bus and axis, no mlockall
+    /// or CPU latency hold, and `edits` as (section, key, value).
+    pub fn daemon_config_from_cia401_example(
+        &self,
+        edits: &[(&str, &str, toml::Value)],
+    ) -> PathBuf {
+        self.daemon_config_from("pneumad.cia401.example.toml", edits)
+    }
+
+    /// `daemon/EXAMPLE` with the stack's bus and axis and `edits`, written as `pneumad.toml`.
+    fn daemon_config_from(&self, example: &str, edits: &[(&str, &str, toml::Value)]) -> PathBuf {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../daemon")
+            .join(example);
+        let text =
+            std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let mut config: toml::Table = text.parse().expect("the example config parses");
         let mut set = |section: &str, key: &str, value: toml::Value| {
             let table = config

@@ -34,6 +34,7 @@ use pneuma_tests::fault_matrix::{
 };
 use testkit::stack::{stop, EmulatorClock as Clock, Stack};
 
+mod cia401;
 mod commands;
 mod kills;
 mod spec_cases;
@@ -196,11 +197,24 @@ fn run_on_stack(
     during: impl FnOnce(&Stack, &mut Child, &mut Child),
 ) -> Run {
     let config = daemon_config(&stack, clock, limits, rpdo_deadline_periods);
-    let mut emulator = spawn_emulator(&stack, clock, faults, rpdo_deadline_periods);
+    let emulator = spawn_emulator(&stack, clock, faults, rpdo_deadline_periods);
+    run_processes(stack, &config, emulator, duration_s, daemon_env, during)
+}
+
+/// The logger and the daemon (`config`, for `duration_s`) started next to a running
+/// `emulator`, `during` run while the daemon does, everything stopped and collected.
+fn run_processes(
+    stack: Stack,
+    config: &std::path::Path,
+    mut emulator: Child,
+    duration_s: f64,
+    daemon_env: &[(&str, String)],
+    during: impl FnOnce(&Stack, &mut Child, &mut Child),
+) -> Run {
     let logger = stack.spawn_logger("run");
     std::thread::sleep(Duration::from_millis(200));
     let watcher = testkit::stall::Watcher::start();
-    let mut command = stack.daemon(&config).duration_s(duration_s);
+    let mut command = stack.daemon(config).duration_s(duration_s);
     for (key, value) in daemon_env {
         command = command.env(key, value);
     }
@@ -367,6 +381,7 @@ fn fault_matrix() {
         other_rows.push(stops::run_stall());
         other_rows.push(stops::run_stop_signal("SIGHUP", libc::SIGHUP));
         other_rows.push(stops::run_stop_signal("SIGQUIT", libc::SIGQUIT));
+        other_rows.extend(cia401::run_cia401_rows());
     });
     let mut spec_rows = spec_rows.into_inner().unwrap_or_else(|e| e.into_inner());
     spec_rows.sort_by_key(|(index, _)| *index);

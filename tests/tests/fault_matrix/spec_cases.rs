@@ -8,8 +8,8 @@ use pneuma_tests::fault_matrix::{
 use testkit::stack::faults;
 
 use crate::{
-    axis_name, logs_cell, run_past_early_faults, run_stack, Clock, HEARTBEAT_TIMEOUT_MS, INJECT_S,
-    MAX_FOLLOWING_ERROR_M, MAX_MISSED, PERIOD_S, RPDO_DEADLINE_PERIODS,
+    axis_name, logs_cell, run_past_early_faults, run_stack, Clock, Run, HEARTBEAT_TIMEOUT_MS,
+    INJECT_S, MAX_FOLLOWING_ERROR_M, MAX_MISSED, PERIOD_S, RPDO_DEADLINE_PERIODS,
 };
 
 /// An emulator `--fault SPEC` at node time INJECT_S, sync-stepped.
@@ -17,18 +17,18 @@ pub(crate) struct SpecCase {
     pub(crate) fault: &'static str,
     pub(crate) spec: &'static str,
     /// Further `--fault` specs active from the start (e.g. `no-emcy`).
-    also: &'static [&'static str],
+    pub(crate) also: &'static [&'static str],
     /// Cycles to safe from the daemon's first Fault row (u commanded 0) in the MCAP instead of
     /// the emulator's applied opening: where the DAQ's valve is at 0 (or stuck) by the fault
     /// itself, what counts is that the daemon saw it.
-    observe_daemon: bool,
-    expected: &'static str,
+    pub(crate) observe_daemon: bool,
+    pub(crate) expected: &'static str,
     /// Extra `[limits]` of the daemon.
-    limits: &'static [(&'static str, f64)],
+    pub(crate) limits: &'static [(&'static str, f64)],
     /// The documented bound, cycles from the injection, and its source; None: computed from
     /// the recording (following error).
-    bound: Option<(u64, String)>,
-    duration_s: f64,
+    pub(crate) bound: Option<(u64, String)>,
+    pub(crate) duration_s: f64,
 }
 
 pub(crate) fn spec_cases() -> Vec<SpecCase> {
@@ -244,6 +244,28 @@ pub(crate) fn spec_cases() -> Vec<SpecCase> {
 
 /// One `--fault SPEC` case (with re-runs after a stall before the injection).
 pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
+    let (row, _) = run_spec_case_with(case, "pneuma-plant serve", |specs| {
+        run_stack(
+            &axis_name("spec", index),
+            Clock::SyncStepped,
+            specs,
+            case.limits,
+            RPDO_DEADLINE_PERIODS,
+            case.duration_s,
+            |_, _, _| {},
+        )
+    });
+    row
+}
+
+/// A `--fault SPEC` case judged from the runs of `run` (given the `--fault` specs; run again
+/// after a stall before the injection), the emulator named `emulator` in the row; the row and
+/// the last run.
+pub(crate) fn run_spec_case_with(
+    case: &SpecCase,
+    emulator: &str,
+    mut run: impl FnMut(&[String]) -> Run,
+) -> (MatrixRow, Run) {
     let inject_cycle = (INJECT_S / PERIOD_S).round() as u64;
     let spec = if case.spec.starts_with("silent-after") {
         case.spec.to_owned()
@@ -256,17 +278,7 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
         &spec,
         inject_cycle,
         case.expected.starts_with("none"),
-        |_| {
-            run_stack(
-                &axis_name("spec", index),
-                Clock::SyncStepped,
-                &specs,
-                case.limits,
-                RPDO_DEADLINE_PERIODS,
-                case.duration_s,
-                |_, _, _| {},
-            )
-        },
+        |_| run(&specs),
     );
     let raised = faults(&run.stats);
     let mut problems = Vec::new();
@@ -305,9 +317,9 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
         if !run.daemon_exit_ok {
             problems.push("pneumad did not exit 0".into());
         }
-        return MatrixRow {
+        let row = MatrixRow {
             fault: case.fault.into(),
-            injection: format!("pneuma-plant serve --fault {spec} (sync-stepped)"),
+            injection: format!("{emulator} --fault {spec} (sync-stepped)"),
             expected: case.expected.into(),
             detected: format!(
                 "no fault; {duplicated} extra TPDO copies sent, e2e_errors {e2e}, missed {missed}{retry_note}"
@@ -320,6 +332,7 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
             passed: problems.is_empty(),
             problem: problems.join("; "),
         };
+        return (row, run);
     }
 
     let first = raised
@@ -390,10 +403,10 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
     if !run.daemon_exit_ok {
         problems.push("pneumad did not exit 0".into());
     }
-    MatrixRow {
+    let row = MatrixRow {
         fault: case.fault.into(),
         injection: format!(
-            "pneuma-plant serve {} (sync-stepped)",
+            "{emulator} {} (sync-stepped)",
             specs
                 .iter()
                 .map(|spec| format!("--fault {spec}"))
@@ -409,5 +422,6 @@ pub(crate) fn run_spec_case(index: usize, case: &SpecCase) -> MatrixRow {
         logs,
         passed: problems.is_empty(),
         problem: problems.join("; "),
-    }
+    };
+    (row, run)
 }
