@@ -10,8 +10,10 @@
 //! --nocapture` (`PNEUMA_KEEP_TEST_DIRS=1` keeps each case's files). The processes start
 //! through `testkit::stack`; the cases are in [`spec_cases`] (emulator `--fault` specs),
 //! [`kills`] (emulator and daemon SIGKILLed), [`undisturbed`] (disturbances that must change
-//! nothing), [`commands`] (trajectories repeated with a stuck sensor, a command flood) and
-//! [`stops`] (the daemon stalled, stop signals).
+//! nothing), [`commands`] (trajectories repeated with a stuck sensor, a command flood),
+//! [`stops`] (the daemon stalled, stop signals) and [`cia401`] (`bus.profile = "cia401"`
+//! against `pneuma-plant serve --profile cia401`: TPDO lost, module silent, TPDO outside the
+//! SYNC window, the daemon killed with the module's heartbeat consumer as the watchdog).
 //!
 //! Clocks: the emulator runs `--clock sync-stepped` (each SYNC is one plant period, node time j T
 //! at SYNC j, so "cycle" counts are exact and the trace's row j is SYNC j) except where the
