@@ -10,8 +10,10 @@
 //! --nocapture` (`PNEUMA_KEEP_TEST_DIRS=1` keeps each case's files). The processes start
 //! through `testkit::stack`; the cases are in [`spec_cases`] (emulator `--fault` specs),
 //! [`kills`] (emulator and daemon SIGKILLed), [`undisturbed`] (disturbances that must change
-//! nothing), [`commands`] (trajectories repeated with a stuck sensor, a command flood) and
-//! [`stops`] (the daemon stalled, stop signals).
+//! nothing), [`commands`] (trajectories repeated with a stuck sensor, a command flood),
+//! [`stops`] (the daemon stalled, stop signals) and [`cia401`] (`bus.profile = "cia401"`
+//! against `pneuma-plant serve --profile cia401`: TPDO lost, module silent, TPDO outside the
+//! SYNC window, the daemon killed with the module's heartbeat consumer as the watchdog).
 //!
 //! Clocks: the emulator runs `--clock sync-stepped` (each SYNC is one plant period, node time j T
 //! at SYNC j, so "cycle" counts are exact and the trace's row j is SYNC j) except where the
@@ -34,6 +36,7 @@ use pneuma_tests::fault_matrix::{
 };
 use testkit::stack::{stop, EmulatorClock as Clock, Stack};
 
+mod cia401;
 mod commands;
 mod kills;
 mod spec_cases;
@@ -196,11 +199,24 @@ fn run_on_stack(
     during: impl FnOnce(&Stack, &mut Child, &mut Child),
 ) -> Run {
     let config = daemon_config(&stack, clock, limits, rpdo_deadline_periods);
-    let mut emulator = spawn_emulator(&stack, clock, faults, rpdo_deadline_periods);
+    let emulator = spawn_emulator(&stack, clock, faults, rpdo_deadline_periods);
+    run_processes(stack, &config, emulator, duration_s, daemon_env, during)
+}
+
+/// The logger and the daemon (`config`, for `duration_s`) started next to a running
+/// `emulator`, `during` run while the daemon does, everything stopped and collected.
+fn run_processes(
+    stack: Stack,
+    config: &std::path::Path,
+    mut emulator: Child,
+    duration_s: f64,
+    daemon_env: &[(&str, String)],
+    during: impl FnOnce(&Stack, &mut Child, &mut Child),
+) -> Run {
     let logger = stack.spawn_logger("run");
     std::thread::sleep(Duration::from_millis(200));
     let watcher = testkit::stall::Watcher::start();
-    let mut command = stack.daemon(&config).duration_s(duration_s);
+    let mut command = stack.daemon(config).duration_s(duration_s);
     for (key, value) in daemon_env {
         command = command.env(key, value);
     }
@@ -367,6 +383,7 @@ fn fault_matrix() {
         other_rows.push(stops::run_stall());
         other_rows.push(stops::run_stop_signal("SIGHUP", libc::SIGHUP));
         other_rows.push(stops::run_stop_signal("SIGQUIT", libc::SIGQUIT));
+        other_rows.extend(cia401::run_cia401_rows());
     });
     let mut spec_rows = spec_rows.into_inner().unwrap_or_else(|e| e.into_inner());
     spec_rows.sort_by_key(|(index, _)| *index);
