@@ -209,7 +209,14 @@ fn start_up_maps_the_pdos_writes_the_safety_objects_and_starts_the_module() {
     assert_eq!((layout.tpdo_cob_id, layout.tpdo_len), (0x190, 8));
     assert_eq!(layout.inputs.map(|f| f.byte_offset), [0, 2, 4, 6]);
     assert_eq!((layout.rpdo_cob_id, layout.rpdo_len), (0x210, 2));
-    // NMT: reset communication first, start last
+    // NMT: reset communication first, start last (the start goes out as the start-up
+    // returns: wait for the module's thread to take it in, without a time verdict)
+    for _ in 0..1000 {
+        if nmt.lock().unwrap().len() >= 2 {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
     assert_eq!(*nmt.lock().unwrap(), [[0x82, NODE], [0x01, NODE]]);
 }
 
