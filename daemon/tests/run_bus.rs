@@ -42,11 +42,38 @@ fn closed_loop_over_udp_tracks_like_simulate() {
     // 3 SYNCs) is kept by the held command, so the bound is stated as 20 periods here
     config.bus.daq_rpdo_deadline_periods = 20;
     config.loop_.max_consecutive_overruns = 50;
-    let responder = Responder::start(plant, config.loop_.period_s(), 7, Behaviour::default());
-    config.bus.address = responder.daemon_address().parse().unwrap();
-    // 4 s of trajectory after the arm (about 0.1 s of boot before it)
-    let outcome = run_against(&config, 4.2);
-    let report = responder.stop();
+    // 4 s of trajectory after the arm (about 0.1 s of boot before it). A run that latched
+    // only faults a host stall causes runs again (at most 3 runs, each noted) when the stall
+    // watcher saw a stall long enough to lose max_missed_samples samples; otherwise the
+    // faults stand, as a regression would show them.
+    let stall_us = config.loop_.max_missed_samples as f64 * config.loop_.period_s() * 1e6;
+    let (outcome, report) = (1..=3u32)
+        .find_map(|attempt| {
+            let responder =
+                Responder::start(plant, config.loop_.period_s(), 7, Behaviour::default());
+            let mut config = config.clone();
+            config.bus.address = responder.daemon_address().parse().unwrap();
+            let watcher = testkit::stall::Watcher::start();
+            let outcome = run_against(&config, 4.2);
+            let host_stall_us = watcher.stop();
+            let report = responder.stop();
+            let faults = &outcome.stats.faults;
+            let stall_faults_only = !faults.is_empty()
+                && faults
+                    .iter()
+                    .all(|f| ["sensor_timeout", "e2e_error", "overruns"].contains(&f.fault));
+            if attempt < 3 && stall_faults_only && host_stall_us >= stall_us {
+                testkit::report::rerun(
+                    "run_bus::closed_loop_over_udp_tracks_like_simulate",
+                    attempt + 1,
+                    3,
+                    &format!("faults {faults:?} after a host stall of {host_stall_us:.0} us"),
+                );
+                return None;
+            }
+            Some((outcome, report))
+        })
+        .expect("the last attempt always returns");
 
     let mut file = pneuma_daemon::sim::scenario(scenario).unwrap();
     file.simulation.duration_s = 4.0;
