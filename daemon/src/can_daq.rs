@@ -30,27 +30,28 @@
 //!
 //! `shutdown` (outside a cycle) sends a fresh SYNC, then the safe RPDO1.
 //!
+//! The bookkeeping of the node's heartbeat, EMCYs, bus state, SYNC time and NMT start is
+//! [`NodeLink`]'s, shared with the CiA 401 port ([`crate::cia401::Cia401Daq`]); this file
+//! decodes and E2E-checks the pneuma profile's frames.
+//!
 //! Nothing here allocates after [`CanDaq::new`] (frames are `Copy`, the transports keep their
 //! buffers).
 
 use std::time::{Duration, Instant};
 
 use io_drivers::protocol::{
-    next_counter, DaqMessage, MessageKind, Nmt, NmtCommand, NmtState, Rpdo1, Sync, EMCY_NO_ERROR,
-    EMCY_PDO_LENGTH, STATUS_ENABLED, STATUS_SAFE_STATE, STATUS_SENSOR_FAULT,
+    next_counter, DaqMessage, MessageKind, NmtState, Rpdo1, Sync, EMCY_PDO_LENGTH, STATUS_ENABLED,
+    STATUS_SAFE_STATE, STATUS_SENSOR_FAULT,
 };
-use io_drivers::{Bus, BusError, BusState, CanFilter, E2eChecker, NodeId, SensorScaling};
-use pneuma_rt::monotonic_now_ns;
+use io_drivers::{Bus, BusError, CanFilter, E2eChecker, SensorScaling};
 use pneumatics::Measurement;
 
-use crate::config::{BusConfig, DaemonConfig, SampleTime};
+use crate::config::{BusConfig, DaemonConfig};
+use crate::node_link::NodeLink;
 use crate::port::{DaqCounters, DaqHealth, DaqPort, OutputStatus, SampleFault, ValveCommand};
 
 // The old path `can_daq::RtClock` stays valid.
 pub use crate::clock::RtClock;
-
-/// Shortest interval between two NMT start requests, ns.
-const NMT_START_INTERVAL_NS: u64 = 100_000_000;
 
 /// At most this many frames are taken in per read: a babbling node cannot hold a cycle past
 /// its in-cycle deadline (the deadline is also checked before every frame). One cycle brings
@@ -59,46 +60,18 @@ pub const MAX_FRAMES_PER_READ: u32 = 32;
 
 /// The DAQ node on a CAN bus. See the module docs.
 pub struct CanDaq {
-    bus: Box<dyn Bus>,
-    node: NodeId,
+    /// The bus, the DAQ's heartbeat, EMCYs, bus state and the SYNC's clock.
+    link: NodeLink,
     checker: E2eChecker,
     scaling: SensorScaling,
     /// In-cycle TPDO deadline after SYNC.
     tpdo_wait: Duration,
-    heartbeat_timeout_ns: u64,
-    nmt_start: bool,
     /// Counter of the last SYNC sent (0: none yet).
     sync_counter: u8,
-    sync_sent_ns: u64,
-    /// SYNCs `read` sent successfully so far.
-    syncs_sent: u64,
-    /// `bus.sample_time`.
-    sample_time: SampleTime,
-    period_ns: u64,
-    last_heartbeat_ns: Option<u64>,
-    nmt_state: Option<NmtState>,
-    last_nmt_start_ns: Option<u64>,
-    /// EMCY (non-zero) received in the current read, not yet in a health snapshot.
-    pending_emergency: Option<u16>,
-    /// A DAQ error reported by EMCY is active (latched at a non-zero code in any state,
-    /// cleared by EMCY 0x0000).
-    emergency_active: bool,
     /// The output status of this read's TPDO2.
     output_status: Option<OutputStatus>,
     /// An RPDO1 was received in this read (another master).
     foreign_rpdo: bool,
-    /// NMT start may go out this cycle (the loop allows it in Boot and PreOperational only).
-    nmt_start_allowed: bool,
-    /// The transport's bus state at the last snapshot (to count its changes).
-    last_bus_state: BusState,
-    last_emergency_code: u16,
-    counters: DaqCounters,
-    /// Bus-off at the last health snapshot (to count bus-off events).
-    bus_off: bool,
-    /// A send was refused as bus-off since the last snapshot.
-    send_bus_off: bool,
-    /// The DAQ's heartbeat was fresh at the last health snapshot.
-    heartbeat_fresh: bool,
     /// The health snapshot of the last read ([`DaqPort::health`]).
     health: DaqHealth,
 }
@@ -111,8 +84,6 @@ impl CanDaq {
             node_id,
             tpdo_deadline_fraction,
             heartbeat_timeout_ms,
-            nmt_start,
-            sample_time,
             ..
         } = config.bus.clone();
         let ids = [
@@ -129,60 +100,25 @@ impl CanDaq {
         bus.set_filters(&ids)?;
         let period_ns = u64::from(config.loop_.period_us) * 1000;
         Ok(Self {
-            bus,
-            node: node_id,
+            link: NodeLink::new(bus, node_id, heartbeat_timeout_ms, config),
             checker: E2eChecker::new(node_id),
             scaling: config.scaling.sensors(),
             tpdo_wait: Duration::from_nanos((period_ns as f64 * tpdo_deadline_fraction) as u64),
-            heartbeat_timeout_ns: u64::from(heartbeat_timeout_ms) * 1_000_000,
-            nmt_start,
             sync_counter: 0,
-            sync_sent_ns: 0,
-            syncs_sent: 0,
-            sample_time,
-            period_ns,
-            last_heartbeat_ns: None,
-            nmt_state: None,
-            last_nmt_start_ns: None,
-            pending_emergency: None,
-            emergency_active: false,
             output_status: None,
             foreign_rpdo: false,
-            nmt_start_allowed: true,
-            last_bus_state: BusState::Active,
-            last_emergency_code: 0,
-            counters: DaqCounters::default(),
-            bus_off: false,
-            send_bus_off: false,
-            heartbeat_fresh: false,
             health: DaqHealth::default(),
         })
     }
 
     /// The bus (e.g. for its transport counters).
     pub fn bus(&self) -> &dyn Bus {
-        self.bus.as_ref()
+        self.link.bus()
     }
 
     /// The error code of the last EMCY received (0: none).
     pub fn last_emergency_code(&self) -> u16 {
-        self.last_emergency_code
-    }
-
-    fn send(&mut self, frame: &io_drivers::CanFrame) -> bool {
-        match self.bus.send(frame) {
-            Ok(()) => {
-                self.counters.tx_frames += 1;
-                true
-            }
-            Err(error) => {
-                self.counters.tx_errors += 1;
-                if matches!(error, BusError::BusOff) {
-                    self.send_bus_off = true;
-                }
-                false
-            }
-        }
+        self.link.last_emergency_code()
     }
 
     fn send_rpdo(&mut self, command: ValveCommand) {
@@ -191,83 +127,42 @@ impl CanDaq {
             enable: command.enable,
             counter: self.sync_counter.max(1),
         };
-        let frame = rpdo.encode(self.node);
-        if self.send(&frame) {
-            self.counters.sync_to_command_ns = monotonic_now_ns().saturating_sub(self.sync_sent_ns);
-        }
+        self.link.send_command(&rpdo.encode(self.link.node()));
     }
 
     /// The end of the read phase: this cycle's health (heartbeat age, bus-off, the EMCY of
-    /// this read), which [`DaqPort::health`] then returns unchanged.
+    /// this read, TPDO2's output status, a foreign RPDO1), which [`DaqPort::health`] then
+    /// returns unchanged.
     fn take_health_snapshot(&mut self) {
-        let now = monotonic_now_ns();
-        self.heartbeat_fresh = self
-            .last_heartbeat_ns
-            .is_some_and(|t| now.saturating_sub(t) <= self.heartbeat_timeout_ns);
-        let bus_state = self.bus.bus_state();
-        if bus_state != self.last_bus_state {
-            // counted here, logged by the service thread (no logging on the RT thread)
-            self.counters.bus_state_changes += 1;
-            self.last_bus_state = bus_state;
-        }
-        // Bus-off as the adapter reports it: set by its error frames (or a send refused as
-        // bus-off), cleared once the controller is back on the bus after its restart. The
-        // fault itself latches in the state machine until a reset.
-        let bus_off = bus_state == BusState::BusOff || std::mem::take(&mut self.send_bus_off);
-        if bus_off && !self.bus_off {
-            self.counters.bus_off_events += 1;
-        }
-        self.bus_off = bus_off;
         self.health = DaqHealth {
-            alive: self.heartbeat_fresh && self.nmt_state == Some(NmtState::Operational),
-            heartbeat_lost: self.last_heartbeat_ns.is_some() && !self.heartbeat_fresh,
-            bus_off,
-            emergency_code: self.pending_emergency.take(),
-            emergency_active: self.emergency_active,
             output_status: self.output_status.take(),
             foreign_rpdo: std::mem::take(&mut self.foreign_rpdo),
+            ..self.link.take_health_snapshot()
         };
     }
 
     /// The write phase's management frame: NMT start while the DAQ, heard at the health
     /// snapshot, says pre-operational or boot-up (`bus.nmt_start`), at most every 100 ms.
     fn send_due_nmt_start(&mut self) {
-        if !(self.nmt_start
-            && self.nmt_start_allowed
-            && self.heartbeat_fresh
-            && matches!(
-                self.nmt_state,
-                Some(NmtState::PreOperational | NmtState::BootUp)
-            ))
-        {
-            return;
-        }
-        let now = monotonic_now_ns();
-        if self
-            .last_nmt_start_ns
-            .is_some_and(|t| now.saturating_sub(t) < NMT_START_INTERVAL_NS)
-        {
-            return;
-        }
-        self.last_nmt_start_ns = Some(now);
-        let nmt = Nmt {
-            command: NmtCommand::Start,
-            target_node: self.node.get(),
-        };
-        self.send(&nmt.encode());
+        let wants = matches!(
+            self.link.nmt_state(),
+            Some(NmtState::PreOperational | NmtState::BootUp)
+        );
+        self.link.send_due_nmt_start(wants);
     }
 
     fn note_check_error(&mut self, error: &io_drivers::protocol::CheckError) {
         use io_drivers::protocol::CheckError;
-        self.counters.e2e_errors += 1;
+        let counters = &mut self.link.counters;
+        counters.e2e_errors += 1;
         match error {
-            CheckError::WrongCrc { .. } => self.counters.e2e_crc_errors += 1,
+            CheckError::WrongCrc { .. } => counters.e2e_crc_errors += 1,
             CheckError::WrongLength { .. } | CheckError::WrongFrameType { .. } => {
-                self.counters.e2e_length_errors += 1
+                counters.e2e_length_errors += 1
             }
             CheckError::CounterOutOfRange { .. }
             | CheckError::RepeatedCounter { .. }
-            | CheckError::StaleCounter { .. } => self.counters.e2e_counter_errors += 1,
+            | CheckError::StaleCounter { .. } => counters.e2e_counter_errors += 1,
             CheckError::UnknownId { .. } => {}
         }
     }
@@ -278,12 +173,10 @@ impl DaqPort for CanDaq {
         let counter = next_counter(self.sync_counter);
         self.sync_counter = counter;
         self.checker.expect_counter(counter);
-        self.sync_sent_ns = monotonic_now_ns();
-        let deadline = Instant::now() + self.tpdo_wait;
-        if self.send(&Sync { counter }.encode()) {
-            // a SYNC that never left did not step a SYNC-stepped DAQ either
-            self.syncs_sent += 1;
-        }
+        let deadline = self
+            .link
+            .send_sync(&Sync { counter }.encode(), self.tpdo_wait);
+        let node = self.link.node();
 
         let mut tpdo1 = None;
         let mut tpdo2 = None;
@@ -298,18 +191,17 @@ impl DaqPort for CanDaq {
             frames += 1;
             // One wait per frame, up to the in-cycle deadline: as fine as the transport's own
             // (ppoll: microseconds).
-            let frame = match self.bus.recv_deadline(deadline) {
+            let frame = match self.link.recv_deadline(deadline) {
                 Ok(Some(frame)) => frame,
                 Ok(None) | Err(_) => break,
             };
-            self.counters.rx_frames += 1;
             if frame.is_error() {
                 continue; // the transport updates its bus state from error frames
             }
             if !frame.is_extended()
-                && MessageKind::of_cob_id(frame.id(), self.node) == Some(MessageKind::Rpdo1)
+                && MessageKind::of_cob_id(frame.id(), node) == Some(MessageKind::Rpdo1)
             {
-                self.counters.foreign_rpdos += 1;
+                self.link.counters.foreign_rpdos += 1;
                 self.foreign_rpdo = true;
                 continue;
             }
@@ -322,30 +214,21 @@ impl DaqPort for CanDaq {
                     });
                     tpdo2 = Some(t);
                 }
-                Ok(DaqMessage::Heartbeat(h)) => {
-                    self.counters.heartbeats += 1;
-                    self.last_heartbeat_ns = Some(monotonic_now_ns());
-                    self.nmt_state = Some(h.state);
-                }
+                Ok(DaqMessage::Heartbeat(h)) => self.link.note_heartbeat(h.state),
                 Ok(DaqMessage::Emcy(e)) => {
-                    self.counters.emergencies += 1;
-                    self.counters.last_emergency_code = e.error_code;
-                    self.last_emergency_code = e.error_code;
-                    match e.error_code {
-                        EMCY_NO_ERROR => self.emergency_active = false,
-                        // a rejected RPDO: a report, counted; the DAQ's deadline covers more
-                        EMCY_PDO_LENGTH => self.counters.rpdo_rejected_reports += 1,
-                        code => {
-                            self.pending_emergency = Some(code);
-                            self.emergency_active = true;
-                        }
+                    // a rejected RPDO (0x8210) is a report, counted: the DAQ's own RPDO
+                    // deadline covers a stream of them
+                    let rejected_rpdo = e.error_code == EMCY_PDO_LENGTH;
+                    if rejected_rpdo {
+                        self.link.counters.rpdo_rejected_reports += 1;
                     }
+                    self.link.note_emcy(e.error_code, !rejected_rpdo);
                 }
                 Ok(_) => {}
                 Err(error) => {
                     self.note_check_error(&error);
                     if matches!(
-                        MessageKind::of_cob_id(frame.id(), self.node),
+                        MessageKind::of_cob_id(frame.id(), node),
                         Some(MessageKind::Tpdo1 | MessageKind::Tpdo2)
                     ) {
                         corrupt = true;
@@ -370,7 +253,7 @@ impl DaqPort for CanDaq {
                 })
             }
             _ => {
-                self.counters.tpdo_timeouts += 1;
+                self.link.counters.tpdo_timeouts += 1;
                 Err(if corrupt {
                     SampleFault::Corrupt
                 } else {
@@ -382,10 +265,7 @@ impl DaqPort for CanDaq {
 
     /// The DAQ samples on receiving the SYNC: `bus.sample_time` says which clock tells when.
     fn sample_time_ns(&self) -> Option<u64> {
-        Some(match self.sample_time {
-            SampleTime::SyncSent => self.sync_sent_ns,
-            SampleTime::SyncStepped => self.syncs_sent * self.period_ns,
-        })
+        Some(self.link.sample_time_ns())
     }
 
     fn write(&mut self, _cycle: u64, command: ValveCommand) {
@@ -399,7 +279,7 @@ impl DaqPort for CanDaq {
     }
 
     fn allow_nmt_start(&mut self, allowed: bool) {
-        self.nmt_start_allowed = allowed;
+        self.link.allow_nmt_start(allowed);
     }
 
     /// The snapshot the last `read` took: a pure read, no frame goes out here.
@@ -408,15 +288,15 @@ impl DaqPort for CanDaq {
     }
 
     fn counters(&self) -> DaqCounters {
-        self.counters
+        self.link.counters
     }
 
     fn shutdown(&mut self) {
         // A fresh SYNC, so that the safe RPDO carries a counter the DAQ has not seen yet.
         let counter = next_counter(self.sync_counter);
         self.sync_counter = counter;
-        self.sync_sent_ns = monotonic_now_ns();
-        self.send(&Sync { counter }.encode());
+        self.link
+            .send_sync(&Sync { counter }.encode(), Duration::ZERO);
         self.send_rpdo(ValveCommand::default());
     }
 }
@@ -424,7 +304,9 @@ impl DaqPort for CanDaq {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use io_drivers::{BusCounters, CanFrame};
+    use crate::config::SampleTime;
+    use io_drivers::{BusCounters, BusState, CanFrame};
+    use pneuma_rt::monotonic_now_ns;
 
     /// A test bus: delivers the frames of `inbox`, then nothing; records what is sent; refuses
     /// sends while `refuse` is set.
@@ -494,10 +376,10 @@ mod tests {
         let _ = daq.read(1);
         assert_eq!(daq.sample_time_ns(), Some(4_000_000));
         // a SYNC the bus refused stepped nothing
-        daq.bus = Box::new(TestBus {
+        daq.link.set_bus(Box::new(TestBus {
             refuse: true,
             ..TestBus::default()
-        });
+        }));
         let _ = daq.read(2);
         assert_eq!(daq.sample_time_ns(), Some(4_000_000));
     }

@@ -20,6 +20,8 @@
 //!   Fault), pure;
 //! - [`can_daq`]: the DAQ over a CAN bus ([`can_daq::CanDaq`]: SYNC, TPDO wait with E2E
 //!   checks, RPDO, heartbeat, EMCY, NMT);
+//! - [`node_link`]: what both CAN ports keep about the node (frames counted, SYNC time,
+//!   heartbeat, EMCY latch, bus-off, the NMT start's throttle);
 //! - [`cia401`]: a standard CiA 401 I/O module as the DAQ (`bus.profile = "cia401"`: SDO
 //!   start-up, [`cia401::Cia401Daq`]); [`bus_daq`]: the port `run` builds by profile;
 //! - [`run`]: `pneumad run`: the RT thread, the service thread, signals, shutdown;
@@ -38,6 +40,7 @@ pub mod clock;
 pub mod command_harness;
 pub mod config;
 pub mod control_loop;
+pub mod node_link;
 pub mod notify;
 pub mod plots;
 pub mod port;

@@ -32,21 +32,16 @@
 
 use std::time::{Duration, Instant};
 
-use io_drivers::protocol::{
-    next_counter, Nmt, NmtCommand, NmtState, COB_EMCY_BASE, COB_HEARTBEAT_BASE, COB_SYNC,
-    EMCY_NO_ERROR,
-};
+use io_drivers::protocol::{next_counter, NmtState, COB_EMCY_BASE, COB_HEARTBEAT_BASE, COB_SYNC};
 use io_drivers::scaling::LinearScale;
-use io_drivers::{Bus, BusError, BusState, CanFilter, CanFrame, NodeId};
-use pneuma_rt::monotonic_now_ns;
+use io_drivers::{Bus, BusError, CanFilter, CanFrame};
 use pneumatics::Measurement;
 
 use super::startup::Cia401Layout;
-use crate::config::{DaemonConfig, SampleTime, ValveScaling};
+use crate::config::{DaemonConfig, ValveScaling};
+use crate::node_link::NodeLink;
 use crate::port::{DaqCounters, DaqHealth, DaqPort, SampleFault, ValveCommand};
 
-/// Shortest interval between two NMT start requests, ns.
-const NMT_START_INTERVAL_NS: u64 = 100_000_000;
 /// At most this many frames are taken in per read (before and after the SYNC together).
 pub const MAX_FRAMES_PER_READ: u32 = 32;
 /// The NMT state byte of the daemon's own heartbeat: operational.
@@ -62,8 +57,8 @@ enum Received {
 
 /// The CiA 401 module as the loop's DAQ. See the module docs.
 pub struct Cia401Daq {
-    bus: Box<dyn Bus>,
-    node: NodeId,
+    /// The bus, the module's heartbeat, EMCYs, bus state and the SYNC's clock.
+    link: NodeLink,
     layout: Cia401Layout,
     /// Position, p1, p2, supply.
     scales: [LinearScale; 4],
@@ -74,31 +69,13 @@ pub struct Cia401Daq {
     /// The RPDO is applied at the next SYNC: `shutdown` sends one after the safe RPDO.
     rpdo_applied_at_sync: bool,
     tpdo_wait: Duration,
-    heartbeat_timeout_ns: u64,
-    nmt_start: bool,
-    nmt_start_allowed: bool,
-    last_nmt_start_ns: Option<u64>,
     master_heartbeat: CanFrame,
     master_heartbeat_interval_ns: u64,
     last_master_heartbeat_ns: Option<u64>,
     /// Set by `shutdown`: the daemon's heartbeat never goes out again.
     master_heartbeat_stopped: bool,
-    sample_time: SampleTime,
-    period_ns: u64,
-    sync_sent_ns: u64,
-    syncs_sent: u64,
-    last_heartbeat_ns: Option<u64>,
-    nmt_state: Option<NmtState>,
     /// The module sent a boot-up after start-up: its configuration is gone.
     module_reset: bool,
-    pending_emergency: Option<u16>,
-    emergency_active: bool,
-    last_emergency_code: u16,
-    last_bus_state: BusState,
-    bus_off: bool,
-    send_bus_off: bool,
-    heartbeat_fresh: bool,
-    counters: DaqCounters,
     health: DaqHealth,
 }
 
@@ -117,18 +94,15 @@ impl Cia401Daq {
     ) -> Result<Self, BusError> {
         let node = config.bus.node_id;
         let c = &config.cia401;
-        let heartbeat_id = COB_HEARTBEAT_BASE + u32::from(node.get());
-        let emcy_id = COB_EMCY_BASE + u32::from(node.get());
         bus.set_filters(&[
             CanFilter::standard(layout.tpdo_cob_id),
-            CanFilter::standard(heartbeat_id),
-            CanFilter::standard(emcy_id),
+            CanFilter::standard(COB_HEARTBEAT_BASE + u32::from(node.get())),
+            CanFilter::standard(COB_EMCY_BASE + u32::from(node.get())),
         ])?;
         let period_ns = u64::from(config.loop_.period_us) * 1000;
         let s = config.scaling;
         Ok(Self {
-            bus,
-            node,
+            link: NodeLink::new(bus, node, c.heartbeat_timeout_ms(), config),
             layout,
             scales: [s.position, s.p1, s.p2, s.supply],
             valve: s.valve,
@@ -138,10 +112,6 @@ impl Cia401Daq {
             tpdo_wait: Duration::from_nanos(
                 (period_ns as f64 * config.bus.tpdo_deadline_fraction) as u64,
             ),
-            heartbeat_timeout_ns: u64::from(c.heartbeat_timeout_ms()) * 1_000_000,
-            nmt_start: config.bus.nmt_start,
-            nmt_start_allowed: true,
-            last_nmt_start_ns: None,
             master_heartbeat: standard_frame(
                 COB_HEARTBEAT_BASE + u32::from(c.master_node_id.get()),
                 &[MASTER_STATE_OPERATIONAL],
@@ -149,28 +119,14 @@ impl Cia401Daq {
             master_heartbeat_interval_ns: u64::from(c.master_heartbeat_ms) * 1_000_000,
             last_master_heartbeat_ns: None,
             master_heartbeat_stopped: false,
-            sample_time: config.bus.sample_time,
-            period_ns,
-            sync_sent_ns: 0,
-            syncs_sent: 0,
-            last_heartbeat_ns: None,
-            nmt_state: None,
             module_reset: false,
-            pending_emergency: None,
-            emergency_active: false,
-            last_emergency_code: 0,
-            last_bus_state: BusState::Active,
-            bus_off: false,
-            send_bus_off: false,
-            heartbeat_fresh: false,
-            counters: DaqCounters::default(),
             health: DaqHealth::default(),
         })
     }
 
     /// The bus (e.g. for its transport counters).
     pub fn bus(&self) -> &dyn Bus {
-        self.bus.as_ref()
+        self.link.bus()
     }
 
     /// The module was reset (boot-up seen) after start-up.
@@ -178,23 +134,8 @@ impl Cia401Daq {
         self.module_reset
     }
 
-    fn send(&mut self, frame: &CanFrame) -> bool {
-        match self.bus.send(frame) {
-            Ok(()) => {
-                self.counters.tx_frames += 1;
-                true
-            }
-            Err(error) => {
-                self.counters.tx_errors += 1;
-                if matches!(error, BusError::BusOff) {
-                    self.send_bus_off = true;
-                }
-                false
-            }
-        }
-    }
-
-    fn send_sync(&mut self) -> bool {
+    /// Sends a SYNC (DLC 0, or the next counter); returns the in-cycle deadline.
+    fn send_sync(&mut self) -> Instant {
         let frame = if self.sync_with_counter {
             self.sync_counter = next_counter(self.sync_counter);
             standard_frame(COB_SYNC, &[self.sync_counter])
@@ -202,8 +143,8 @@ impl Cia401Daq {
             standard_frame(COB_SYNC, &[])
         };
         match frame {
-            Ok(frame) => self.send(&frame),
-            Err(_) => false,
+            Ok(frame) => self.link.send_sync(&frame, self.tpdo_wait),
+            Err(_) => Instant::now() + self.tpdo_wait,
         }
     }
 
@@ -213,10 +154,7 @@ impl Cia401Daq {
         let len = self.layout.rpdo_len.min(8);
         self.layout.valve.write_i16(&mut data[..len], raw);
         if let Ok(frame) = standard_frame(self.layout.rpdo_cob_id, &data[..len]) {
-            if self.send(&frame) {
-                self.counters.sync_to_command_ns =
-                    monotonic_now_ns().saturating_sub(self.sync_sent_ns);
-            }
+            self.link.send_command(&frame);
         }
     }
 
@@ -225,7 +163,7 @@ impl Cia401Daq {
         if self.master_heartbeat_stopped {
             return;
         }
-        let now = monotonic_now_ns();
+        let now = pneuma_rt::monotonic_now_ns();
         if self
             .last_master_heartbeat_ns
             .is_some_and(|t| now.saturating_sub(t) < self.master_heartbeat_interval_ns)
@@ -233,7 +171,7 @@ impl Cia401Daq {
             return;
         }
         let frame = self.master_heartbeat;
-        if self.send(&frame) {
+        if self.link.send(&frame) {
             self.last_master_heartbeat_ns = Some(now);
         }
     }
@@ -241,32 +179,12 @@ impl Cia401Daq {
     /// NMT start while the module, heard at the snapshot, says pre-operational (never after
     /// a reset of the module), at most every 100 ms.
     fn send_due_nmt_start(&mut self) {
-        if !(self.nmt_start
-            && self.nmt_start_allowed
-            && !self.module_reset
-            && self.heartbeat_fresh
-            && self.nmt_state == Some(NmtState::PreOperational))
-        {
-            return;
-        }
-        let now = monotonic_now_ns();
-        if self
-            .last_nmt_start_ns
-            .is_some_and(|t| now.saturating_sub(t) < NMT_START_INTERVAL_NS)
-        {
-            return;
-        }
-        self.last_nmt_start_ns = Some(now);
-        let nmt = Nmt {
-            command: NmtCommand::Start,
-            target_node: self.node.get(),
-        };
-        self.send(&nmt.encode());
+        let wants = !self.module_reset && self.link.nmt_state() == Some(NmtState::PreOperational);
+        self.link.send_due_nmt_start(wants);
     }
 
     /// Takes in one frame: heartbeat and EMCY into the health, the TPDO decoded.
     fn take_in(&mut self, frame: &CanFrame) -> Received {
-        self.counters.rx_frames += 1;
         if frame.is_error() || frame.is_extended() || frame.is_remote() {
             return Received::Other;
         }
@@ -285,58 +203,31 @@ impl Cia401Daq {
             }
             return Received::Tpdo(Some(raw));
         }
-        let node = u32::from(self.node.get());
+        let node = u32::from(self.link.node().get());
         if id == COB_HEARTBEAT_BASE + node {
             if let Some(&state) = data.first() {
-                self.counters.heartbeats += 1;
                 let state = NmtState::from_byte(state);
                 if state == NmtState::BootUp {
                     self.module_reset = true;
                 }
-                self.nmt_state = Some(state);
-                self.last_heartbeat_ns = Some(monotonic_now_ns());
+                self.link.note_heartbeat(state);
             }
         } else if id == COB_EMCY_BASE + node && data.len() >= 2 {
-            let code = u16::from_le_bytes([data[0], data[1]]);
-            self.counters.emergencies += 1;
-            self.counters.last_emergency_code = code;
-            self.last_emergency_code = code;
-            if code == EMCY_NO_ERROR {
-                self.emergency_active = false;
-            } else {
-                self.pending_emergency = Some(code);
-                self.emergency_active = true;
-            }
+            // every error code latches: a standard module has no RPDO deadline to cover a
+            // rejected RPDO (0x8210)
+            self.link
+                .note_emcy(u16::from_le_bytes([data[0], data[1]]), true);
         }
         Received::Other
     }
 
     fn take_health_snapshot(&mut self) {
-        let now = monotonic_now_ns();
-        self.heartbeat_fresh = self
-            .last_heartbeat_ns
-            .is_some_and(|t| now.saturating_sub(t) <= self.heartbeat_timeout_ns);
-        let bus_state = self.bus.bus_state();
-        if bus_state != self.last_bus_state {
-            self.counters.bus_state_changes += 1;
-            self.last_bus_state = bus_state;
-        }
-        let bus_off = bus_state == BusState::BusOff || std::mem::take(&mut self.send_bus_off);
-        if bus_off && !self.bus_off {
-            self.counters.bus_off_events += 1;
-        }
-        self.bus_off = bus_off;
+        let health = self.link.take_health_snapshot();
         self.health = DaqHealth {
-            alive: self.heartbeat_fresh
-                && !self.module_reset
-                && self.nmt_state == Some(NmtState::Operational),
-            heartbeat_lost: self.last_heartbeat_ns.is_some() && !self.heartbeat_fresh,
-            bus_off,
-            emergency_code: self.pending_emergency.take(),
+            alive: health.alive && !self.module_reset,
             // a reset module's configuration is gone: a DAQ error until the daemon restarts
-            emergency_active: self.emergency_active || self.module_reset,
-            output_status: None,
-            foreign_rpdo: false,
+            emergency_active: health.emergency_active || self.module_reset,
+            ..health
         };
     }
 
@@ -362,20 +253,16 @@ impl DaqPort for Cia401Daq {
         // deadline); a TPDO among it is stale.
         let now = Instant::now();
         while frames < MAX_FRAMES_PER_READ {
-            let Ok(Some(frame)) = self.bus.recv_deadline(now) else {
+            let Ok(Some(frame)) = self.link.recv_deadline(now) else {
                 break;
             };
             frames += 1;
             if let Received::Tpdo(_) = self.take_in(&frame) {
-                self.counters.stale_tpdos += 1;
+                self.link.counters.stale_tpdos += 1;
             }
         }
 
-        self.sync_sent_ns = monotonic_now_ns();
-        let deadline = Instant::now() + self.tpdo_wait;
-        if self.send_sync() {
-            self.syncs_sent += 1;
-        }
+        let deadline = self.send_sync();
         let mut sample = None;
         let mut corrupt = false;
         let mut in_window = 0u32;
@@ -383,7 +270,7 @@ impl DaqPort for Cia401Daq {
             if in_window > 0 && Instant::now() >= deadline {
                 break;
             }
-            let frame = match self.bus.recv_deadline(deadline) {
+            let frame = match self.link.recv_deadline(deadline) {
                 Ok(Some(frame)) => frame,
                 Ok(None) | Err(_) => break,
             };
@@ -393,8 +280,8 @@ impl DaqPort for Cia401Daq {
                 match decoded {
                     Some(raw) => sample = Some(raw),
                     None => {
-                        self.counters.e2e_errors += 1;
-                        self.counters.e2e_length_errors += 1;
+                        self.link.counters.e2e_errors += 1;
+                        self.link.counters.e2e_length_errors += 1;
                         corrupt = true;
                     }
                 }
@@ -404,7 +291,7 @@ impl DaqPort for Cia401Daq {
         match sample {
             Some(raw) => self.measurement(raw),
             None => {
-                self.counters.tpdo_timeouts += 1;
+                self.link.counters.tpdo_timeouts += 1;
                 Err(if corrupt {
                     SampleFault::Corrupt
                 } else {
@@ -415,10 +302,7 @@ impl DaqPort for Cia401Daq {
     }
 
     fn sample_time_ns(&self) -> Option<u64> {
-        Some(match self.sample_time {
-            SampleTime::SyncSent => self.sync_sent_ns,
-            SampleTime::SyncStepped => self.syncs_sent * self.period_ns,
-        })
+        Some(self.link.sample_time_ns())
     }
 
     fn write(&mut self, _cycle: u64, command: ValveCommand) {
@@ -439,7 +323,7 @@ impl DaqPort for Cia401Daq {
     }
 
     fn allow_nmt_start(&mut self, allowed: bool) {
-        self.nmt_start_allowed = allowed;
+        self.link.allow_nmt_start(allowed);
     }
 
     fn health(&self) -> DaqHealth {
@@ -447,7 +331,7 @@ impl DaqPort for Cia401Daq {
     }
 
     fn counters(&self) -> DaqCounters {
-        self.counters
+        self.link.counters
     }
 
     fn shutdown(&mut self) {

@@ -6,7 +6,7 @@ use std::sync::{Arc, Mutex};
 
 use io_drivers::canopen::PdoField;
 use io_drivers::scaling::LinearScale;
-use io_drivers::BusCounters;
+use io_drivers::{BusCounters, BusState};
 
 use super::*;
 use crate::config::BusProfile;
