@@ -4,59 +4,14 @@
 //! answered, a missing boot-up.
 
 use std::collections::HashMap;
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
 
 use io_drivers::canopen::od::MAX_OBJECT_LEN;
 use io_drivers::canopen::{ObjectDictionary, SdoAbortCode, SdoServer};
-use io_drivers::{BusCounters, BusState, CanFilter, CanFrame};
+use io_drivers::{CanFrame, MemoryBus};
 
 use super::*;
 use crate::config::BusProfile;
-
-/// One end of an in-memory bus.
-struct ChannelBus {
-    tx: Sender<CanFrame>,
-    rx: Receiver<CanFrame>,
-}
-
-fn channel_pair() -> (ChannelBus, ChannelBus) {
-    let (a_tx, b_rx) = channel();
-    let (b_tx, a_rx) = channel();
-    (
-        ChannelBus { tx: a_tx, rx: a_rx },
-        ChannelBus { tx: b_tx, rx: b_rx },
-    )
-}
-
-impl Bus for ChannelBus {
-    fn send(&mut self, frame: &CanFrame) -> Result<(), BusError> {
-        self.tx.send(*frame).map_err(|_| BusError::NotConnected)
-    }
-    fn recv_deadline(&mut self, deadline: Instant) -> Result<Option<CanFrame>, BusError> {
-        match self
-            .rx
-            .recv_timeout(deadline.saturating_duration_since(Instant::now()))
-        {
-            Ok(frame) => Ok(Some(frame)),
-            Err(RecvTimeoutError::Timeout) => Ok(None),
-            Err(RecvTimeoutError::Disconnected) => Err(BusError::NotConnected),
-        }
-    }
-    fn set_filters(&mut self, _filters: &[CanFilter]) -> Result<(), BusError> {
-        Ok(())
-    }
-    fn bus_state(&self) -> BusState {
-        BusState::Active
-    }
-    fn counters(&self) -> BusCounters {
-        BusCounters::default()
-    }
-    fn name(&self) -> &str {
-        "memory"
-    }
-}
 
 /// The module's object dictionary: every object readable and writable as bytes.
 #[derive(Default)]
@@ -105,9 +60,12 @@ const NODE: u8 = 0x10;
 /// The module's dictionary and the NMT commands it received.
 type Module = (Arc<Mutex<Dictionary>>, Arc<Mutex<Vec<[u8; 2]>>>);
 
-/// Runs the module on `bus` until the other end hangs up; its dictionary and the NMT
-/// commands it received.
-fn spawn_module(mut bus: ChannelBus, faults: Faults) -> Module {
+/// The module stops after this long without a frame (every start-up here is over sooner).
+const MODULE_IDLE_EXIT: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Runs the module on `bus` until it has heard nothing for [`MODULE_IDLE_EXIT`]; its
+/// dictionary and the NMT commands it received.
+fn spawn_module(mut bus: MemoryBus, faults: Faults) -> Module {
     let mut od = Dictionary {
         sticky: faults.sticky,
         ..Dictionary::default()
@@ -125,7 +83,7 @@ fn spawn_module(mut bus: ChannelBus, faults: Faults) -> Module {
     std::thread::spawn(move || {
         let node = NodeId::new(NODE).unwrap();
         let mut server = SdoServer::new(node);
-        while let Ok(frame) = bus.rx.recv() {
+        while let Ok(Some(frame)) = bus.recv_timeout(MODULE_IDLE_EXIT) {
             if frame.id() == 0 && frame.len() == 2 {
                 nmt_thread
                     .lock()
@@ -165,7 +123,7 @@ fn config() -> DaemonConfig {
 type Started = (Result<Cia401Layout, StartupError>, Module);
 
 fn start(faults: Faults, config: &DaemonConfig) -> Started {
-    let (mut daemon, module) = channel_pair();
+    let (mut daemon, module) = MemoryBus::pair();
     let module = spawn_module(module, faults);
     (start_module(&mut daemon, config), module)
 }
