@@ -4,8 +4,8 @@
 //! Threads:
 //! - the **RT thread** (SCHED_FIFO, memory locked, stack prefaulted, pinned, from `[realtime]`;
 //!   a refusal runs on at normal priority with a loud warning, or fails the start with
-//!   `require_realtime = true`) owns `ControlLoop<BusDaq, RtClock>` (the pneuma DAQ, or a CiA 401 module set up over SDO
-//!   first, by `bus.profile`) and runs the cycles; after
+//!   `require_realtime = true`) owns `ControlLoop<BusDaq, RtClock>` (the pneuma DAQ, or a
+//!   CiA 401 module set up over SDO first, by `bus.profile`) and runs the cycles; after
 //!   each it pushes the sample into a lock-free SPSC ring (never blocking: a full ring drops
 //!   and counts), bumps the cycle counter (an `AtomicU64` the watchdog reads) and applies the
 //!   validated commands waiting in another ring. The whole loop runs under `catch_unwind`: on a
