@@ -215,7 +215,7 @@ impl BusConfig {
 }
 
 /// Shared memory (`[shm]`), for `pneumad run`.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ShmConfig {
     /// Publish state, diagnostics and events and serve commands over iceoryx2. Default true.
@@ -223,6 +223,9 @@ pub struct ShmConfig {
     /// Axis name: the services are `pneuma/<axis>/v<schema>/...`; 1..=32 of `[A-Za-z0-9_-]`.
     /// Default "axis0".
     pub axis: String,
+    /// Loop time between two keyframes on the `keyframes` service (the loop's whole state, from
+    /// which a replay of the log can start; docs/replay.md), s; 0.01..=60. Default 1.
+    pub keyframe_interval_s: f64,
 }
 
 impl Default for ShmConfig {
@@ -230,7 +233,15 @@ impl Default for ShmConfig {
         Self {
             enabled: true,
             axis: "axis0".to_string(),
+            keyframe_interval_s: 1.0,
         }
+    }
+}
+
+impl ShmConfig {
+    /// Cycles between two keyframes at `period_s` (at least 1).
+    pub fn keyframe_interval_cycles(&self, period_s: f64) -> u64 {
+        ((self.keyframe_interval_s / period_s).round() as u64).max(1)
     }
 }
 
@@ -366,6 +377,12 @@ impl DaemonConfig {
             problems.push(ConfigError::Invalid(InvalidParam::new(
                 "shm.axis",
                 e.to_string(),
+            )));
+        }
+        if !(0.01..=60.0).contains(&self.shm.keyframe_interval_s) {
+            problems.push(ConfigError::Invalid(InvalidParam::new(
+                "shm.keyframe_interval_s",
+                format!("must be in 0.01..=60 s, got {}", self.shm.keyframe_interval_s),
             )));
         }
         problems

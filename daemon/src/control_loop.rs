@@ -43,7 +43,7 @@ use supervision::{CycleView, Supervision};
 // The old paths (`control_loop::DaqPort`, `control_loop::SimulatedClock`, ...) stay valid.
 pub use crate::clock::SimulatedClock;
 pub use crate::port::{
-    CommandOutcome, CycleClock, CycleSample, DaqCounters, DaqHealth, DaqPort, SampleFault,
+    CommandOutcome, CycleClock, CycleInputs, CycleSample, DaqCounters, DaqHealth, DaqPort, SampleFault,
     ValveCommand,
 };
 
@@ -94,21 +94,33 @@ pub fn first_fault_name(faults: FaultFlags) -> &'static str {
 ///
 /// The controller integrates over at most `loop.max_dt_periods` periods per step.
 pub struct ControlLoop<D: DaqPort, C: CycleClock> {
-    controller: Controller,
-    /// The reference: a transition from the last trajectory command, then a trajectory.
-    plan: ReferencePlan,
+    /// Everything that changes from cycle to cycle (the keyframe of a replay log).
+    state: LoopState,
     limits: LimitsConfig,
     /// What trajectory and gain commands are checked against.
     command_limits: CommandLimits,
-    gain_ramp: Option<commands::GainRamp>,
     gain_ramp_s: f64,
     max_missed_samples: u32,
     max_consecutive_overruns: u32,
     overrun_policy: OverrunPolicy,
     period_ns: u64,
     period_s: f64,
+    /// Largest interval of one controller step, s (`loop.max_dt_periods`).
+    max_dt_s: f64,
     daq: D,
     clock: C,
+}
+
+/// The loop's state between two cycles: everything [`ControlLoop::run_cycle`] and
+/// [`ControlLoop::apply_command`] change, nothing the config fixes. Plain data: the RT thread
+/// copies it out as a keyframe ([`ControlLoop::keyframe`]) without allocating, and a replay
+/// resumes from it ([`ControlLoop::resume_from`]) bit for bit (docs/replay.md).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LoopState {
+    controller: Controller,
+    /// The reference: a transition from the last trajectory command, then a trajectory.
+    plan: ReferencePlan,
+    gain_ramp: Option<commands::GainRamp>,
     machine: SafetyMachine,
     /// Arm as soon as Ready is first reached (`pneumad run --arm`).
     arm_when_ready: bool,
@@ -130,9 +142,19 @@ pub struct ControlLoop<D: DaqPort, C: CycleClock> {
     last_output: ControlOutput,
     /// Sample time of the last good sample the controller stepped on, ns (the DAQ's base).
     last_good_sample_ns: Option<u64>,
-    /// Largest interval of one controller step, s (`loop.max_dt_periods`).
-    max_dt_s: f64,
     supervision: Supervision,
+}
+
+impl LoopState {
+    /// The next cycle the loop runs.
+    pub fn next_cycle(&self) -> u64 {
+        self.next_cycle
+    }
+
+    /// The state machine's state.
+    pub fn machine_state(&self) -> MachineState {
+        self.machine.state()
+    }
 }
 
 impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
@@ -173,41 +195,54 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             config.loop_.max_consecutive_overruns
         };
         Ok(Self {
-            controller,
-            plan: ReferencePlan::of(trajectory),
+            state: LoopState {
+                controller,
+                plan: ReferencePlan::of(trajectory),
+                gain_ramp: None,
+                machine,
+                arm_when_ready: false,
+                next_cycle: 0,
+                supervision_origin_cycle: 0,
+                reference_origin_cycle: 0,
+                overruns: 0,
+                consecutive_overruns: 0,
+                consecutive_faults: 0,
+                missed_samples: 0,
+                last_sample_fault: SampleFault::Timeout,
+                last_inputs: SafetyInputs::default(),
+                last_measurement: Measurement::default(),
+                last_output: ControlOutput::default(),
+                last_good_sample_ns: None,
+                supervision: Supervision::new(config),
+            },
             limits,
             command_limits: config.command_limits(),
-            gain_ramp: None,
             gain_ramp_s: config.limits.gain_ramp_s,
             max_missed_samples: config.loop_.max_missed_samples,
             max_consecutive_overruns,
             overrun_policy: config.loop_.overrun_policy,
             period_ns: u64::from(config.loop_.period_us) * 1000,
             period_s,
+            max_dt_s: f64::from(config.loop_.max_dt_periods) * period_s,
             daq,
             clock,
-            machine,
-            arm_when_ready: false,
-            next_cycle: 0,
-            supervision_origin_cycle: 0,
-            reference_origin_cycle: 0,
-            overruns: 0,
-            consecutive_overruns: 0,
-            consecutive_faults: 0,
-            missed_samples: 0,
-            last_sample_fault: SampleFault::Timeout,
-            last_inputs: SafetyInputs::default(),
-            last_measurement: Measurement::default(),
-            last_output: ControlOutput::default(),
-            last_good_sample_ns: None,
-            max_dt_s: f64::from(config.loop_.max_dt_periods) * period_s,
-            supervision: Supervision::new(config),
         })
+    }
+
+    /// The loop's state between cycles: a keyframe of a replay log (a copy, no allocation).
+    pub fn keyframe(&self) -> LoopState {
+        self.state
+    }
+
+    /// Continues from a keyframe taken by a loop of the same config ([`Self::keyframe`]): the
+    /// next [`Self::run_cycle`] runs the keyframe's next cycle.
+    pub fn resume_from(&mut self, keyframe: LoopState) {
+        self.state = keyframe;
     }
 
     /// Arm once, as soon as the state machine first reaches Ready (`pneumad run --arm`).
     pub fn arm_when_ready(&mut self, arm: bool) {
-        self.arm_when_ready = arm;
+        self.state.arm_when_ready = arm;
     }
 
     /// The I/O port.
@@ -220,29 +255,34 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         &mut self.daq
     }
 
+    /// The clock, mutable (a replay sets each cycle's recorded timing).
+    pub fn clock_mut(&mut self) -> &mut C {
+        &mut self.clock
+    }
+
     /// The controller (law, Q_hat, ...).
     pub fn controller(&self) -> &Controller {
-        &self.controller
+        &self.state.controller
     }
 
     /// The controller, mutable (validated commands: law switch, adaptation on/off/reset).
     pub fn controller_mut(&mut self) -> &mut Controller {
-        &mut self.controller
+        &mut self.state.controller
     }
 
     /// The state machine's state.
     pub fn state(&self) -> MachineState {
-        self.machine.state()
+        self.state.machine.state()
     }
 
     /// The latched faults.
     pub fn faults(&self) -> FaultFlags {
-        self.machine.faults()
+        self.state.machine.faults()
     }
 
     /// The number of the next cycle.
     pub fn next_cycle(&self) -> u64 {
-        self.next_cycle
+        self.state.next_cycle
     }
 
     /// Period T, s.
@@ -252,7 +292,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// The trajectory being followed (after the transition of the last trajectory command).
     pub fn trajectory(&self) -> &Trajectory {
-        &self.plan.trajectory
+        &self.state.plan.trajectory
     }
 
     /// The limits commands are checked against.
@@ -262,7 +302,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// The cycle of the arm, from which following-error supervision's grace runs.
     pub fn supervision_origin_cycle(&self) -> u64 {
-        self.supervision_origin_cycle
+        self.state.supervision_origin_cycle
     }
 
     /// Clears latched faults (Fault -> Ready or PreOperational); `false` if not faulted.
@@ -275,11 +315,11 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         let inputs = SafetyInputs {
             faults: FaultFlags::NONE,
             request: Some(request),
-            ..self.last_inputs
+            ..self.state.last_inputs
         };
-        let previous = self.machine.state();
-        let step = self.machine.step(&inputs);
-        self.on_transition(previous, step.state, self.next_cycle);
+        let previous = self.state.machine.state();
+        let step = self.state.machine.step(&inputs);
+        self.on_transition(previous, step.state, self.state.next_cycle);
         step.request.unwrap_or(Ok(()))
     }
 
@@ -290,8 +330,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// Time since the arm at `cycle` (0 when not Running).
     fn run_time_s(&self, cycle: u64) -> f64 {
-        if self.machine.control_active() {
-            cycle.saturating_sub(self.supervision_origin_cycle) as f64 * self.period_s
+        if self.state.machine.control_active() {
+            cycle.saturating_sub(self.state.supervision_origin_cycle) as f64 * self.period_s
         } else {
             0.0
         }
@@ -299,8 +339,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// Time of the reference plan at `cycle` (0 when not Running).
     fn reference_time_s(&self, cycle: u64) -> f64 {
-        if self.machine.control_active() {
-            cycle.saturating_sub(self.reference_origin_cycle) as f64 * self.period_s
+        if self.state.machine.control_active() {
+            cycle.saturating_sub(self.state.reference_origin_cycle) as f64 * self.period_s
         } else {
             0.0
         }
@@ -309,11 +349,11 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
     fn on_transition(&mut self, previous: MachineState, state: MachineState, cycle: u64) {
         if state == MachineState::Running && previous != MachineState::Running {
             // armed: the trajectory and supervision start now, estimators from the next sample
-            self.supervision_origin_cycle = cycle;
-            self.reference_origin_cycle = cycle;
-            self.controller.reset_estimators();
-            self.last_good_sample_ns = None;
-            self.last_output = ControlOutput::default();
+            self.state.supervision_origin_cycle = cycle;
+            self.state.reference_origin_cycle = cycle;
+            self.state.controller.reset_estimators();
+            self.state.last_good_sample_ns = None;
+            self.state.last_output = ControlOutput::default();
         }
     }
 
@@ -327,7 +367,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         if !(pressure_ok(m.pressure_1_pa) && pressure_ok(m.pressure_2_pa)) {
             faults = faults.union(FaultFlags::PRESSURE_LIMIT);
         }
-        if self.machine.control_active()
+        if self.state.machine.control_active()
             && !l.allow_disabled.disabled(Protection::FollowingError)
             && run_time_s >= l.following_error_grace_s
             && (m.position_m - reference.position_m).abs() > l.max_following_error_m
@@ -339,7 +379,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// One cycle: wait, read, check, update, write. Allocation-free.
     pub fn run_cycle(&mut self) -> CycleSample {
-        let cycle = self.next_cycle;
+        let cycle = self.state.next_cycle;
         let deadline_ns = cycle * self.period_ns;
         let wake_latency_ns = self.clock.wait_until(deadline_ns);
         let woke_ns = deadline_ns + wake_latency_ns;
@@ -347,29 +387,30 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
         let read = self.daq.read(cycle);
         let health = self.daq.health();
-        let state_before = self.machine.state();
+        let sample_time_ns = self.daq.sample_time_ns();
+        let state_before = self.state.machine.state();
         let checking_samples = matches!(state_before, MachineState::Ready | MachineState::Running);
         let sample_fault = read.err();
         match read {
             Ok(m) => {
-                self.consecutive_faults = 0;
-                self.last_measurement = m;
+                self.state.consecutive_faults = 0;
+                self.state.last_measurement = m;
             }
             Err(fault) => {
-                self.consecutive_faults = self.consecutive_faults.saturating_add(1);
-                self.last_sample_fault = fault;
+                self.state.consecutive_faults = self.state.consecutive_faults.saturating_add(1);
+                self.state.last_sample_fault = fault;
                 if checking_samples {
-                    self.missed_samples += 1;
+                    self.state.missed_samples += 1;
                 }
             }
         }
 
         // fault checks of this cycle
         let run_time_s = self.run_time_s(cycle);
-        let reference = self.plan.sample(self.reference_time_s(cycle));
+        let reference = self.state.plan.sample(self.reference_time_s(cycle));
         let mut faults = FaultFlags::NONE;
-        if checking_samples && self.consecutive_faults > self.max_missed_samples {
-            faults = faults.union(sample_loss_flag(self.last_sample_fault));
+        if checking_samples && self.state.consecutive_faults > self.max_missed_samples {
+            faults = faults.union(sample_loss_flag(self.state.last_sample_fault));
         }
         if let (Ok(m), true) = (read, checking_samples) {
             faults = faults.union(self.limit_faults(&m, &reference, run_time_s));
@@ -381,14 +422,14 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             if health.bus_off {
                 faults = faults.union(FaultFlags::BUS_OFF);
             }
-            if self.consecutive_overruns > self.max_consecutive_overruns {
+            if self.state.consecutive_overruns > self.max_consecutive_overruns {
                 faults = faults.union(FaultFlags::OVERRUNS);
             }
         }
         if checking_samples && (health.emergency_code.is_some() || health.emergency_active) {
             faults = faults.union(FaultFlags::DAQ_EMERGENCY);
         }
-        faults = faults.union(self.supervision.check(&CycleView {
+        faults = faults.union(self.state.supervision.check(&CycleView {
             state: state_before,
             health: &health,
             woke_ns,
@@ -402,15 +443,15 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             faults,
             request: None,
         };
-        let step = self.machine.step(&inputs);
-        self.last_inputs = inputs;
+        let step = self.state.machine.step(&inputs);
+        self.state.last_inputs = inputs;
         self.on_transition(step.previous, step.state, cycle);
-        if self.arm_when_ready && step.state == MachineState::Ready {
-            self.arm_when_ready = false;
-            let previous = self.machine.state();
+        if self.state.arm_when_ready && step.state == MachineState::Ready {
+            self.state.arm_when_ready = false;
+            let previous = self.state.machine.state();
             // Ready was reached in this step, so this cycle's faults are empty: the arm step
             // sees the same inputs with the request added.
-            let armed = self.machine.step(&SafetyInputs {
+            let armed = self.state.machine.step(&SafetyInputs {
                 request: Some(StateRequest::Arm),
                 ..inputs
             });
@@ -418,27 +459,27 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         }
 
         let run_time_s = self.run_time_s(cycle);
-        let reference = self.plan.sample(self.reference_time_s(cycle));
+        let reference = self.state.plan.sample(self.reference_time_s(cycle));
         self.step_gain_ramp(cycle);
         let mut sample_interval_s = 0.0;
-        let command = if self.machine.control_active() {
+        let command = if self.state.machine.control_active() {
             if let Ok(m) = read {
                 // The interval since the previous good sample by the DAQ's own sample times
                 // (eqs. 2-3 and 19-20 integrate over it): after a late wake-up or skipped
                 // deadlines it is not the nominal cycle difference.
-                let sample_ns = self.daq.sample_time_ns().unwrap_or(deadline_ns);
-                let dt_s = match self.last_good_sample_ns {
+                let sample_ns = sample_time_ns.unwrap_or(deadline_ns);
+                let dt_s = match self.state.last_good_sample_ns {
                     Some(t) if sample_ns > t => (sample_ns - t) as f64 * 1e-9,
                     _ => self.period_s,
                 }
                 .min(self.max_dt_s);
-                self.last_output = self.controller.step(&m, &reference, dt_s);
-                self.last_good_sample_ns = Some(sample_ns);
+                self.state.last_output = self.state.controller.step(&m, &reference, dt_s);
+                self.state.last_good_sample_ns = Some(sample_ns);
                 sample_interval_s = dt_s;
             }
             // on a sample fault the previous command is held
             let c = ValveCommand {
-                command: self.last_output.command,
+                command: self.state.last_output.command,
                 enable: true,
             };
             self.daq.allow_nmt_start(false);
@@ -446,32 +487,32 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             c
         } else {
             self.daq.allow_nmt_start(matches!(
-                self.machine.state(),
+                self.state.machine.state(),
                 MachineState::Boot | MachineState::PreOperational
             ));
             self.daq.safe();
             ValveCommand::default()
         };
-        self.supervision.note_write(command.enable);
+        self.state.supervision.note_write(command.enable);
 
         let end_ns = self.clock.now_ns();
         let execution_ns = end_ns.saturating_sub(woke_ns);
         let mut next = cycle + 1;
         if end_ns > next * self.period_ns {
-            self.consecutive_overruns = self.consecutive_overruns.saturating_add(1);
+            self.state.consecutive_overruns = self.state.consecutive_overruns.saturating_add(1);
             match self.overrun_policy {
                 OverrunPolicy::SkipMissed => {
                     // skip the deadlines already missed
                     let skipped = (end_ns - next * self.period_ns) / self.period_ns + 1;
-                    self.overruns += skipped;
+                    self.state.overruns += skipped;
                     next += skipped;
                 }
-                OverrunPolicy::CatchUp => self.overruns += 1,
+                OverrunPolicy::CatchUp => self.state.overruns += 1,
             }
         } else {
-            self.consecutive_overruns = 0;
+            self.state.consecutive_overruns = 0;
         }
-        self.next_cycle = next;
+        self.state.next_cycle = next;
 
         CycleSample {
             cycle,
@@ -480,21 +521,26 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             sample_interval_s,
             wake_latency_ns,
             execution_ns,
-            overruns: self.overruns,
-            measurement: self.last_measurement,
+            overruns: self.state.overruns,
+            measurement: self.state.last_measurement,
             sample_fault,
-            consecutive_sample_faults: self.consecutive_faults,
-            missed_samples: self.missed_samples,
+            consecutive_sample_faults: self.state.consecutive_faults,
+            missed_samples: self.state.missed_samples,
             reference,
-            output: self.last_output,
+            output: self.state.last_output,
             command,
-            state: self.machine.state(),
-            faults: self.machine.faults(),
+            state: self.state.machine.state(),
+            faults: self.state.machine.faults(),
             new_faults: step.new_faults,
-            adaptation_on: self.controller.adaptation().config().enabled,
-            law: self.controller.law(),
-            q_hat_kgps: *self.controller.q_hat(),
+            adaptation_on: self.state.controller.adaptation().config().enabled,
+            law: self.state.controller.law(),
+            q_hat_kgps: *self.state.controller.q_hat(),
             daq: self.daq.counters(),
+            inputs: CycleInputs {
+                read,
+                sample_time_ns,
+                health,
+            },
         }
     }
 }

@@ -45,6 +45,7 @@ pub mod notify;
 pub mod plots;
 pub mod port;
 pub mod reference;
+pub mod replay;
 pub mod run;
 pub mod service;
 pub mod sim;

@@ -1,6 +1,7 @@
 //! `pneumad`: the pneumatic servo controller daemon. Subcommands: `run` (the real-time loop on
-//! the CAN bus, with shm and systemd notify), `check-config` (validate a config file) and
-//! `simulate` (the same loop in simulated time against the plant library).
+//! the CAN bus, with shm and systemd notify), `check-config` (validate a config file),
+//! `simulate` (the same loop in simulated time against the plant library) and `replay` (a
+//! run's log fed back through the loop, docs/replay.md).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -33,6 +34,34 @@ enum Command {
     /// Run the control loop in simulated time against the plant library, writing
     /// trace.csv, summary.json, config.toml and PNG plots into --out.
     Simulate(SimulateArgs),
+    /// Replay a run's MCAP log (pneuma-logger record): the loop rebuilt from the log's keyframe
+    /// (config and state), the recorded inputs fed through it cycle by cycle; writes
+    /// replay.csv, summary.json (bit_identical, max_abs_u_diff) and PNG plots into --out.
+    /// With --set, what the changed controller would have commanded on the recorded motion.
+    Replay(ReplayArgs),
+}
+
+#[derive(Debug, Args)]
+struct ReplayArgs {
+    /// The run's MCAP file (one file; a rotated segment replays from its first keyframe).
+    log: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long)]
+    out: PathBuf,
+    /// First cycle written out (the state sample's `cycle`); the replay starts at the last
+    /// keyframe at or before it.
+    #[arg(long)]
+    from_cycle: Option<u64>,
+    /// Last cycle replayed.
+    #[arg(long)]
+    to_cycle: Option<u64>,
+    /// A config override, KEY=VALUE (dotted key, TOML value), e.g.
+    /// --set controller.k_p_per_s=60 --set controller.law=vsc; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+    /// Exit 1 unless the replay is bit-identical (for regression checks).
+    #[arg(long)]
+    require_identical: bool,
 }
 
 #[derive(Debug, Args)]
@@ -340,6 +369,47 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn replay(args: ReplayArgs) -> Result<(), Failure> {
+    use pneuma_daemon::replay::{self, ReplayError, ReplayOptions, RunLog};
+    let log = RunLog::read(&args.log).map_err(|e| usage(e.into()))?;
+    let options = ReplayOptions {
+        from_cycle: args.from_cycle,
+        to_cycle: args.to_cycle,
+        overrides: args.overrides,
+    };
+    let result = replay::replay(&log, &options).map_err(|e| match e {
+        ReplayError::Override { .. } | ReplayError::Config(_) => usage(e.into()),
+        other => Failure::runtime(anyhow::Error::from(other).context(format!("replaying {}", args.log.display()))),
+    })?;
+    let files = replay::output::write_replay(&args.out, &result)
+        .map_err(|e| Failure::runtime(anyhow::Error::from(e)))?;
+    let s = &result.summary;
+    tracing::info!(
+        cycles = s.cycles,
+        bit_identical = s.bit_identical,
+        max_abs_u_diff = s.max_abs_u_diff,
+        replay_wall_s = s.replay_wall_s,
+        files = files.len(),
+        out = %args.out.display(),
+        "replay summary"
+    );
+    println!(
+        "{}",
+        serde_json::to_string(s).unwrap_or_else(|e| format!("{{\"error\":\"{e}\"}}"))
+    );
+    if args.require_identical && !s.bit_identical {
+        return Err(Failure::runtime(anyhow::anyhow!(
+            "the replay is not bit-identical: {} of {} cycles differ (first: {:?}), {} command outcomes differ, {} cycles without a recorded state",
+            s.cycles_differing,
+            s.cycles,
+            s.first_difference,
+            s.command_outcomes_differing,
+            s.cycles_without_recorded_state
+        )));
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     // before any thread: one malloc arena, so VmLck holds no per-thread 64 MiB reserves
     pneuma_rt::setup::limit_malloc_arenas();
@@ -349,6 +419,7 @@ fn main() -> ExitCode {
         Command::Run(args) => run(args),
         Command::CheckConfig(args) => check_config(args),
         Command::Simulate(args) => simulate(args),
+        Command::Replay(args) => replay(args),
     };
     pneuma_cli::exit("pneumad", result)
 }

@@ -35,10 +35,27 @@ fn font_available() -> bool {
 }
 
 /// One line of a chart.
-struct Series<'a> {
-    label: &'a str,
-    color: RGBColor,
-    points: Vec<(f64, f64)>,
+pub(crate) struct Series<'a> {
+    pub label: &'a str,
+    pub color: RGBColor,
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Writes one chart of `series` as a `width` x `height` PNG at `path`.
+pub(crate) fn write_chart(
+    path: &Path,
+    (width, height): (u32, u32),
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    series: &[Series<'_>],
+) -> Result<PathBuf, OutputError> {
+    let text = font_available();
+    let root = BitMapBackend::new(path, (width, height)).into_drawing_area();
+    root.fill(&WHITE)
+        .map_err(|e| plot_err(path)(e.to_string()))?;
+    draw_chart(&root, title, x_label, y_label, series, text).map_err(plot_err(path))?;
+    root.present().map_err(|e| plot_err(path)(e.to_string()))?;
+    Ok(path.to_path_buf())
 }
 
 fn plot_err(path: &Path) -> impl Fn(String) -> OutputError + '_ {

@@ -38,7 +38,7 @@ pub struct ValveCommand {
 }
 
 /// The DAQ's output stage as its TPDO2 status bits report it (docs/design.md#the-can-protocol).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct OutputStatus {
     /// `status_enabled`: the DAQ applies the enabled RPDOs.
     pub enabled: bool,
@@ -54,7 +54,7 @@ impl OutputStatus {
 }
 
 /// What the DAQ side knows beyond the sample: liveness, bus state, emergencies.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct DaqHealth {
     /// The DAQ is there and operational (over CAN: a heartbeat within the timeout saying
     /// operational).
@@ -226,6 +226,21 @@ pub struct CycleSample {
     pub q_hat_kgps: [f64; 4],
     /// The DAQ port's counters after this cycle.
     pub daq: DaqCounters,
+    /// The loop's inputs of this cycle beyond the clock's (`wake_latency_ns`,
+    /// `execution_ns`): what a replay feeds back (docs/replay.md).
+    pub inputs: CycleInputs,
+}
+
+/// What a cycle took in from its DAQ port: the read's result, the sample time and the health
+/// (a replay port returns exactly these; [`crate::replay`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct CycleInputs {
+    /// The read's result.
+    pub read: Result<Measurement, SampleFault>,
+    /// [`DaqPort::sample_time_ns`] after the read.
+    pub sample_time_ns: Option<u64>,
+    /// [`DaqPort::health`] after the read.
+    pub health: DaqHealth,
 }
 
 /// The outcome of a command applied by the loop (plain data, so the RT thread can report it

@@ -26,7 +26,7 @@ pub const PEAK_MARGIN: f64 = 1e-3;
 pub const SINE_TRANSITION_S: [f64; 5] = [0.25, 0.5, 1.0, 2.0, 4.0];
 
 /// A 7th-order polynomial from one reference state to another in `duration_s`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Transition {
     /// Coefficients c_i of p(tau) = sum c_i tau^i, tau = t / duration in [0, 1].
     coefficients: [f64; 8],
@@ -34,7 +34,7 @@ pub struct Transition {
 }
 
 /// The extremes of a reference over a transition.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Peaks {
     /// Lowest and highest position, m.
     pub min_m: f64,
@@ -147,7 +147,7 @@ impl Transition {
 
 /// What the loop follows: an optional transition, then a trajectory (whose time starts when
 /// the transition ends).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ReferencePlan {
     /// The transition from the reference at the command, if any.
     pub transition: Option<Transition>,

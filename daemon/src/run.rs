@@ -41,7 +41,9 @@ use crate::service::{
     CommandAck, QueuedCommand, RingSample, Service, SharedStatus, COMMAND_RING_CAPACITY,
     SAMPLE_RING_CAPACITY,
 };
+use crate::replay::record::{KeyframeSlot, ReplayTap, KEYFRAME_RING_CAPACITY};
 use crate::stats::{RunAccumulator, RunStats, TimingStats};
+use shm_schema::replay::{AppliedCommand, COMMANDS_PER_CYCLE};
 
 /// Stack of the RT thread beyond the prefaulted part, bytes.
 const RT_STACK_MARGIN_BYTES: usize = 1024 * 1024;
@@ -112,22 +114,113 @@ pub struct RtLoopLimits {
     pub stall_cycles: Option<u64>,
 }
 
+/// The RT thread's ends of the rings to the service thread.
+pub struct RtRings {
+    /// Cycle samples out (never blocking: a full ring drops and counts).
+    pub samples: rtrb::Producer<RingSample>,
+    /// Validated commands in.
+    pub commands: rtrb::Consumer<QueuedCommand>,
+    /// Their acknowledgements out.
+    pub acks: rtrb::Producer<CommandAck>,
+    /// Keyframes out (docs/replay.md): before the first cycle and every
+    /// `keyframe_interval_cycles` executed cycles.
+    pub keyframes: rtrb::Producer<KeyframeSlot>,
+    /// Executed cycles between two keyframes.
+    pub keyframe_interval_cycles: u64,
+}
+
+/// The service thread's ends of the same rings.
+pub struct ServiceRings {
+    /// Cycle samples in.
+    pub samples: rtrb::Consumer<RingSample>,
+    /// Validated commands out.
+    pub commands: rtrb::Producer<QueuedCommand>,
+    /// Acknowledgements in.
+    pub acks: rtrb::Consumer<CommandAck>,
+    /// Keyframes in.
+    pub keyframes: rtrb::Consumer<KeyframeSlot>,
+}
+
+/// The rings of one run, allocated before the RT thread starts.
+pub fn rings(keyframe_interval_cycles: u64) -> (RtRings, ServiceRings) {
+    let (sample_tx, sample_rx) = rtrb::RingBuffer::<RingSample>::new(SAMPLE_RING_CAPACITY);
+    let (command_tx, command_rx) = rtrb::RingBuffer::<QueuedCommand>::new(COMMAND_RING_CAPACITY);
+    let (ack_tx, ack_rx) = rtrb::RingBuffer::<CommandAck>::new(COMMAND_RING_CAPACITY);
+    let (keyframe_tx, keyframe_rx) = rtrb::RingBuffer::<KeyframeSlot>::new(KEYFRAME_RING_CAPACITY);
+    (
+        RtRings {
+            samples: sample_tx,
+            commands: command_rx,
+            acks: ack_tx,
+            keyframes: keyframe_tx,
+            keyframe_interval_cycles: keyframe_interval_cycles.max(1),
+        },
+        ServiceRings {
+            samples: sample_rx,
+            commands: command_tx,
+            acks: ack_rx,
+            keyframes: keyframe_rx,
+        },
+    )
+}
+
+/// One iteration of the RT thread: a cycle, then at most [`COMMANDS_PER_CYCLE`] of the
+/// queued commands (`next_command`), each applied unless its deadline has passed (`expired`),
+/// acknowledged (`ack`) and recorded in the returned sample (the replay applies them after the
+/// same cycle, docs/replay.md). Allocation-free.
+pub fn rt_step<D: DaqPort, C: CycleClock>(
+    control: &mut ControlLoop<D, C>,
+    sequence: u64,
+    mut next_command: impl FnMut() -> Option<QueuedCommand>,
+    mut ack: impl FnMut(CommandAck),
+) -> RingSample {
+    let sample = control.run_cycle();
+    let mut ring = RingSample::of(sequence, sample);
+    while (ring.applied_count as usize) < COMMANDS_PER_CYCLE {
+        let Some(queued) = next_command() else {
+            break;
+        };
+        let outcome = if monotonic_now_ns() > queued.expires_ns {
+            Err(RejectReason::Expired)
+        } else {
+            control.apply_command(queued.command)
+        };
+        ring.applied[ring.applied_count as usize] = AppliedCommand {
+            reject_code: outcome.err().map_or(0, |reason| reason as u32),
+            reserved: 0,
+            request: queued.command.to_request(queued.id),
+        };
+        ring.applied_count += 1;
+        ack(CommandAck {
+            id: queued.id,
+            outcome,
+            state: control.state(),
+        });
+    }
+    ring
+}
+
 /// The RT thread's loop: cycles until `status.stop` or the limits, each cycle recorded, its
 /// sample pushed into the ring (never blocking; a full ring drops and counts), the executed
-/// cycle counter bumped, and the queued commands applied (or refused as `busy` when expired).
-/// The body runs under `catch_unwind`; on every way out the valve gets the safe command
+/// cycle counter bumped, and the queued commands applied (or refused as `expired` when their
+/// deadline passed), at most [`COMMANDS_PER_CYCLE`] after one cycle, each recorded in the
+/// cycle's sample; a keyframe of the loop's state before the first cycle and every
+/// `rings.keyframe_interval_cycles` (a full ring skips one). The body runs under
+/// `catch_unwind`; on every way out the valve gets the safe command
 /// ([`ControlLoop::make_safe`]). Returns the panic's message, if the body panicked.
 pub fn rt_loop<D: DaqPort, C: CycleClock>(
     control: &mut ControlLoop<D, C>,
     accumulator: &mut RunAccumulator,
-    samples: &mut rtrb::Producer<RingSample>,
-    commands: &mut rtrb::Consumer<QueuedCommand>,
-    acks: &mut rtrb::Producer<CommandAck>,
+    rings: &mut RtRings,
     status: &SharedStatus,
     limits: RtLoopLimits,
 ) -> Option<String> {
     let mut sequence = 0u64;
     let body = std::panic::catch_unwind(AssertUnwindSafe(|| {
+        let _ = rings.keyframes.push(KeyframeSlot {
+            sequence,
+            state: control.keyframe(),
+        });
         while !status.stop.load(Ordering::Relaxed) {
             if limits
                 .duration_cycles
@@ -147,23 +240,24 @@ pub fn rt_loop<D: DaqPort, C: CycleClock>(
                 }
                 break;
             }
-            let sample = control.run_cycle();
-            accumulator.record(&sample);
-            if samples.push(RingSample { sequence, sample }).is_err() {
+            let ring = rt_step(
+                control,
+                sequence,
+                || rings.commands.pop().ok(),
+                |ack| {
+                    let _ = rings.acks.push(ack);
+                },
+            );
+            accumulator.record(&ring.sample);
+            if rings.samples.push(ring).is_err() {
                 status.samples_dropped.fetch_add(1, Ordering::Relaxed);
             }
             sequence += 1;
             status.cycles.store(sequence, Ordering::Release);
-            while let Ok(queued) = commands.pop() {
-                let outcome = if monotonic_now_ns() > queued.expires_ns {
-                    Err(RejectReason::Expired)
-                } else {
-                    control.apply_command(queued.command)
-                };
-                let _ = acks.push(CommandAck {
-                    id: queued.id,
-                    outcome,
-                    state: control.state(),
+            if sequence % rings.keyframe_interval_cycles == 0 {
+                let _ = rings.keyframes.push(KeyframeSlot {
+                    sequence,
+                    state: control.keyframe(),
                 });
             }
         }
@@ -226,10 +320,10 @@ pub fn run(
         }
     };
 
-    let (mut sample_tx, sample_rx) = rtrb::RingBuffer::<RingSample>::new(SAMPLE_RING_CAPACITY);
-    let (command_tx, mut command_rx) =
-        rtrb::RingBuffer::<QueuedCommand>::new(COMMAND_RING_CAPACITY);
-    let (mut ack_tx, ack_rx) = rtrb::RingBuffer::<CommandAck>::new(COMMAND_RING_CAPACITY);
+    let (mut rt_rings, service_rings) =
+        rings(config.shm.keyframe_interval_cycles(config.loop_.period_s()));
+    let replay_tap = ReplayTap::new(service_rings.keyframes, config)
+        .context("the config for the keyframes")?;
     let (origin_tx, origin_rx) = std::sync::mpsc::channel::<Result<u64, String>>();
 
     let rt_config = config.realtime.clone();
@@ -276,15 +370,7 @@ pub fn run(
                 duration_cycles,
                 stall_cycles,
             };
-            let panic = rt_loop(
-                &mut control,
-                &mut accumulator,
-                &mut sample_tx,
-                &mut command_rx,
-                &mut ack_tx,
-                &rt_status,
-                limits,
-            );
+            let panic = rt_loop(&mut control, &mut accumulator, &mut rt_rings, &rt_status, limits);
             Ok(RtThreadResult {
                 accumulator,
                 rt_report,
@@ -313,14 +399,15 @@ pub fn run(
     let mut service = Service::new(
         shm,
         notifier,
-        sample_rx,
-        command_tx,
-        ack_rx,
+        service_rings.samples,
+        service_rings.commands,
+        service_rings.acks,
         Arc::clone(&status),
         limits,
         origin_ns,
         period_ns,
-    );
+    )
+    .with_replay(replay_tap);
     // the RT thread ends on a stop request or at the end of --duration
     let rt_watch = Arc::clone(&status);
     let finished = std::thread::Builder::new()

@@ -29,7 +29,10 @@ use shm_schema::{
     SCHEMA_VERSION,
 };
 
+use shm_schema::replay::{AppliedCommand, COMMANDS_PER_CYCLE};
+
 use crate::notify::{Notifier, WatchdogGate};
+use crate::replay::record::ReplayTap;
 use crate::port::{CommandOutcome, CycleSample};
 
 /// Capacity of the RT -> service sample ring (4 s at 1 kHz).
@@ -55,6 +58,23 @@ pub struct RingSample {
     pub sequence: u64,
     /// The cycle.
     pub sample: CycleSample,
+    /// The commands the loop took after the cycle, with their outcomes (the first
+    /// `applied_count`; the `inputs` record carries them, docs/replay.md).
+    pub applied: [AppliedCommand; COMMANDS_PER_CYCLE],
+    /// How many of `applied` are used.
+    pub applied_count: u32,
+}
+
+impl RingSample {
+    /// A cycle with no command after it.
+    pub fn of(sequence: u64, sample: CycleSample) -> Self {
+        Self {
+            sequence,
+            sample,
+            applied: [AppliedCommand::EMPTY; COMMANDS_PER_CYCLE],
+            applied_count: 0,
+        }
+    }
 }
 
 /// A validated command on its way to the RT thread.
@@ -243,6 +263,8 @@ pub struct Service {
     stopping_sent: bool,
     last_watchdog: Option<Instant>,
     last_diagnostics: Option<Instant>,
+    /// The replay records' side: `inputs` per cycle, `keyframes` from the RT thread.
+    replay: Option<ReplayTap>,
 }
 
 impl Service {
@@ -287,7 +309,15 @@ impl Service {
             stopping_sent: false,
             last_watchdog: None,
             last_diagnostics: None,
+            replay: None,
         }
+    }
+
+    /// Publishes the replay records too: `inputs` per cycle and the RT thread's keyframes
+    /// ([`ReplayTap`]).
+    pub fn with_replay(mut self, tap: ReplayTap) -> Self {
+        self.replay = Some(tap);
+        self
     }
 
     /// The state of the last sample seen.
@@ -307,6 +337,9 @@ impl Service {
             let s = ring.sample;
             if let Some(shm) = self.shm.as_mut() {
                 shm.publish_state(&state_sample(&ring, self.origin_ns, self.period_ns));
+                if self.replay.is_some() {
+                    shm.publish_inputs(&crate::replay::record::loop_input(&ring));
+                }
             }
             self.diagnostics.record_latency(s.wake_latency_ns);
             self.exec_sum_ns = self.exec_sum_ns.saturating_add(s.execution_ns);
@@ -543,6 +576,9 @@ impl Service {
         // samples, READY/WATCHDOG/STOPPING and diagnostics first; commands after, within their
         // budget and never waiting for the loop
         self.drain_samples();
+        if let (Some(tap), Some(shm)) = (self.replay.as_mut(), self.shm.as_mut()) {
+            tap.publish_keyframes(shm, self.origin_ns);
+        }
         let now = Instant::now();
         let cycles = self.status.cycles.load(Ordering::Acquire);
         if !self.ready_sent && cycles > 0 {

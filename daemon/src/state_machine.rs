@@ -26,7 +26,7 @@
 use shm_schema::{FaultFlags, MachineState};
 
 /// An operator request that changes the state.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum StateRequest {
     /// Ready -> Running.
     Arm,
@@ -48,7 +48,7 @@ pub enum RequestRefused {
 }
 
 /// What one cycle saw.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct SafetyInputs {
     /// The DAQ's heartbeat was seen within its timeout and says operational (or, for the
     /// simulated DAQ, always).
@@ -86,7 +86,7 @@ pub struct SafetyStep {
 }
 
 /// The state machine: current state and latched faults. Plain data.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct SafetyMachine {
     state: MachineState,
     latched: FaultFlags,

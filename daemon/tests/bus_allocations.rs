@@ -74,7 +74,7 @@ fn ten_thousand_cycles_over_the_bus_allocate_nothing() {
             }
             let sample = control.run_cycle();
             stats.record(&sample);
-            let _ = producer.push(RingSample { sequence, sample });
+            let _ = producer.push(RingSample::of(sequence, sample));
             let _ = consumer.pop();
             while let Ok(command) = command_rx.pop() {
                 let _ = control.apply_command(command);
@@ -185,7 +185,7 @@ fn cycles_over_tcp_with_a_reconnect_allocate_nothing() {
             }
             let sample = control.run_cycle();
             stats.record(&sample);
-            let _ = producer.push(RingSample { sequence, sample });
+            let _ = producer.push(RingSample::of(sequence, sample));
             let _ = consumer.pop();
             running_cycles += u64::from(sample.state == MachineState::Running);
         }

@@ -161,7 +161,7 @@ fn ten_thousand_running_cycles_with_a_cia401_module_allocate_nothing() {
         for sequence in 0..10_000u64 {
             let sample = control.run_cycle();
             stats.record(&sample);
-            let _ = producer.push(RingSample { sequence, sample });
+            let _ = producer.push(RingSample::of(sequence, sample));
             let _ = consumer.pop();
             running_cycles += u64::from(sample.state == MachineState::Running);
         }

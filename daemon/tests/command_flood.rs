@@ -123,7 +123,7 @@ fn a_command_flood_delays_neither_samples_nor_the_watchdog_and_stale_commands_ex
         // only after the iteration here) would answer `busy`
         assert_eq!(busy.load(Ordering::Relaxed), 0, "answered busy");
         for _ in 0..3 {
-            sample_tx.push(RingSample { sequence, sample }).unwrap();
+            sample_tx.push(RingSample::of(sequence, sample)).unwrap();
             sequence += 1;
         }
         status.cycles.store(sequence, Ordering::Release);
@@ -195,16 +195,16 @@ fn a_command_flood_delays_neither_samples_nor_the_watchdog_and_stale_commands_ex
 /// acknowledged `expired` and not applied; one still in time is applied.
 #[test]
 fn the_loop_drops_a_command_whose_deadline_passed_in_the_ring() {
-    use pneuma_daemon::run::{rt_loop, RtLoopLimits};
+    use pneuma_daemon::run::{rings, rt_loop, RtLoopLimits};
     use pneuma_daemon::stats::RunAccumulator;
     use pneumatics::LawKind;
 
     let file = pneuma_daemon::sim::scenario("paper-prop-under50").unwrap();
     let mut control = pneuma_daemon::sim::build_loop(&file).unwrap();
     assert_eq!(control.controller().law(), LawKind::Proportional);
-    let (mut samples, _sample_rx) = rtrb::RingBuffer::<RingSample>::new(128);
-    let (mut command_tx, mut commands) = rtrb::RingBuffer::<QueuedCommand>::new(4);
-    let (mut acks, mut ack_rx) = rtrb::RingBuffer::<CommandAck>::new(4);
+    let (mut rt_rings, service_rings) = rings(1000);
+    let mut command_tx = service_rings.commands;
+    let mut ack_rx = service_rings.acks;
     let now = shm_schema::monotonic_now_ns();
     command_tx
         .push(QueuedCommand {
@@ -222,9 +222,7 @@ fn the_loop_drops_a_command_whose_deadline_passed_in_the_ring() {
     let panic = rt_loop(
         &mut control,
         &mut accumulator,
-        &mut samples,
-        &mut commands,
-        &mut acks,
+        &mut rt_rings,
         &status,
         limits,
     );
@@ -247,9 +245,7 @@ fn the_loop_drops_a_command_whose_deadline_passed_in_the_ring() {
     rt_loop(
         &mut control,
         &mut accumulator,
-        &mut samples,
-        &mut commands,
-        &mut acks,
+        &mut rt_rings,
         &status,
         limits,
     );

@@ -7,8 +7,8 @@ use std::sync::Arc;
 use pneuma_daemon::control_loop::{
     ControlLoop, DaqPort, SampleFault, SimulatedClock, ValveCommand,
 };
-use pneuma_daemon::run::{rt_loop, RtLoopLimits};
-use pneuma_daemon::service::{CommandAck, QueuedCommand, RingSample, SharedStatus};
+use pneuma_daemon::run::{rings, rt_loop, RtLoopLimits};
+use pneuma_daemon::service::SharedStatus;
 use pneuma_daemon::stats::RunAccumulator;
 use pneuma_daemon::DaemonConfig;
 use pneumatics::Measurement;
@@ -50,17 +50,13 @@ fn a_panic_in_the_cycle_still_makes_the_valve_safe() {
     };
     let mut control = ControlLoop::new(&config, daq, SimulatedClock::default()).unwrap();
     control.arm_when_ready(true);
-    let (mut samples, _sample_rx) = rtrb::RingBuffer::<RingSample>::new(128);
-    let (_command_tx, mut commands) = rtrb::RingBuffer::<QueuedCommand>::new(4);
-    let (mut acks, _ack_rx) = rtrb::RingBuffer::<CommandAck>::new(4);
+    let (mut rt_rings, _service_rings) = rings(1000);
     let status = Arc::new(SharedStatus::default());
     let mut accumulator = RunAccumulator::new();
     let panic = rt_loop(
         &mut control,
         &mut accumulator,
-        &mut samples,
-        &mut commands,
-        &mut acks,
+        &mut rt_rings,
         &status,
         RtLoopLimits {
             duration_cycles: Some(1000),

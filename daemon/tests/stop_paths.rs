@@ -13,8 +13,8 @@ use std::time::Duration;
 use pneuma_daemon::control_loop::{
     ControlLoop, DaqPort, SampleFault, SimulatedClock, ValveCommand,
 };
-use pneuma_daemon::run::{rt_loop, RtLoopLimits};
-use pneuma_daemon::service::{CommandAck, QueuedCommand, RingSample, SharedStatus};
+use pneuma_daemon::run::{rings, rt_loop, RtLoopLimits};
+use pneuma_daemon::service::SharedStatus;
 use pneuma_daemon::stats::RunAccumulator;
 use pneuma_daemon::stop::{install_stop_signals, serve_guarded, stop_on_any_panic, STOP_SIGNALS};
 use pneuma_daemon::DaemonConfig;
@@ -56,15 +56,11 @@ fn spawn_rt(status: &Arc<SharedStatus>) -> JoinHandle<(u64, u64)> {
         let mut control =
             ControlLoop::new(&config, CountingDaq::default(), SimulatedClock::default()).unwrap();
         control.arm_when_ready(true);
-        let (mut samples, _rx) = rtrb::RingBuffer::<RingSample>::new(16);
-        let (_tx, mut commands) = rtrb::RingBuffer::<QueuedCommand>::new(4);
-        let (mut acks, _acks) = rtrb::RingBuffer::<CommandAck>::new(4);
+        let (mut rt_rings, _service_rings) = rings(1000);
         let panic = rt_loop(
             &mut control,
             &mut RunAccumulator::new(),
-            &mut samples,
-            &mut commands,
-            &mut acks,
+            &mut rt_rings,
             &status,
             RtLoopLimits::default(),
         );

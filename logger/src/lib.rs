@@ -1,7 +1,8 @@
 //! pneuma-logger: records pneuma's shm streams to MCAP, exports CSV, plots.
 //!
-//! - [`record`]: attaches to an axis's `state`, `diagnostics` and `events` services and writes
-//!   every message to MCAP ([`mcap_sink`]: JSON messages with a JSON schema per channel, zstd
+//! - [`record`]: attaches to an axis's `state`, `diagnostics`, `events`, `inputs` and
+//!   `keyframes` services and writes every message to MCAP (the last two make the log
+//!   replayable, docs/replay.md; the config of the run goes in as metadata and attachment) ([`mcap_sink`]: JSON messages with a JSON schema per channel, zstd
 //!   chunks, rotation by size or time), counting gaps in the cycle numbers ([`gaps`]).
 //! - [`export`]: the state channel of an MCAP file as CSV.
 //! - [`plot`]: the state channel as a PNG of stacked time plots.
@@ -29,4 +30,14 @@ pub fn diagnostics_topic(axis: &str) -> String {
 /// MCAP topic of the events channel of `axis`.
 pub fn events_topic(axis: &str) -> String {
     format!("/pneuma/{axis}/events")
+}
+
+/// MCAP topic of the loop-inputs channel of `axis` (docs/replay.md).
+pub fn inputs_topic(axis: &str) -> String {
+    format!("/pneuma/{axis}/inputs")
+}
+
+/// MCAP topic of the keyframes channel of `axis` (docs/replay.md).
+pub fn keyframes_topic(axis: &str) -> String {
+    format!("/pneuma/{axis}/keyframes")
 }

@@ -140,14 +140,23 @@ pub enum ChannelKind {
     Diagnostics = 1,
     /// `/pneuma/<axis>/events`
     Events = 2,
+    /// `/pneuma/<axis>/inputs`
+    Inputs = 3,
+    /// `/pneuma/<axis>/keyframes`
+    Keyframes = 4,
 }
+
+/// Channels per file.
+const CHANNELS: usize = 5;
 
 struct Segment {
     path: PathBuf,
     writer: Writer<CountingFile>,
     size: Rc<Cell<u64>>,
     opened_at: Instant,
-    channel_ids: [u16; 3],
+    channel_ids: [u16; CHANNELS],
+    /// The run's config was written into this file (metadata and attachment).
+    config_written: bool,
 }
 
 /// One finished file.
@@ -225,7 +234,7 @@ impl McapSink {
             .library(concat!("pneuma-logger ", env!("CARGO_PKG_VERSION")))
             .create(counting)
             .map_err(mcap_error)?;
-        let mut channel_ids = [0u16; 3];
+        let mut channel_ids = [0u16; CHANNELS];
         let channels = [
             (
                 crate::state_topic(&self.axis),
@@ -241,6 +250,16 @@ impl McapSink {
                 crate::events_topic(&self.axis),
                 schemas::EVENTS_SCHEMA_NAME,
                 schemas::events_schema(),
+            ),
+            (
+                crate::inputs_topic(&self.axis),
+                schemas::INPUTS_SCHEMA_NAME,
+                schemas::inputs_schema(),
+            ),
+            (
+                crate::keyframes_topic(&self.axis),
+                schemas::KEYFRAME_SCHEMA_NAME,
+                schemas::keyframe_schema(),
             ),
         ];
         for (slot, (topic, name, schema)) in channel_ids.iter_mut().zip(channels) {
@@ -272,6 +291,7 @@ impl McapSink {
             size,
             opened_at: Instant::now(),
             channel_ids,
+            config_written: false,
         });
         self.next_index += 1;
         self.messages_in_segment = 0;
@@ -327,6 +347,41 @@ impl McapSink {
                 source,
             })?;
         self.messages_in_segment += 1;
+        Ok(())
+    }
+
+    /// Writes the run's config into the current file once: a metadata record `pneuma.config`
+    /// (key `toml`) and an attachment `pneumad.toml`. Later calls for the same file do nothing
+    /// (every keyframe carries the config; each file gets it once).
+    pub fn write_config_once(&mut self, config_toml: &str, log_time_ns: u64) -> Result<(), SinkError> {
+        let Some(segment) = self.segment.as_mut() else {
+            return Ok(());
+        };
+        if segment.config_written {
+            return Ok(());
+        }
+        let mcap_error = |source| SinkError::Mcap {
+            path: segment.path.clone(),
+            source,
+        };
+        segment
+            .writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "pneuma.config".to_owned(),
+                metadata: BTreeMap::from([("toml".to_owned(), config_toml.to_owned())]),
+            })
+            .map_err(mcap_error)?;
+        segment
+            .writer
+            .attach(&mcap::Attachment {
+                log_time: log_time_ns,
+                create_time: log_time_ns,
+                name: "pneumad.toml".to_owned(),
+                media_type: "application/toml".to_owned(),
+                data: std::borrow::Cow::Borrowed(config_toml.as_bytes()),
+            })
+            .map_err(mcap_error)?;
+        segment.config_written = true;
         Ok(())
     }
 

@@ -9,7 +9,8 @@ use anyhow::Context;
 use serde::Serialize;
 use shm_schema::monotonic_now_ns;
 use shm_schema::{
-    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, ShmError, StateSubscriber,
+    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, InputSubscriber,
+    KeyframeMessage, KeyframeSubscriber, ShmError, StateSubscriber,
 };
 
 use crate::gaps::{GapCounter, GapStats, Observation};
@@ -95,6 +96,10 @@ pub struct RecordSummary {
     pub diagnostics: u64,
     /// Events written.
     pub events: u64,
+    /// Loop-input records written (one per cycle; docs/replay.md).
+    pub inputs: u64,
+    /// Keyframes written.
+    pub keyframes: u64,
     /// Bytes written over all files.
     pub bytes: u64,
     /// Recording time [s].
@@ -120,7 +125,7 @@ impl RecordSummary {
             .map(|f| f.path.display().to_string())
             .collect();
         format!(
-            "recorded axis {}: {} samples, {} gaps ({} missing cycles, {} restarts), {} diagnostics, {} events, {} bytes in {:.2} s; files: {}\n\
+            "recorded axis {}: {} samples, {} gaps ({} missing cycles, {} restarts), {} diagnostics, {} events, {} inputs, {} keyframes, {} bytes in {:.2} s; files: {}\n\
              latency publish->receive p50 {} us, p99 {} us, max {} us; max backlog {} samples",
             self.axis,
             self.samples,
@@ -129,6 +134,8 @@ impl RecordSummary {
             self.gaps.restarts,
             self.diagnostics,
             self.events,
+            self.inputs,
+            self.keyframes,
             self.bytes,
             self.duration_s,
             files.join(", "),
@@ -183,11 +190,13 @@ fn wall_clock_ns() -> u64 {
         .map_or(0, |d| d.as_nanos() as u64)
 }
 
-/// The three subscriptions of a recording.
+/// The subscriptions of a recording.
 struct Subscriptions {
     state: StateSubscriber,
     diagnostics: DiagnosticsSubscriber,
     events: EventSubscriber,
+    inputs: InputSubscriber,
+    keyframes: KeyframeSubscriber,
 }
 
 fn open_all(client: &ClientNode, options: &RecordOptions) -> Result<Subscriptions, ShmError> {
@@ -195,10 +204,12 @@ fn open_all(client: &ClientNode, options: &RecordOptions) -> Result<Subscription
         state: client.open_state(options.state_buffer)?,
         diagnostics: client.open_diagnostics()?,
         events: client.open_events()?,
+        inputs: client.open_inputs(options.state_buffer)?,
+        keyframes: client.open_keyframes()?,
     })
 }
 
-/// Waits for the daemon's services (all three: a daemon creates them one after the other, so
+/// Waits for the daemon's services (all of them: a daemon creates them one after the other, so
 /// the state service alone is not enough); `Ok(None)` when stopped or the wait timed out.
 fn attach(
     client: &ClientNode,
@@ -237,6 +248,8 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
         state,
         diagnostics,
         events,
+        inputs,
+        keyframes,
     }) = attach(&client, options, stop)?
     else {
         anyhow::bail!(
@@ -252,6 +265,7 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
     let mut gaps = GapCounter::default();
     let mut latency = LatencyHistogram::default();
     let (mut diagnostics_written, mut events_written, mut max_backlog) = (0u64, 0u64, 0u64);
+    let (mut inputs_written, mut keyframes_written) = (0u64, 0u64);
     let mut gap_reporter = GapReporter::default();
     let mut daemon_gone_reported = false;
     let mut last_sample_at = Instant::now();
@@ -304,6 +318,23 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
             )?;
             events_written += 1;
         }
+        while let Some(input) = inputs.receive().context("receiving inputs")? {
+            sink.write(
+                ChannelKind::Inputs,
+                input.sequence as u32,
+                wall_clock_ns(),
+                input.sequence,
+                &input,
+            )?;
+            inputs_written += 1;
+        }
+        while let Some(keyframe) = keyframes.receive().context("receiving keyframes")? {
+            let message = KeyframeMessage::of(&keyframe);
+            let now = wall_clock_ns();
+            sink.write_config_once(&message.config_toml, now)?;
+            sink.write(ChannelKind::Keyframes, keyframe.sequence as u32, now, keyframe.sequence, &message)?;
+            keyframes_written += 1;
+        }
         gap_reporter.flush_if_due();
         max_backlog = max_backlog.max(drained);
         if drained > 0 {
@@ -336,6 +367,8 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
         gaps: gap_stats,
         diagnostics: diagnostics_written,
         events: events_written,
+        inputs: inputs_written,
+        keyframes: keyframes_written,
         bytes,
         duration_s,
         files,

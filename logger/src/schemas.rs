@@ -104,6 +104,67 @@ pub fn diagnostics_schema() -> Value {
     })
 }
 
+/// Schema name of the loop-inputs channel.
+pub const INPUTS_SCHEMA_NAME: &str = "pneuma.LoopInput.v1";
+/// Schema name of the keyframes channel.
+pub const KEYFRAME_SCHEMA_NAME: &str = "pneuma.Keyframe.v1";
+
+/// JSON schema of `shm_schema::LoopInput`.
+pub fn inputs_schema() -> Value {
+    let command = json!({
+        "type": "object",
+        "description": "a command applied after the cycle",
+        "properties": {
+            "reject_code": integer("0 applied, else the RejectReason code"),
+            "reserved": integer("0"),
+            "request": { "type": "object", "description": "the CommandRequest as sent (kind, arg_code, values)" }
+        }
+    });
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": INPUTS_SCHEMA_NAME,
+        "description": "What pneumad's loop took in during one cycle (the DAQ's sample as decoded, its health, the clock) and the commands applied after it: enough to replay the loop (docs/replay.md).",
+        "type": "object",
+        "properties": {
+            "schema_version": integer("payload schema version"),
+            "read_status": integer("0 sample good, 1 timeout, 2 corrupt, 3 out of range"),
+            "sequence": integer("executed cycles before this one (the state sample's cycle)"),
+            "cycle": integer("loop cycle k (deadline k T)"),
+            "wake_latency_ns": integer("wake-up latency [ns]"),
+            "execution_ns": integer("cycle execution time [ns]"),
+            "sample_time_ns": integer("the DAQ's sample time [ns] (health bit 512)"),
+            "health": integer("bits: 1 alive, 2 heartbeat_lost, 4 bus_off, 8 emcy this cycle, 16 daq error active, 32 output status seen, 64 output enabled, 128 output safe state, 256 foreign RPDO1, 512 sample time given"),
+            "emergency_code": integer("EMCY error code this cycle (health bit 8)"),
+            "position_m": number("position as decoded [m]"),
+            "pressure_1_pa": number("chamber 1 pressure [Pa]"),
+            "pressure_2_pa": number("chamber 2 pressure [Pa]"),
+            "supply_pressure_pa": number("supply pressure [Pa]"),
+            "command_count": integer("commands applied after the cycle"),
+            "reserved": integer("0"),
+            "commands": { "type": "array", "items": command, "description": "the first command_count are used" }
+        }
+    })
+}
+
+/// JSON schema of `shm_schema::KeyframeMessage`.
+pub fn keyframe_schema() -> Value {
+    json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": KEYFRAME_SCHEMA_NAME,
+        "description": "pneumad's loop state between two cycles and the run's config: a replay starts here (docs/replay.md).",
+        "type": "object",
+        "properties": {
+            "schema_version": integer("payload schema version"),
+            "sequence": integer("executed cycles before the state"),
+            "next_cycle": integer("the loop cycle the state runs next"),
+            "origin_ns": integer("CLOCK_MONOTONIC of loop time 0 [ns]"),
+            "encoding": integer("1: state_hex is CBOR"),
+            "config_toml": { "type": "string", "description": "the run's config" },
+            "state_hex": { "type": "string", "description": "the loop state, CBOR, hex" }
+        }
+    })
+}
+
 /// JSON schema of `shm_schema::EventRecord`.
 pub fn events_schema() -> Value {
     json!({
@@ -128,7 +189,7 @@ pub fn events_schema() -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use shm_schema::{Diagnostics, EventRecord, StateSample};
+    use shm_schema::{Diagnostics, EventRecord, Keyframe, KeyframeMessage, LoopInput, StateSample};
 
     fn keys(value: &Value) -> Vec<String> {
         let mut keys: Vec<String> = value.as_object().unwrap().keys().cloned().collect();
@@ -150,6 +211,15 @@ mod tests {
             (
                 events_schema(),
                 serde_json::to_value(EventRecord::default()).unwrap(),
+            ),
+            (
+                inputs_schema(),
+                serde_json::to_value(LoopInput::default()).unwrap(),
+            ),
+            (
+                keyframe_schema(),
+                serde_json::to_value(KeyframeMessage::of(&Keyframe::new(0, 0, 0, b"", b"").unwrap()))
+                    .unwrap(),
             ),
         ];
         for (schema, message) in pairs {

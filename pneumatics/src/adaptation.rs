@@ -165,7 +165,7 @@ impl Sym2 {
 const CHAMBER_PARAMS: [(usize, usize); 2] = [(Q1_FILL, Q1_EXH), (Q2_FILL, Q2_EXH)];
 
 /// The adaptation state: Q_hat and the per-chamber information matrices `R_i = P_i^-1`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FlowAdaptation {
     config: AdaptationConfig,
     q_hat: FlowMaxima,

@@ -201,7 +201,7 @@ pub struct ControlOutput {
 }
 
 /// Law selection with a bumpless blend.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 struct LawBlend {
     from: LawKind,
     to: LawKind,
@@ -210,7 +210,7 @@ struct LawBlend {
 }
 
 /// The cascade controller of the paper with flow adaptation and estimators. Plain data.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Controller {
     settings: ControllerSettings,
     law: LawBlend,

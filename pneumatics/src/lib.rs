@@ -22,6 +22,7 @@ pub mod inversion;
 pub mod laws;
 pub mod model;
 pub mod trajectory;
+mod serde_array;
 
 pub use adaptation::{AdaptationConfig, FlowAdaptation};
 pub use controller::{

@@ -106,7 +106,7 @@ impl Default for TrajectoryConfig {
 }
 
 /// A desired trajectory, sampled with [`Trajectory::sample`]. Plain data; `Copy`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Trajectory {
     /// `y_d = offset + amplitude sin(omega t + phase)`.
     Sine {

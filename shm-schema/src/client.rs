@@ -25,8 +25,10 @@ use crate::events::EventRecord;
 use crate::names::{axis_prefix, version_of_service_name, AxisName, ServiceNames, SCHEMA_VERSION};
 use crate::node::{
     build_node, command_service_builder, diagnostics_service_builder, event_service_builder,
-    state_service_builder, ShmNodeOptions, ShmService,
+    inputs_service_builder, keyframe_service_builder, state_service_builder, ShmNodeOptions,
+    ShmService, KEYFRAME_HISTORY,
 };
+use crate::replay::{Keyframe, LoopInput};
 use crate::state::StateSample;
 
 /// A client process's node on one axis.
@@ -118,6 +120,42 @@ impl ClientNode {
                 ShmError::iceoryx(format!("subscribe to {}", self.names.events), error)
             })?;
         Ok(EventSubscriber {
+            _service: service,
+            subscriber,
+        })
+    }
+
+    /// Subscribes to `inputs` with a buffer of `buffer_size` records (as [`Self::open_state`]).
+    pub fn open_inputs(&self, buffer_size: usize) -> Result<InputSubscriber, ShmError> {
+        let service = inputs_service_builder(&self.node, &self.names, &self.options)?
+            .open()
+            .map_err(|error| self.pub_sub_open_error(&self.names.inputs, error))?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(buffer_size.clamp(1, self.options.state_buffer_max))
+            .create()
+            .map_err(|error| {
+                ShmError::iceoryx(format!("subscribe to {}", self.names.inputs), error)
+            })?;
+        Ok(InputSubscriber {
+            _service: service,
+            subscriber,
+        })
+    }
+
+    /// Subscribes to `keyframes`, receiving the latest ones kept for late subscribers first.
+    pub fn open_keyframes(&self) -> Result<KeyframeSubscriber, ShmError> {
+        let service = keyframe_service_builder(&self.node, &self.names, &self.options)?
+            .open()
+            .map_err(|error| self.pub_sub_open_error(&self.names.keyframes, error))?;
+        let subscriber = service
+            .subscriber_builder()
+            .history_request(KEYFRAME_HISTORY)
+            .create()
+            .map_err(|error| {
+                ShmError::iceoryx(format!("subscribe to {}", self.names.keyframes), error)
+            })?;
+        Ok(KeyframeSubscriber {
             _service: service,
             subscriber,
         })
@@ -308,6 +346,48 @@ impl EventSubscriber {
             }
             Ok(None) => Ok(None),
             Err(error) => Err(ShmError::iceoryx("receive events", error)),
+        }
+    }
+}
+
+/// A subscription to `inputs`.
+pub struct InputSubscriber {
+    _service: PubSubFactory<ShmService, LoopInput, ()>,
+    subscriber: Subscriber<ShmService, LoopInput, ()>,
+}
+
+impl InputSubscriber {
+    /// The next buffered record; `None` when empty.
+    pub fn receive(&self) -> Result<Option<LoopInput>, ShmError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => {
+                let input = *sample.payload();
+                check_version("LoopInput", input.schema_version)?;
+                Ok(Some(input))
+            }
+            Ok(None) => Ok(None),
+            Err(error) => Err(ShmError::iceoryx("receive inputs", error)),
+        }
+    }
+}
+
+/// A subscription to `keyframes`.
+pub struct KeyframeSubscriber {
+    _service: PubSubFactory<ShmService, Keyframe, ()>,
+    subscriber: Subscriber<ShmService, Keyframe, ()>,
+}
+
+impl KeyframeSubscriber {
+    /// The next buffered keyframe (boxed: 32 KiB); `None` when empty.
+    pub fn receive(&self) -> Result<Option<Box<Keyframe>>, ShmError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => {
+                let keyframe = Box::new(*sample.payload());
+                check_version("Keyframe", keyframe.schema_version)?;
+                Ok(Some(keyframe))
+            }
+            Ok(None) => Ok(None),
+            Err(error) => Err(ShmError::iceoryx("receive keyframes", error)),
         }
     }
 }

@@ -2,7 +2,7 @@
 //!
 //! The daemon publishes, the logger and the supervisor attach. Every payload is a fixed-size
 //! `#[repr(C)]` struct without heap data ([`iceoryx2::prelude::ZeroCopySend`]), so it lives in
-//! shared memory as is. Four services per axis, all under `pneuma/<axis>/v<SCHEMA_VERSION>/`:
+//! shared memory as is. Six services per axis, all under `pneuma/<axis>/v<SCHEMA_VERSION>/`:
 //!
 //! | service | pattern | payload | module |
 //! |---|---|---|---|
@@ -10,6 +10,8 @@
 //! | `diagnostics` | publish/subscribe, about 1 Hz | [`Diagnostics`] | [`diagnostics`] |
 //! | `events` | publish/subscribe with history | [`EventRecord`] | [`events`] |
 //! | `command` | request/response | [`CommandRequest`] / [`CommandResponse`] | [`command`] |
+//! | `inputs` | publish/subscribe, every cycle | [`LoopInput`] | [`replay`] |
+//! | `keyframes` | publish/subscribe with history, about 1 Hz | [`Keyframe`] | [`replay`] |
 //!
 //! Versioning, three layers: the schema version is part of every service name (a v1 tool does
 //! not find a v2 daemon's services and says so, see [`ShmError::SchemaMismatch`]); each payload
@@ -30,6 +32,7 @@ pub mod error;
 pub mod events;
 pub mod names;
 pub mod node;
+pub mod replay;
 mod serde_arrays;
 pub mod state;
 pub mod text;
@@ -37,7 +40,8 @@ pub mod text;
 pub use iceoryx2;
 
 pub use client::{
-    ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber, StateSubscriber,
+    ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber, InputSubscriber,
+    KeyframeSubscriber, StateSubscriber,
 };
 pub use command::{
     AdaptationMode, Command, CommandKind, CommandLimits, CommandRequest, CommandResponse,
@@ -50,6 +54,7 @@ pub use names::{AxisName, ServiceNames, SCHEMA_VERSION};
 pub use node::{
     CommandDisposition, PublishStats, ReceivedCommand, ShmNode, ShmNodeOptions, MAX_DEFERRED,
 };
+pub use replay::{AppliedCommand, Keyframe, KeyframeMessage, LoopInput};
 pub use state::{ControlLaw, FaultFlags, MachineState, StateSample};
 pub use text::FixedText;
 

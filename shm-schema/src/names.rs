@@ -70,7 +70,7 @@ impl std::str::FromStr for AxisName {
     }
 }
 
-/// The four service names of one axis at one schema version.
+/// The service names of one axis at one schema version.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ServiceNames {
     /// `pneuma/<axis>/v<N>/state`
@@ -81,6 +81,10 @@ pub struct ServiceNames {
     pub events: String,
     /// `pneuma/<axis>/v<N>/command`
     pub command: String,
+    /// `pneuma/<axis>/v<N>/inputs`
+    pub inputs: String,
+    /// `pneuma/<axis>/v<N>/keyframes`
+    pub keyframes: String,
 }
 
 impl ServiceNames {
@@ -97,6 +101,8 @@ impl ServiceNames {
             diagnostics: format!("{base}diagnostics"),
             events: format!("{base}events"),
             command: format!("{base}command"),
+            inputs: format!("{base}inputs"),
+            keyframes: format!("{base}keyframes"),
         }
     }
 }

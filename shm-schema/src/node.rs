@@ -31,6 +31,7 @@ use crate::diagnostics::Diagnostics;
 use crate::error::ShmError;
 use crate::events::{EventKind, EventRecord};
 use crate::names::{AxisName, ServiceNames, SCHEMA_VERSION};
+use crate::replay::{Keyframe, LoopInput};
 use crate::state::{MachineState, StateSample};
 use crate::text::FixedText;
 
@@ -164,6 +165,45 @@ pub(crate) fn event_service_builder(
         .max_subscribers(options.max_subscribers))
 }
 
+/// The `inputs` service's settings: as `state` (one record per cycle, deep buffers, no
+/// overwriting).
+pub(crate) fn inputs_service_builder(
+    node: &Node<ShmService>,
+    names: &ServiceNames,
+    options: &ShmNodeOptions,
+) -> Result<PubSubBuilder<LoopInput, (), ShmService>, ShmError> {
+    Ok(node
+        .service_builder(&service_name(&names.inputs)?)
+        .publish_subscribe::<LoopInput>()
+        .enable_safe_overflow(false)
+        .subscriber_max_buffer_size(options.state_buffer_max)
+        .subscriber_max_borrowed_samples(4)
+        .history_size(0)
+        .max_publishers(1)
+        .max_subscribers(options.max_subscribers))
+}
+
+/// Keyframes kept for subscribers that attach late.
+pub const KEYFRAME_HISTORY: usize = 2;
+
+/// The `keyframes` service's settings: the latest [`KEYFRAME_HISTORY`] kept for late
+/// subscribers (a logger that attaches after the start still gets one to replay from).
+pub(crate) fn keyframe_service_builder(
+    node: &Node<ShmService>,
+    names: &ServiceNames,
+    options: &ShmNodeOptions,
+) -> Result<PubSubBuilder<Keyframe, (), ShmService>, ShmError> {
+    Ok(node
+        .service_builder(&service_name(&names.keyframes)?)
+        .publish_subscribe::<Keyframe>()
+        .enable_safe_overflow(true)
+        .subscriber_max_buffer_size(KEYFRAME_HISTORY * 2)
+        .subscriber_max_borrowed_samples(1)
+        .history_size(KEYFRAME_HISTORY)
+        .max_publishers(1)
+        .max_subscribers(options.max_subscribers))
+}
+
 /// The `command` service's settings: one server, a few requests in flight per client.
 pub(crate) fn command_service_builder(
     node: &Node<ShmService>,
@@ -197,6 +237,10 @@ pub struct PublishStats {
     pub events_published: u64,
     /// Commands answered.
     pub commands_answered: u64,
+    /// Input records short of the subscriber count at the send.
+    pub inputs_discarded: u64,
+    /// Keyframes published.
+    pub keyframes_published: u64,
 }
 
 type StatePublisher = Publisher<ShmService, StateSample, ()>;
@@ -242,6 +286,9 @@ pub struct ShmNode {
     state_publisher: StatePublisher,
     diagnostics_publisher: Publisher<ShmService, Diagnostics, ()>,
     event_publisher: Publisher<ShmService, EventRecord, ()>,
+    inputs_service: PubSubFactory<ShmService, LoopInput, ()>,
+    inputs_publisher: Publisher<ShmService, LoopInput, ()>,
+    keyframe_publisher: Publisher<ShmService, Keyframe, ()>,
     _command_service: ReqResFactory<ShmService, CommandRequest, (), CommandResponse, ()>,
     command_server: Server<ShmService, CommandRequest, (), CommandResponse, ()>,
     /// Requests the handler answers later ([`ShmNode::receive_commands`]).
@@ -280,6 +327,12 @@ impl ShmNode {
         let event_service = event_service_builder(&node, &names, options)?
             .open_or_create()
             .map_err(|error| open_or_create_error(&names.events, error))?;
+        let inputs_service = inputs_service_builder(&node, &names, options)?
+            .open_or_create()
+            .map_err(|error| open_or_create_error(&names.inputs, error))?;
+        let keyframe_service = keyframe_service_builder(&node, &names, options)?
+            .open_or_create()
+            .map_err(|error| open_or_create_error(&names.keyframes, error))?;
         let command_service = command_service_builder(&node, &names, options)?
             .open_or_create()
             .map_err(|error| {
@@ -308,6 +361,18 @@ impl ShmNode {
             .backpressure_strategy(BackpressureStrategy::DiscardData)
             .create()
             .map_err(|error| publisher_error(&names.events, error))?;
+        let inputs_publisher = inputs_service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .max_loaned_samples(2)
+            .create()
+            .map_err(|error| publisher_error(&names.inputs, error))?;
+        let keyframe_publisher = keyframe_service
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::DiscardData)
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|error| publisher_error(&names.keyframes, error))?;
         let command_server = command_service
             .server_builder()
             .backpressure_strategy(BackpressureStrategy::DiscardData)
@@ -328,6 +393,9 @@ impl ShmNode {
             state_publisher,
             diagnostics_publisher,
             event_publisher,
+            inputs_service,
+            inputs_publisher,
+            keyframe_publisher,
             _command_service: command_service,
             command_server,
             deferred: Vec::with_capacity(MAX_DEFERRED),
@@ -380,6 +448,33 @@ impl ShmNode {
         let missed = subscribers.saturating_sub(delivered) as u64;
         self.stats.state_discarded += if failed { missed.max(1) } else { missed };
         delivered
+    }
+
+    /// Publishes one cycle's inputs (`inputs` service); never blocks. Returns the number of
+    /// subscribers that got it; the others are counted in [`PublishStats::inputs_discarded`].
+    pub fn publish_inputs(&mut self, input: &LoopInput) -> usize {
+        let subscribers = self.inputs_service.dynamic_config().number_of_subscribers();
+        let delivered = match self.inputs_publisher.loan_uninit() {
+            Ok(uninit) => uninit.write_payload(*input).send().unwrap_or(0),
+            Err(_) => 0,
+        };
+        self.stats.inputs_discarded += subscribers.saturating_sub(delivered) as u64;
+        delivered
+    }
+
+    /// Publishes a keyframe (`keyframes` service, the latest kept for late subscribers);
+    /// never blocks.
+    pub fn publish_keyframe(&mut self, keyframe: &Keyframe) -> Result<(), ShmError> {
+        let uninit = self
+            .keyframe_publisher
+            .loan_uninit()
+            .map_err(|error| ShmError::iceoryx(format!("loan on {}", self.names.keyframes), error))?;
+        uninit
+            .write_payload(*keyframe)
+            .send()
+            .map_err(|error| ShmError::iceoryx(format!("publish on {}", self.names.keyframes), error))?;
+        self.stats.keyframes_published += 1;
+        Ok(())
     }
 
     /// Publishes a diagnostics record (keeps the latest for late subscribers).

@@ -13,7 +13,7 @@ use crate::state_machine::StateRequest;
 use shm_schema::MachineState;
 
 /// A gain set on its way in: linear from `from` to `to` over `cycles` from `start_cycle`.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub(super) struct GainRamp {
     pub from: ControllerConfig,
     pub to: ControllerConfig,
@@ -64,7 +64,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
     /// rules; the state table and the limits are checked again here, since the state and the
     /// reference may have changed since). Allocation-free.
     pub fn apply_command(&mut self, command: Command) -> CommandOutcome {
-        command.state_reason(self.machine.state())?;
+        command.state_reason(self.state.machine.state())?;
         match command {
             Command::Arm => self
                 .request(StateRequest::Arm)
@@ -76,7 +76,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 .request(StateRequest::Reset)
                 .map_err(super::state_refusal),
             Command::SetLaw(law) => {
-                self.controller.set_law(match law {
+                self.state.controller.set_law(match law {
                     ControlLaw::Proportional => LawKind::Proportional,
                     ControlLaw::VariableStructure => LawKind::VariableStructure,
                 });
@@ -113,7 +113,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                     omega_rad_s,
                     phase_rad: 0.0,
                 };
-                let plan = if self.machine.control_active() {
+                let plan = if self.state.machine.control_active() {
                     ReferencePlan::for_sine(&self.present_reference(), sine, &self.command_limits)
                         .map_err(|_| RejectReason::LimitExceeded)?
                 } else {
@@ -133,10 +133,10 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 if !(low..=high).contains(&to_m) {
                     return Err(RejectReason::TrajectoryOutsideStroke);
                 }
-                let present = if self.machine.control_active() {
+                let present = if self.state.machine.control_active() {
                     self.present_reference()
                 } else {
-                    Reference::hold(self.last_measurement.position_m)
+                    Reference::hold(self.state.last_measurement.position_m)
                 };
                 let plan = ReferencePlan::for_move(&present, to_m, time_s, &self.command_limits)
                     .map_err(|_| RejectReason::LimitExceeded)?;
@@ -149,9 +149,9 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             }
             Command::Adaptation(mode) => {
                 match mode {
-                    AdaptationMode::On => self.controller.set_adaptation_enabled(true),
-                    AdaptationMode::Off => self.controller.set_adaptation_enabled(false),
-                    AdaptationMode::Reset => self.controller.reset_adaptation(),
+                    AdaptationMode::On => self.state.controller.set_adaptation_enabled(true),
+                    AdaptationMode::Off => self.state.controller.set_adaptation_enabled(false),
+                    AdaptationMode::Reset => self.state.controller.reset_adaptation(),
                 }
                 Ok(())
             }
@@ -160,14 +160,14 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// The reference the next cycle would follow under the present plan.
     fn present_reference(&self) -> Reference {
-        self.plan.sample(self.reference_time_s(self.next_cycle))
+        self.state.plan.sample(self.reference_time_s(self.state.next_cycle))
     }
 
     /// A new plan from the next cycle on; following-error supervision keeps its origin (the
     /// arm).
     fn replace_plan(&mut self, plan: ReferencePlan) {
-        self.plan = plan;
-        self.reference_origin_cycle = self.next_cycle;
+        self.state.plan = plan;
+        self.state.reference_origin_cycle = self.state.next_cycle;
     }
 
     /// The gains a set ends at: the present target (a ramp's end) with the set's keys.
@@ -187,23 +187,23 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
                 .check(key, value)
                 .map_err(|_| RejectReason::GainOutOfRange)?;
         }
-        let present = self.controller.settings().controller;
-        let base = self.gain_ramp.map_or(present, |ramp| ramp.to);
+        let present = self.state.controller.settings().controller;
+        let base = self.state.gain_ramp.map_or(present, |ramp| ramp.to);
         let target = with_set(base, set);
         if target.validate().is_err() {
             return Err(RejectReason::NonPositiveGain);
         }
         let ramp_cycles = (self.gain_ramp_s / self.period_s).round() as u64;
-        if self.machine.state() == MachineState::Running && ramp_cycles > 0 {
-            self.gain_ramp = Some(GainRamp {
+        if self.state.machine.state() == MachineState::Running && ramp_cycles > 0 {
+            self.state.gain_ramp = Some(GainRamp {
                 from: present,
                 to: target,
-                start_cycle: self.next_cycle,
+                start_cycle: self.state.next_cycle,
                 cycles: ramp_cycles,
             });
         } else {
-            self.gain_ramp = None;
-            self.controller
+            self.state.gain_ramp = None;
+            self.state.controller
                 .set_gains(target)
                 .map_err(|_| RejectReason::NonPositiveGain)?;
         }
@@ -212,20 +212,20 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// One cycle of the gain ramp: in Running the gains of `cycle`, else the target at once.
     pub(super) fn step_gain_ramp(&mut self, cycle: u64) {
-        let Some(ramp) = self.gain_ramp else {
+        let Some(ramp) = self.state.gain_ramp else {
             return;
         };
-        let running = self.machine.state() == MachineState::Running;
+        let running = self.state.machine.state() == MachineState::Running;
         let gains = if running { ramp.at(cycle) } else { ramp.to };
         // inside [from, to] of two valid sets: valid
-        let _ = self.controller.set_gains(gains);
+        let _ = self.state.controller.set_gains(gains);
         if !running || ramp.done(cycle) {
-            self.gain_ramp = None;
+            self.state.gain_ramp = None;
         }
     }
 
     /// The target of a ramp in progress, if any.
     pub fn gain_target(&self) -> Option<ControllerConfig> {
-        self.gain_ramp.map(|ramp| ramp.to)
+        self.state.gain_ramp.map(|ramp| ramp.to)
     }
 }

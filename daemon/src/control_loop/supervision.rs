@@ -37,7 +37,7 @@ pub struct CycleView<'a> {
 }
 
 /// The supervision's state between cycles. Plain data.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Supervision {
     /// Wake-ups this far apart are a stall, ns ((deadline + 1) periods; `u64::MAX`: the DAQ
     /// runs on the SYNC-counted clock, no stall check).

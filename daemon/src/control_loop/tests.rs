@@ -282,13 +282,13 @@ fn the_overrun_tolerance_is_exclusive() {
     };
     let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
     lp.run_cycle();
-    lp.consecutive_overruns = lp.max_consecutive_overruns;
+    lp.state.consecutive_overruns = lp.max_consecutive_overruns;
     let s = lp.run_cycle();
     assert_eq!(s.state, MachineState::Running, "at the tolerance: {s:?}");
-    lp.consecutive_overruns = lp.max_consecutive_overruns + 1;
+    lp.state.consecutive_overruns = lp.max_consecutive_overruns + 1;
     let s = lp.run_cycle();
     assert_eq!(s.state, MachineState::Fault);
-    assert!(lp.machine.faults().contains(FaultFlags::OVERRUNS));
+    assert!(lp.state.machine.faults().contains(FaultFlags::OVERRUNS));
 }
 
 /// A DAQ whose sample clock stands still or steps back (a broken DAQ clock): the controller

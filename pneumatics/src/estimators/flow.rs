@@ -20,7 +20,7 @@ pub struct FlowEstimate {
 /// Mass flows from eqs. (2)-(3) per sampling interval, and the matching regressors, both
 /// low-passed by the same [`LowPass2`] (eq. (P13); see the
 /// [`estimators`](crate::estimators) module docs).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FlowEstimator {
     filter: LowPass2<8>,
     previous: Option<(f64, f64, f64)>,

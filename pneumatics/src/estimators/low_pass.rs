@@ -2,12 +2,14 @@
 
 /// Two cascaded first-order low-passes `(w/(s + w))^2`, discretized exactly for a held input;
 /// unit DC gain. `N` channels share one coefficient.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LowPass2<const N: usize> {
     bandwidth_rad_s: f64,
     step_s: f64,
     pole: f64,
+    #[serde(with = "crate::serde_array")]
     stage1: [f64; N],
+    #[serde(with = "crate::serde_array")]
     stage2: [f64; N],
 }
 

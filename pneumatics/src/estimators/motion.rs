@@ -17,7 +17,7 @@ pub struct MotionEstimate {
 }
 
 /// Either motion estimator, chosen by [`EstimatorConfig::motion`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum MotionEstimator {
     /// Pressure-driven observer.
     Observer(MotionObserver),

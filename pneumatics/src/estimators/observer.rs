@@ -8,7 +8,7 @@ use super::MotionEstimate;
 /// `y' = v`, `v' = a_p + d`, `d' = 0`, with the measured input `a_p = A (p1 - p2) / M`.
 /// Current-estimator form (predict with the mean `a_p` over the step, correct with the new
 /// position); gains by Ackermann's formula for a triple error pole at `exp(-w dt)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MotionObserver {
     bandwidth_rad_s: f64,
     step_s: f64,

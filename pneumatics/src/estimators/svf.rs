@@ -5,7 +5,7 @@ use super::linalg::{expm, identity, Mat};
 /// 3rd-order state-variable filter `w^3 / (s + w)^3` of a sampled signal; its states are the
 /// filtered signal and its first two derivatives. Discretized exactly for an input linear
 /// between samples (first-order hold); coefficients recomputed only when the step changes.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct StateVariableFilter3 {
     bandwidth_rad_s: f64,
     step_s: f64,

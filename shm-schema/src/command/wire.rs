@@ -180,6 +180,17 @@ pub struct CommandRequest {
 pub const COMMAND_REQUEST_SIZE: usize = std::mem::size_of::<CommandRequest>();
 
 impl CommandRequest {
+    /// All zeros (no command: kind 0 decodes to none).
+    pub const EMPTY: Self = Self {
+        schema_version: 0,
+        kind: 0,
+        request_id: 0,
+        arg_code: 0,
+        reserved: 0,
+        deadline_ns: 0,
+        values: [0.0; REQUEST_VALUES],
+    };
+
     /// Reads a request from `bytes` laid out as the `#[repr(C)]` struct in native byte order.
     /// Never panics; only the length is checked here, the content by [`Self::decode`].
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, DecodeError> {

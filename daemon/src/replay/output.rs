@@ -1,0 +1,117 @@
+//! What `pneumad replay` writes into `--out`: `replay.csv` (a row per cycle), `summary.json`
+//! and two PNG plots, recorded against replayed.
+
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+use plotters::style::RGBColor;
+
+use super::engine::Replay;
+use crate::plots::{write_chart, Series};
+use crate::sim_trace::OutputError;
+
+fn io_error(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `replay.csv`, `summary.json`, `replay_u.png` and `replay_reference.png` into `dir`
+/// (created if missing); returns the files written.
+pub fn write_replay(dir: &Path, replay: &Replay) -> Result<Vec<PathBuf>, OutputError> {
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let mut written = Vec::new();
+
+    let path = dir.join("replay.csv");
+    {
+        let file = std::fs::File::create(&path).map_err(io_error(&path))?;
+        let mut out = std::io::BufWriter::new(file);
+        writeln!(
+            out,
+            "cycle,t_s,y_m,y_d_recorded_m,y_d_replayed_m,u_recorded,u_replayed,state_recorded,state_replayed,faults_recorded,faults_replayed,differing"
+        )
+        .map_err(io_error(&path))?;
+        for r in &replay.rows {
+            writeln!(
+                out,
+                "{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.cycle,
+                r.t_s,
+                r.y_m,
+                r.y_d_recorded_m,
+                r.y_d_replayed_m,
+                r.u_recorded,
+                r.u_replayed,
+                r.state_recorded,
+                r.state_replayed,
+                r.faults_recorded,
+                r.faults_replayed,
+                r.differing.join(";")
+            )
+            .map_err(io_error(&path))?;
+        }
+        out.flush().map_err(io_error(&path))?;
+    }
+    written.push(path);
+
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&replay.summary).unwrap_or_default();
+    std::fs::write(&path, text + "\n").map_err(io_error(&path))?;
+    written.push(path);
+
+    const RECORDED: RGBColor = RGBColor(31, 119, 180);
+    const REPLAYED: RGBColor = RGBColor(214, 39, 40);
+    let identical = if replay.summary.bit_identical {
+        "bit-identical"
+    } else {
+        "differs"
+    };
+    let u = [
+        Series {
+            label: "u recorded",
+            color: RECORDED,
+            points: replay.rows.iter().map(|r| (r.t_s, r.u_recorded)).collect(),
+        },
+        Series {
+            label: "u replayed",
+            color: REPLAYED,
+            points: replay.rows.iter().map(|r| (r.t_s, r.u_replayed)).collect(),
+        },
+    ];
+    written.push(write_chart(
+        &dir.join("replay_u.png"),
+        (1000, 500),
+        &format!(
+            "valve command, recorded vs replayed ({identical}; max |du| {:.3e})",
+            replay.summary.max_abs_u_diff
+        ),
+        ("t [s]", "u [-]"),
+        &u,
+    )?);
+    let reference = [
+        Series {
+            label: "y (read)",
+            color: RGBColor(44, 160, 44),
+            points: replay.rows.iter().map(|r| (r.t_s, r.y_m * 1e3)).collect(),
+        },
+        Series {
+            label: "y_d recorded",
+            color: RECORDED,
+            points: replay.rows.iter().map(|r| (r.t_s, r.y_d_recorded_m * 1e3)).collect(),
+        },
+        Series {
+            label: "y_d replayed",
+            color: REPLAYED,
+            points: replay.rows.iter().map(|r| (r.t_s, r.y_d_replayed_m * 1e3)).collect(),
+        },
+    ];
+    written.push(write_chart(
+        &dir.join("replay_reference.png"),
+        (1000, 500),
+        "position read and reference, recorded vs replayed",
+        ("t [s]", "position [mm]"),
+        &reference,
+    )?);
+    Ok(written)
+}
