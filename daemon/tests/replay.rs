@@ -253,3 +253,34 @@ fn recording_a_cycle_with_a_command_and_a_keyframe_does_not_allocate() {
     assert_eq!(keyframes.len(), 2);
     let _ = SimulatedClock::default().now_ns();
 }
+
+#[test]
+fn a_gap_in_the_inputs_resumes_at_the_next_keyframe_and_is_counted() {
+    // a logger that attached late: the first cycles' inputs are missing
+    let mut log = record_run();
+    for sequence in 0..5 {
+        log.inputs.remove(&sequence);
+    }
+    let s = replay(&log, &ReplayOptions::default()).unwrap().summary;
+    assert!(s.bit_identical, "{s:#?}");
+    assert_eq!(s.first_cycle, 250, "the next keyframe (every 0.25 s)");
+    assert_eq!(s.gaps.len(), 1);
+
+    // a gap mid-run: resumed, compared, and not called identical over the whole log
+    let mut log = record_run();
+    for sequence in 700..710 {
+        log.inputs.remove(&sequence);
+    }
+    let s = replay(&log, &ReplayOptions::default()).unwrap().summary;
+    assert_eq!(s.cycles_differing, 0, "{s:#?}");
+    assert_eq!(
+        s.gaps,
+        vec![pneuma_daemon::replay::engine::Gap {
+            missing_from: 700,
+            resumed_at: 750
+        }]
+    );
+    assert_eq!(s.recorded_cycles_not_replayed, 50);
+    assert!(!s.bit_identical);
+    assert!(s.note.contains("resumed at the keyframe of cycle 750"), "{}", s.note);
+}

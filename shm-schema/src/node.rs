@@ -165,8 +165,12 @@ pub(crate) fn event_service_builder(
         .max_subscribers(options.max_subscribers))
 }
 
+/// Input records kept for subscribers that attach late (1 s at 1 kHz): a logger started with
+/// the daemon gets every cycle from the first.
+pub const INPUT_HISTORY: usize = 1024;
+
 /// The `inputs` service's settings: as `state` (one record per cycle, deep buffers, no
-/// overwriting).
+/// overwriting), plus a history of [`INPUT_HISTORY`] records.
 pub(crate) fn inputs_service_builder(
     node: &Node<ShmService>,
     names: &ServiceNames,
@@ -178,7 +182,7 @@ pub(crate) fn inputs_service_builder(
         .enable_safe_overflow(false)
         .subscriber_max_buffer_size(options.state_buffer_max)
         .subscriber_max_borrowed_samples(4)
-        .history_size(0)
+        .history_size(INPUT_HISTORY)
         .max_publishers(1)
         .max_subscribers(options.max_subscribers))
 }

@@ -9,6 +9,8 @@ use std::time::Instant;
 use serde::Serialize;
 use shm_schema::{RejectReason, StateSample};
 
+use shm_schema::KeyframeMessage;
+
 use super::log::RunLog;
 use super::port::{ReplayClock, ReplayDaq};
 use super::record::{cycle_inputs, decode_state, keyframe_config, BadInput, KeyframeError};
@@ -119,8 +121,12 @@ pub struct ReplaySummary {
     pub command_outcomes_differing: u64,
     /// Cycles replayed without a recorded `state` sample to compare with (the logger lost it).
     pub cycles_without_recorded_state: u64,
-    /// The replay stopped here: no inputs record for this cycle (a gap in the log).
-    pub stopped_at_gap: Option<u64>,
+    /// Stretches without inputs records, each skipped to the next keyframe that has them
+    /// (`resumed_at` = u64::MAX: none did, the replay ended there).
+    pub gaps: Vec<Gap>,
+    /// Recorded `state` samples from the first replayed cycle to the last that were not
+    /// replayed (in gaps).
+    pub recorded_cycles_not_replayed: u64,
     /// The overrides applied.
     pub overrides: Vec<String>,
     /// What the comparison means.
@@ -207,23 +213,45 @@ struct RecordedCycle {
     fault_flags: u32,
 }
 
+/// A loop resumed from `keyframe` with `config` (overrides adopted).
+fn resume(
+    keyframe: &KeyframeMessage,
+    recorded_config: &DaemonConfig,
+    config: &DaemonConfig,
+) -> Result<(ReplayLoop, String), ReplayError> {
+    let state_bytes = keyframe
+        .state_bytes()
+        .ok_or_else(|| KeyframeError::Decode("state_hex is not hex".into()))?;
+    let state = decode_state(&state_bytes)?;
+    let mut control = ControlLoop::new(config, ReplayDaq::default(), ReplayClock::default())?;
+    control.resume_from(state);
+    let note = adopt_controller_overrides(&mut control, recorded_config, config)?;
+    Ok((control, note))
+}
+
+type ReplayLoop = ControlLoop<ReplayDaq, ReplayClock>;
+
+/// A stretch of the log without inputs records, skipped to the next keyframe.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct Gap {
+    /// The first cycle without an inputs record.
+    pub missing_from: u64,
+    /// The keyframe the replay resumed at.
+    pub resumed_at: u64,
+}
+
 /// Replays `log` with `options`.
 pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayError> {
-    let keyframe = log.start_keyframe(options.from_cycle);
+    let mut keyframe = log.start_keyframe(options.from_cycle);
     let recorded_config = keyframe_config(keyframe.config_toml.as_bytes())?;
     let config = if options.overrides.is_empty() {
         recorded_config.clone()
     } else {
         apply_overrides(&keyframe.config_toml, &options.overrides)?
     };
-    let state_bytes = keyframe
-        .state_bytes()
-        .ok_or_else(|| KeyframeError::Decode("state_hex is not hex".into()))?;
-    let state = decode_state(&state_bytes)?;
-    let mut control = ControlLoop::new(&config, ReplayDaq::default(), ReplayClock::default())?;
-    control.resume_from(state);
-    let controller_note = adopt_controller_overrides(&mut control, &recorded_config, &config)?;
     let period_ns = u64::from(config.loop_.period_us) * 1000;
+    let (mut control, controller_note) = resume(keyframe, &recorded_config, &config)?;
+    let start_keyframe_cycle = keyframe.sequence;
 
     let started = Instant::now();
     let mut rows = Vec::new();
@@ -232,7 +260,7 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
     let (mut cycles_differing, mut without_state, mut commands_applied, mut outcomes_differing) =
         (0u64, 0u64, 0u64, 0u64);
     let mut max_abs_u_diff = 0.0f64;
-    let mut stopped_at_gap = None;
+    let mut gaps = Vec::new();
     let last_recorded = log.inputs.keys().next_back().copied().unwrap_or(0);
     let mut sequence = keyframe.sequence;
     loop {
@@ -240,8 +268,27 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
             break;
         }
         let Some(input) = log.inputs.get(&sequence) else {
-            stopped_at_gap = Some(sequence);
-            break;
+            // a gap: resume at the next keyframe that has its inputs
+            let next = log
+                .keyframes
+                .range(sequence + 1..)
+                .map(|(_, k)| k)
+                .find(|k| log.inputs.contains_key(&k.sequence));
+            let Some(next) = next else {
+                gaps.push(Gap {
+                    missing_from: sequence,
+                    resumed_at: u64::MAX,
+                });
+                break;
+            };
+            gaps.push(Gap {
+                missing_from: sequence,
+                resumed_at: next.sequence,
+            });
+            keyframe = next;
+            control = resume(keyframe, &recorded_config, &config)?.0;
+            sequence = keyframe.sequence;
+            continue;
         };
         if input.cycle != control.next_cycle() {
             return Err(BadInput {
@@ -320,10 +367,19 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
         });
         sequence += 1;
     }
+    let (first_cycle, last_cycle) = (rows.first().map_or(0, |r| r.cycle), rows.last().map_or(0, |r| r.cycle));
+    let recorded_in_range = if rows.is_empty() {
+        0
+    } else {
+        log.states.range(first_cycle..=last_cycle).count() as u64
+    };
+    let recorded_cycles_not_replayed =
+        recorded_in_range.saturating_sub(rows.len() as u64 - without_state);
     let bit_identical = !rows.is_empty()
         && cycles_differing == 0
         && outcomes_differing == 0
-        && without_state == 0;
+        && without_state == 0
+        && recorded_cycles_not_replayed == 0;
     let mut note = if options.overrides.is_empty() {
         "open-loop replay of the unchanged loop: every cycle's state sample is compared byte for byte with the recorded one".to_string()
     } else {
@@ -331,14 +387,21 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
             "open-loop replay with overrides: the recorded sensor inputs are fed back, so the replayed u is what the changed controller would have commanded on the recorded motion; the plant does not react to it here (position and tracking error are the recorded ones){controller_note}"
         )
     };
-    if let Some(gap) = stopped_at_gap {
-        note.push_str(&format!("; stopped at cycle {gap}: the log has no inputs record for it"));
+    for gap in &gaps {
+        if gap.resumed_at == u64::MAX {
+            note.push_str(&format!("; no inputs from cycle {} on: the replay ends there", gap.missing_from));
+        } else {
+            note.push_str(&format!(
+                "; no inputs from cycle {}: resumed at the keyframe of cycle {}",
+                gap.missing_from, gap.resumed_at
+            ));
+        }
     }
     let summary = ReplaySummary {
         axis: log.axis.clone(),
-        keyframe_cycle: keyframe.sequence,
-        first_cycle: rows.first().map_or(0, |r| r.cycle),
-        last_cycle: rows.last().map_or(0, |r| r.cycle),
+        keyframe_cycle: start_keyframe_cycle,
+        first_cycle,
+        last_cycle,
         cycles: rows.len() as u64,
         bit_identical,
         max_abs_u_diff,
@@ -348,7 +411,8 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
         commands_applied,
         command_outcomes_differing: outcomes_differing,
         cycles_without_recorded_state: without_state,
-        stopped_at_gap,
+        gaps,
+        recorded_cycles_not_replayed,
         overrides: options.overrides.clone(),
         note,
         replay_wall_s: started.elapsed().as_secs_f64(),
