@@ -60,8 +60,19 @@ struct ReplayArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
     /// Exit 1 unless the replay is bit-identical (for regression checks).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "closed_loop")]
     require_identical: bool,
+    /// The what-if with a plant: the recorded keyframe, commands and DAQ health drive the loop,
+    /// the plant library answers its commands (a simulation, not the rig).
+    #[arg(long)]
+    closed_loop: bool,
+    /// With --closed-loop: a TOML file whose [plant] is the plant (a pneumad simulate file,
+    /// e.g. daemon/pneumad.example.toml); default the reference plant.
+    #[arg(long, requires = "closed_loop")]
+    plant: Option<PathBuf>,
+    /// With --closed-loop: seed of the plant's sensor noise.
+    #[arg(long, default_value_t = 1, requires = "closed_loop")]
+    seed: u64,
 }
 
 #[derive(Debug, Args)]
@@ -369,9 +380,52 @@ fn run(args: RunArgs) -> Result<(), Failure> {
     Ok(())
 }
 
+fn closed_loop_replay(
+    args: ReplayArgs,
+    log: &pneuma_daemon::replay::RunLog,
+) -> Result<(), Failure> {
+    use pneuma_daemon::replay::closed_loop::{closed_loop, ClosedLoopOptions};
+    use pneuma_daemon::replay::{output, ReplayError};
+    let plant = match &args.plant {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("--plant: reading {}", path.display()))
+                .map_err(usage)?;
+            SimulationFile::from_toml_str(&text)
+                .with_context(|| format!("--plant: {}", path.display()))
+                .map_err(usage)?
+                .plant
+        }
+        None => SimulationFile::default().plant,
+    };
+    let options = ClosedLoopOptions {
+        plant,
+        seed: args.seed,
+        to_cycle: args.to_cycle,
+        overrides: args.overrides,
+    };
+    let what_if = closed_loop(log, &options).map_err(|e| match e {
+        ReplayError::Override { .. } | ReplayError::Config(_) => usage(e.into()),
+        other => Failure::runtime(anyhow::Error::from(other)),
+    })?;
+    output::write_closed_loop(&args.out, &what_if).map_err(|e| Failure::runtime(anyhow::Error::from(e)))?;
+    let s = &what_if.summary;
+    tracing::info!(
+        cycles = s.cycles,
+        max_abs_y_diff_mm = s.max_abs_y_diff_m * 1e3,
+        out = %args.out.display(),
+        "closed-loop what-if (a simulation, not the rig)"
+    );
+    println!("{}", serde_json::to_string(s).unwrap_or_default());
+    Ok(())
+}
+
 fn replay(args: ReplayArgs) -> Result<(), Failure> {
     use pneuma_daemon::replay::{self, ReplayError, ReplayOptions, RunLog};
     let log = RunLog::read(&args.log).map_err(|e| usage(e.into()))?;
+    if args.closed_loop {
+        return closed_loop_replay(args, &log);
+    }
     let options = ReplayOptions {
         from_cycle: args.from_cycle,
         to_cycle: args.to_cycle,

@@ -76,6 +76,11 @@ impl SimulatedDaq {
         })
     }
 
+    /// Puts the plant into `state` (a what-if that starts mid-run, [`crate::replay`]).
+    pub fn set_plant_state(&mut self, state: PlantState) {
+        self.state = state;
+    }
+
     /// The plant's true state at the last sampling instant.
     pub fn plant_state(&self) -> &PlantState {
         &self.state

@@ -15,6 +15,20 @@ done
 grep -q 'pneuma demo summary' "$out/demo.log" || { echo "demo check: no summary printed"; exit 1; }
 grep -q 'tracking error after 2 s' "$out/demo.log" || { echo "demo check: summary lacks the tracking error"; exit 1; }
 python3 scripts/lib/demo_stats_check.py "$out/run/stats.json"
+echo "--- pneumad replay of the demo's log: bit-identical over every recorded cycle (docs/replay.md)"
+target/release/pneumad replay "$out/run/run.mcap" --out "$out/run/replay" --require-identical > "$out/replay.json"
+python3 - "$out/replay.json" "$out/run/logger-summary.json" <<'PY'
+import json, sys
+replay = json.load(open(sys.argv[1]))
+logger = json.load(open(sys.argv[2]))
+recorded = logger["samples"]
+print(f"replay: {replay['cycles']} of {recorded} recorded cycles, bit_identical {replay['bit_identical']}, "
+      f"from the keyframe of cycle {replay['keyframe_cycle']}, in {replay['replay_wall_s']:.3f} s")
+assert replay["bit_identical"], replay
+assert replay["cycles"] == recorded, f"replayed {replay['cycles']} of {recorded} recorded cycles"
+PY
+target/release/pneumad replay "$out/run/run.mcap" --out "$out/run/whatif" --closed-loop > "$out/whatif.json"
+python3 -c "import json,sys; s=json.load(open(sys.argv[1])); print(f\"closed-loop what-if (simulation): max |y_sim - y_rec| {s['max_abs_y_diff_m']*1e3:.2f} mm, rms {s['rms_y_diff_m']*1e3:.3f} mm over {s['running_cycles']} Running cycles\"); assert s['kind'] == 'simulation' and s['running_cycles'] > 0" "$out/whatif.json"
 echo "--- scripts/demo --profile cia401 (the emulator as a CiA 401 module, set up over SDO)"
 scripts/demo --no-build --profile cia401 --duration "${DEMO_CIA401_SECONDS:-6}" --out "$out/cia401" \
   | tee "$out/demo-cia401.log"

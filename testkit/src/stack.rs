@@ -247,6 +247,24 @@ impl Stack {
             .expect("start pneuma-logger")
     }
 
+    /// `pneumad replay NAME.mcap --out NAME-replay ARGS...`: its summary (stdout, JSON), `Null`
+    /// when it fails (its stderr then in `NAME-replay.stderr.log`).
+    pub fn replay(&self, name: &str, args: &[&str]) -> serde_json::Value {
+        let out = Command::new(binary("pneumad"))
+            .arg("replay")
+            .arg(self.path(&format!("{name}.mcap")))
+            .arg("--out")
+            .arg(self.path(&format!("{name}-replay")))
+            .args(args)
+            .env("NO_COLOR", "1")
+            .stderr(self.log_file(&format!("{name}-replay.stderr.log")))
+            .output();
+        out.ok()
+            .filter(|out| out.status.success())
+            .and_then(|out| serde_json::from_slice(&out.stdout).ok())
+            .unwrap_or(serde_json::Value::Null)
+    }
+
     /// `NAME.mcap` exported as CSV text (`pneuma-logger export --csv`), `None` when it fails.
     pub fn recording_csv(&self, name: &str) -> Option<String> {
         let csv = self.path(&format!("{name}.csv"));

@@ -22,7 +22,8 @@ use crate::service::{state_sample, RingSample};
 #[derive(Debug, Clone, Default)]
 pub struct ReplayOptions {
     /// First cycle (`state` sample `cycle`) written out; the replay starts at the last
-    /// keyframe at or before it and runs up to it silently. Default: the first keyframe.
+    /// keyframe at or before it and runs up to it silently. Default (and at least): the first
+    /// cycle with a recorded `state` sample.
     pub from_cycle: Option<u64>,
     /// Last cycle replayed. Default: the last recorded one.
     pub to_cycle: Option<u64>,
@@ -146,6 +147,9 @@ pub struct Replay {
 
 /// Applies `KEY=VALUE` overrides to a config's TOML text.
 pub fn apply_overrides(config_toml: &str, overrides: &[String]) -> Result<DaemonConfig, ReplayError> {
+    if overrides.is_empty() {
+        return Ok(keyframe_config(config_toml.as_bytes())?);
+    }
     let mut table: toml::Table = toml::from_str(config_toml)
         .map_err(|e| KeyframeError::Config(e.to_string()))?;
     for given in overrides {
@@ -213,20 +217,29 @@ struct RecordedCycle {
     fault_flags: u32,
 }
 
-/// A loop resumed from `keyframe` with `config` (overrides adopted).
+/// A loop over `daq` resumed from `keyframe` with `config` (overrides adopted).
+pub(super) fn resume_with<D: crate::port::DaqPort>(
+    keyframe: &KeyframeMessage,
+    recorded_config: &DaemonConfig,
+    config: &DaemonConfig,
+    daq: D,
+) -> Result<(ControlLoop<D, ReplayClock>, String), ReplayError> {
+    let state_bytes = keyframe
+        .state_bytes()
+        .ok_or_else(|| KeyframeError::Decode("state_hex is not hex".into()))?;
+    let state = decode_state(&state_bytes)?;
+    let mut control = ControlLoop::new(config, daq, ReplayClock::default())?;
+    control.resume_from(state);
+    let note = adopt_controller_overrides(&mut control, recorded_config, config)?;
+    Ok((control, note))
+}
+
 fn resume(
     keyframe: &KeyframeMessage,
     recorded_config: &DaemonConfig,
     config: &DaemonConfig,
 ) -> Result<(ReplayLoop, String), ReplayError> {
-    let state_bytes = keyframe
-        .state_bytes()
-        .ok_or_else(|| KeyframeError::Decode("state_hex is not hex".into()))?;
-    let state = decode_state(&state_bytes)?;
-    let mut control = ControlLoop::new(config, ReplayDaq::default(), ReplayClock::default())?;
-    control.resume_from(state);
-    let note = adopt_controller_overrides(&mut control, recorded_config, config)?;
-    Ok((control, note))
+    resume_with(keyframe, recorded_config, config, ReplayDaq::default())
 }
 
 type ReplayLoop = ControlLoop<ReplayDaq, ReplayClock>;
@@ -243,6 +256,12 @@ pub struct Gap {
 /// Replays `log` with `options`.
 pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayError> {
     let mut keyframe = log.start_keyframe(options.from_cycle);
+    // cycles before the first recorded state sample (the logger attached after the start and
+    // got the earlier inputs from the service's history) are run, not written out
+    let first_written = options
+        .from_cycle
+        .unwrap_or(0)
+        .max(log.states.keys().next().copied().unwrap_or(0));
     let recorded_config = keyframe_config(keyframe.config_toml.as_bytes())?;
     let config = if options.overrides.is_empty() {
         recorded_config.clone()
@@ -323,7 +342,7 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
             outcomes_differing += u64::from(outcome != recorded_outcome);
         }
         let replayed = state_sample(&RingSample::of(sequence, sample), keyframe.origin_ns, period_ns);
-        if options.from_cycle.is_some_and(|from| sequence < from) {
+        if sequence < first_written {
             sequence += 1;
             continue;
         }
@@ -387,6 +406,9 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
             "open-loop replay with overrides: the recorded sensor inputs are fed back, so the replayed u is what the changed controller would have commanded on the recorded motion; the plant does not react to it here (position and tracking error are the recorded ones){controller_note}"
         )
     };
+    if !options.overrides.is_empty() && cycles_differing == 0 && !rows.is_empty() {
+        note.push_str("; the overrides changed no replayed cycle (a gain of the law not in use, or a value equal to the recorded one)");
+    }
     for gap in &gaps {
         if gap.resumed_at == u64::MAX {
             note.push_str(&format!("; no inputs from cycle {} on: the replay ends there", gap.missing_from));

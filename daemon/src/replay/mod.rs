@@ -4,6 +4,7 @@
 
 pub mod record;
 pub mod capture;
+pub mod closed_loop;
 pub mod engine;
 pub mod log;
 pub mod output;

@@ -115,3 +115,85 @@ pub fn write_replay(dir: &Path, replay: &Replay) -> Result<Vec<PathBuf>, OutputE
     )?);
     Ok(written)
 }
+
+/// Writes `closed_loop.csv`, `summary.json`, `closed_loop_position.png` and
+/// `closed_loop_u.png` into `dir` (created if missing); returns the files written.
+pub fn write_closed_loop(
+    dir: &Path,
+    what_if: &super::closed_loop::ClosedLoop,
+) -> Result<Vec<PathBuf>, OutputError> {
+    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
+    let mut written = Vec::new();
+    let path = dir.join("closed_loop.csv");
+    {
+        let file = std::fs::File::create(&path).map_err(io_error(&path))?;
+        let mut out = std::io::BufWriter::new(file);
+        writeln!(out, "cycle,t_s,y_d_m,y_recorded_m,y_simulated_m,u_recorded,u_simulated,state")
+            .map_err(io_error(&path))?;
+        for r in &what_if.rows {
+            writeln!(
+                out,
+                "{},{},{},{},{},{},{},{}",
+                r.cycle, r.t_s, r.y_d_m, r.y_recorded_m, r.y_simulated_m, r.u_recorded, r.u_simulated, r.state
+            )
+            .map_err(io_error(&path))?;
+        }
+        out.flush().map_err(io_error(&path))?;
+    }
+    written.push(path);
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&what_if.summary).unwrap_or_default();
+    std::fs::write(&path, text + "\n").map_err(io_error(&path))?;
+    written.push(path);
+
+    const RECORDED: RGBColor = RGBColor(31, 119, 180);
+    const SIMULATED: RGBColor = RGBColor(214, 39, 40);
+    let rows = &what_if.rows;
+    let position = [
+        Series {
+            label: "y_d",
+            color: RGBColor(120, 120, 120),
+            points: rows.iter().map(|r| (r.t_s, r.y_d_m * 1e3)).collect(),
+        },
+        Series {
+            label: "y recorded (rig)",
+            color: RECORDED,
+            points: rows.iter().map(|r| (r.t_s, r.y_recorded_m * 1e3)).collect(),
+        },
+        Series {
+            label: "y simulated (what-if)",
+            color: SIMULATED,
+            points: rows.iter().map(|r| (r.t_s, r.y_simulated_m * 1e3)).collect(),
+        },
+    ];
+    written.push(write_chart(
+        &dir.join("closed_loop_position.png"),
+        (1000, 500),
+        &format!(
+            "closed-loop what-if (simulation): position, max |y_sim - y_rec| {:.2} mm",
+            what_if.summary.max_abs_y_diff_m * 1e3
+        ),
+        ("t [s]", "position [mm]"),
+        &position,
+    )?);
+    let u = [
+        Series {
+            label: "u recorded (rig)",
+            color: RECORDED,
+            points: rows.iter().map(|r| (r.t_s, r.u_recorded)).collect(),
+        },
+        Series {
+            label: "u simulated (what-if)",
+            color: SIMULATED,
+            points: rows.iter().map(|r| (r.t_s, r.u_simulated)).collect(),
+        },
+    ];
+    written.push(write_chart(
+        &dir.join("closed_loop_u.png"),
+        (1000, 500),
+        "closed-loop what-if (simulation): valve command",
+        ("t [s]", "u [-]"),
+        &u,
+    )?);
+    Ok(written)
+}
