@@ -122,6 +122,11 @@ struct SimulateArgs {
     /// Simulated duration, s (overrides [simulation] duration_s).
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
+    /// Also write run.mcap: the log `pneuma-logger record` would have written of this run
+    /// (state, inputs, keyframes), which `pneumad replay` replays. Needs
+    /// [simulation] measurement = "estimated" (the -estimated scenarios).
+    #[arg(long)]
+    mcap: bool,
 }
 
 /// The exit-code convention of every pneuma binary: 2 for bad arguments or config, 1 for a
@@ -185,9 +190,25 @@ fn simulate(args: SimulateArgs) -> Result<(), Failure> {
     })?;
     tracing::info!(scenario = %name, duration_s = file.simulation.duration_s, measurement = file.simulation.measurement.name(), "simulating");
     let started = std::time::Instant::now();
-    let result = sim::run(&file, &name).map_err(|e| usage(e.into()))?;
+    let (result, log) = if args.mcap {
+        use pneuma_daemon::replay::capture::{record_simulation, CaptureError};
+        let (result, log) = record_simulation(&file, &name).map_err(|e| match e {
+            CaptureError::Config(_) | CaptureError::ExactMeasurement => usage(e.into()),
+            other => Failure::runtime(other),
+        })?;
+        (result, Some(log))
+    } else {
+        (sim::run(&file, &name).map_err(|e| usage(e.into()))?, None)
+    };
     let wall_s = started.elapsed().as_secs_f64();
-    let written = sim::write_outputs(&result, &file, &out).map_err(Failure::runtime)?;
+    let mut written = sim::write_outputs(&result, &file, &out).map_err(Failure::runtime)?;
+    if let Some(log) = log {
+        let path = out.join("run.mcap");
+        let period_ns = u64::from(file.daemon.loop_.period_us) * 1000;
+        pneuma_daemon::replay::capture::write_mcap(&log, &path, period_ns)
+            .map_err(Failure::runtime)?;
+        written.push(path);
+    }
     let s = &result.summary;
     // simulated seconds per wall-clock second of the loop and the plant (outputs excluded)
     let realtime_factor = if wall_s > 0.0 {

@@ -241,12 +241,23 @@ pub fn scenario(name: &str) -> Option<SimulationFile> {
 
 /// Runs a simulation file for its `[simulation] duration_s`; `name` labels the summary.
 pub fn run(file: &SimulationFile, name: &str) -> Result<SimulationResult, ConfigError> {
+    run_observed(file, name, |_, _, _| {})
+}
+
+/// [`run`], with `observe` called after every cycle with the loop, the cycle's sample and the
+/// number of cycles run before it (a replay log's recorder, [`crate::replay::capture`]).
+pub fn run_observed(
+    file: &SimulationFile,
+    name: &str,
+    mut observe: impl FnMut(&SimulatedLoop, &CycleSample, u64),
+) -> Result<SimulationResult, ConfigError> {
     let mut lp = build_loop(file)?;
     let period_s = file.daemon.loop_.period_s();
     let cycles = (file.simulation.duration_s / period_s).round() as u64 + 1;
     let mut rows = Vec::with_capacity(cycles as usize);
-    for _ in 0..cycles {
+    for sequence in 0..cycles {
         let sample = lp.run_cycle();
+        observe(&lp, &sample, sequence);
         rows.push(trace_row(&lp, sample));
     }
     let summary = summarize(&rows, file, name, lp.controller().law());

@@ -4,7 +4,8 @@
 //! (a gain set, the law switch, a trajectory, an adaptation reset), then a position sensor
 //! offset that latches `following_error`. `pneumad replay` of the logger's MCAP is bit-identical
 //! over every recorded cycle, through the fault; with a changed gain it differs and says how;
-//! the closed-loop what-if tracks the recorded positions.
+//! the closed-loop what-if tracks the recorded positions. With `PNEUMA_REPLAY_CORPUS=FILE`
+//! the log is copied to FILE (scripts/replay-corpus).
 
 use std::process::Command;
 use std::time::Duration;
@@ -60,6 +61,10 @@ fn a_run_with_commands_and_a_fault_replays_bit_identically() {
         &format!("first fault {first_fault} at cycle {fault_cycle} (the injection at 3000)"),
     );
     let recorded = stack.read_json("run.json")["samples"].as_u64().unwrap_or(0);
+    if let Ok(corpus) = std::env::var("PNEUMA_REPLAY_CORPUS") {
+        // scripts/replay-corpus: this run's log becomes a regression log
+        std::fs::copy(stack.path("run.mcap"), &corpus).expect("copy the log into the corpus");
+    }
 
     let replay = stack.replay("run", &["--require-identical"]);
     println!("replay: {replay}");

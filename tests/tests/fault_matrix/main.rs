@@ -154,6 +154,8 @@ struct Run {
     daemon_exit_ok: bool,
     /// The longest host stall a watcher thread saw while the daemon ran, us.
     host_stall_us: f64,
+    /// `pneumad replay` of the recording: its summary (`Null` when it could not run).
+    replay: serde_json::Value,
 }
 
 impl Run {
@@ -227,6 +229,7 @@ fn run_processes(
     stop(logger, libc::SIGINT);
     stop(emulator, libc::SIGTERM);
     Run {
+        replay: stack.replay("run", &[]),
         rows: recording(&stack, "run"),
         stats: daemon_run.stats,
         plant: stack.read_json("plant.json"),
@@ -316,6 +319,18 @@ fn logs_cell(run: &Run, expected_flag: Option<&str>) -> (String, bool) {
         "MCAP cycles {}..{} ({from}; {} missing before the fault, {gaps} gaps), {events} events",
         check.first_cycle, check.last_cycle, check.missing_before_fault
     );
+    // the recording replays through the same loop bit for bit, up to and through the fault
+    // (docs/replay.md)
+    let replayed = run.replay["cycles"].as_u64().unwrap_or(0);
+    if run.replay["bit_identical"] == true {
+        text.push_str(&format!("; replay bit-identical over {replayed} cycles"));
+    } else {
+        text.push_str(&format!(
+            "; REPLAY NOT IDENTICAL ({} of {replayed} cycles differ, first {}, {} not replayed)",
+            run.replay["cycles_differing"], run.replay["first_difference"], run.replay["recorded_cycles_not_replayed"]
+        ));
+        ok = false;
+    }
     if let Some(flag) = expected_flag {
         // the daemon's line names every fault of the cycle: "fault: daq_emergency, stall ..."
         let line = format!("fault: {flag}");
