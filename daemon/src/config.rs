@@ -382,7 +382,10 @@ impl DaemonConfig {
         if !(0.01..=60.0).contains(&self.shm.keyframe_interval_s) {
             problems.push(ConfigError::Invalid(InvalidParam::new(
                 "shm.keyframe_interval_s",
-                format!("must be in 0.01..=60 s, got {}", self.shm.keyframe_interval_s),
+                format!(
+                    "must be in 0.01..=60 s, got {}",
+                    self.shm.keyframe_interval_s
+                ),
             )));
         }
         problems

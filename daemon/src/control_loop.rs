@@ -43,8 +43,8 @@ use supervision::{CycleView, Supervision};
 // The old paths (`control_loop::DaqPort`, `control_loop::SimulatedClock`, ...) stay valid.
 pub use crate::clock::SimulatedClock;
 pub use crate::port::{
-    CommandOutcome, CycleClock, CycleInputs, CycleSample, DaqCounters, DaqHealth, DaqPort, SampleFault,
-    ValveCommand,
+    CommandOutcome, CycleClock, CycleInputs, CycleSample, DaqCounters, DaqHealth, DaqPort,
+    SampleFault, ValveCommand,
 };
 
 mod commands;

@@ -46,6 +46,7 @@ pub mod plots;
 pub mod port;
 pub mod reference;
 pub mod replay;
+pub mod rings;
 pub mod run;
 pub mod service;
 pub mod sim;

@@ -56,7 +56,7 @@ struct ReplayArgs {
     #[arg(long)]
     to_cycle: Option<u64>,
     /// A config override, KEY=VALUE (dotted key, TOML value), e.g.
-    /// --set controller.k_p_per_s=60 --set controller.law=vsc; repeatable.
+    /// --set controller.k_p_per_s=60 --set controller.law=variable_structure; repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
     /// Exit 1 unless the replay is bit-identical (for regression checks).
@@ -429,7 +429,8 @@ fn closed_loop_replay(
         ReplayError::Override { .. } | ReplayError::Config(_) => usage(e.into()),
         other => Failure::runtime(anyhow::Error::from(other)),
     })?;
-    output::write_closed_loop(&args.out, &what_if).map_err(|e| Failure::runtime(anyhow::Error::from(e)))?;
+    output::write_closed_loop(&args.out, &what_if)
+        .map_err(|e| Failure::runtime(anyhow::Error::from(e)))?;
     let s = &what_if.summary;
     tracing::info!(
         cycles = s.cycles,
@@ -454,7 +455,9 @@ fn replay(args: ReplayArgs) -> Result<(), Failure> {
     };
     let result = replay::replay(&log, &options).map_err(|e| match e {
         ReplayError::Override { .. } | ReplayError::Config(_) => usage(e.into()),
-        other => Failure::runtime(anyhow::Error::from(other).context(format!("replaying {}", args.log.display()))),
+        other => Failure::runtime(
+            anyhow::Error::from(other).context(format!("replaying {}", args.log.display())),
+        ),
     })?;
     let files = replay::output::write_replay(&args.out, &result)
         .map_err(|e| Failure::runtime(anyhow::Error::from(e)))?;

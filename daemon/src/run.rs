@@ -37,11 +37,10 @@ use crate::config::{BusProfile, DaemonConfig};
 use crate::control_loop::ControlLoop;
 use crate::notify::Notifier;
 use crate::port::{CycleClock, DaqPort};
-use crate::service::{
-    CommandAck, QueuedCommand, RingSample, Service, SharedStatus, COMMAND_RING_CAPACITY,
-    SAMPLE_RING_CAPACITY,
-};
-use crate::replay::record::{KeyframeSlot, ReplayTap, KEYFRAME_RING_CAPACITY};
+use crate::replay::record::ReplayTap;
+use crate::rings::KeyframeSlot;
+pub use crate::rings::{rings, RtRings, ServiceRings};
+use crate::service::{CommandAck, QueuedCommand, RingSample, Service, SharedStatus};
 use crate::stats::{RunAccumulator, RunStats, TimingStats};
 use shm_schema::replay::{AppliedCommand, COMMANDS_PER_CYCLE};
 
@@ -112,56 +111,6 @@ pub struct RtLoopLimits {
     /// Stall (stop cycling, valve safe, wait for the stop request) once the next cycle number
     /// reaches this (`--debug-stall-after`).
     pub stall_cycles: Option<u64>,
-}
-
-/// The RT thread's ends of the rings to the service thread.
-pub struct RtRings {
-    /// Cycle samples out (never blocking: a full ring drops and counts).
-    pub samples: rtrb::Producer<RingSample>,
-    /// Validated commands in.
-    pub commands: rtrb::Consumer<QueuedCommand>,
-    /// Their acknowledgements out.
-    pub acks: rtrb::Producer<CommandAck>,
-    /// Keyframes out (docs/replay.md): before the first cycle and every
-    /// `keyframe_interval_cycles` executed cycles.
-    pub keyframes: rtrb::Producer<KeyframeSlot>,
-    /// Executed cycles between two keyframes.
-    pub keyframe_interval_cycles: u64,
-}
-
-/// The service thread's ends of the same rings.
-pub struct ServiceRings {
-    /// Cycle samples in.
-    pub samples: rtrb::Consumer<RingSample>,
-    /// Validated commands out.
-    pub commands: rtrb::Producer<QueuedCommand>,
-    /// Acknowledgements in.
-    pub acks: rtrb::Consumer<CommandAck>,
-    /// Keyframes in.
-    pub keyframes: rtrb::Consumer<KeyframeSlot>,
-}
-
-/// The rings of one run, allocated before the RT thread starts.
-pub fn rings(keyframe_interval_cycles: u64) -> (RtRings, ServiceRings) {
-    let (sample_tx, sample_rx) = rtrb::RingBuffer::<RingSample>::new(SAMPLE_RING_CAPACITY);
-    let (command_tx, command_rx) = rtrb::RingBuffer::<QueuedCommand>::new(COMMAND_RING_CAPACITY);
-    let (ack_tx, ack_rx) = rtrb::RingBuffer::<CommandAck>::new(COMMAND_RING_CAPACITY);
-    let (keyframe_tx, keyframe_rx) = rtrb::RingBuffer::<KeyframeSlot>::new(KEYFRAME_RING_CAPACITY);
-    (
-        RtRings {
-            samples: sample_tx,
-            commands: command_rx,
-            acks: ack_tx,
-            keyframes: keyframe_tx,
-            keyframe_interval_cycles: keyframe_interval_cycles.max(1),
-        },
-        ServiceRings {
-            samples: sample_rx,
-            commands: command_tx,
-            acks: ack_rx,
-            keyframes: keyframe_rx,
-        },
-    )
 }
 
 /// One iteration of the RT thread: a cycle, then at most [`COMMANDS_PER_CYCLE`] of the
@@ -254,7 +203,7 @@ pub fn rt_loop<D: DaqPort, C: CycleClock>(
             }
             sequence += 1;
             status.cycles.store(sequence, Ordering::Release);
-            if sequence % rings.keyframe_interval_cycles == 0 {
+            if sequence.is_multiple_of(rings.keyframe_interval_cycles) {
                 let _ = rings.keyframes.push(KeyframeSlot {
                     sequence,
                     state: control.keyframe(),
@@ -322,8 +271,8 @@ pub fn run(
 
     let (mut rt_rings, service_rings) =
         rings(config.shm.keyframe_interval_cycles(config.loop_.period_s()));
-    let replay_tap = ReplayTap::new(service_rings.keyframes, config)
-        .context("the config for the keyframes")?;
+    let replay_tap =
+        ReplayTap::new(service_rings.keyframes, config).context("the config for the keyframes")?;
     let (origin_tx, origin_rx) = std::sync::mpsc::channel::<Result<u64, String>>();
 
     let rt_config = config.realtime.clone();
@@ -370,7 +319,13 @@ pub fn run(
                 duration_cycles,
                 stall_cycles,
             };
-            let panic = rt_loop(&mut control, &mut accumulator, &mut rt_rings, &rt_status, limits);
+            let panic = rt_loop(
+                &mut control,
+                &mut accumulator,
+                &mut rt_rings,
+                &rt_status,
+                limits,
+            );
             Ok(RtThreadResult {
                 accumulator,
                 rt_report,

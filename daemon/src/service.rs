@@ -22,23 +22,19 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use pneuma_rt::monotonic_now_ns;
-use pneumatics::LawKind;
 use shm_schema::{
-    Command, CommandDisposition, CommandLimits, CommandResponse, ControlLaw, Diagnostics,
-    EventKind, FaultFlags, MachineState, RejectReason, Rejection, ShmNode, StateSample,
-    SCHEMA_VERSION,
+    Command, CommandDisposition, CommandLimits, CommandResponse, Diagnostics, EventKind,
+    FaultFlags, MachineState, RejectReason, Rejection, ShmNode,
 };
 
-use shm_schema::replay::{AppliedCommand, COMMANDS_PER_CYCLE};
-
 use crate::notify::{Notifier, WatchdogGate};
+// the ring elements and the state sample lived here; their old paths stay valid
 use crate::replay::record::ReplayTap;
-use crate::port::{CommandOutcome, CycleSample};
+pub use crate::rings::{
+    state_sample, CommandAck, QueuedCommand, RingSample, COMMAND_RING_CAPACITY,
+    SAMPLE_RING_CAPACITY,
+};
 
-/// Capacity of the RT -> service sample ring (4 s at 1 kHz).
-pub const SAMPLE_RING_CAPACITY: usize = 4096;
-/// Capacity of the command and acknowledgement rings.
-pub const COMMAND_RING_CAPACITY: usize = 16;
 /// How long a command without a client deadline may wait for the RT loop to take it.
 pub const COMMAND_EXPIRY: Duration = Duration::from_millis(200);
 /// New command requests taken per service iteration (the rest wait in iceoryx2's queue): the
@@ -50,44 +46,6 @@ pub const ACK_SLACK: Duration = Duration::from_millis(50);
 /// Diagnostics, `STATUS=` and dead-node cleanup interval.
 pub const DIAGNOSTICS_INTERVAL: Duration = Duration::from_secs(1);
 
-/// One cycle as handed from the RT thread: its sample and its executed-cycle sequence number
-/// (consecutive, unlike the loop's cycle number, which skips missed deadlines).
-#[derive(Debug, Clone, Copy)]
-pub struct RingSample {
-    /// Executed cycles before this one.
-    pub sequence: u64,
-    /// The cycle.
-    pub sample: CycleSample,
-    /// The commands the loop took after the cycle, with their outcomes (the first
-    /// `applied_count`; the `inputs` record carries them, docs/replay.md).
-    pub applied: [AppliedCommand; COMMANDS_PER_CYCLE],
-    /// How many of `applied` are used.
-    pub applied_count: u32,
-}
-
-impl RingSample {
-    /// A cycle with no command after it.
-    pub fn of(sequence: u64, sample: CycleSample) -> Self {
-        Self {
-            sequence,
-            sample,
-            applied: [AppliedCommand::EMPTY; COMMANDS_PER_CYCLE],
-            applied_count: 0,
-        }
-    }
-}
-
-/// A validated command on its way to the RT thread.
-#[derive(Debug, Clone, Copy)]
-pub struct QueuedCommand {
-    /// Id to match the acknowledgement.
-    pub id: u64,
-    /// The command (validated with shm-schema's rules).
-    pub command: Command,
-    /// CLOCK_MONOTONIC after which the loop must drop it, ns.
-    pub expires_ns: u64,
-}
-
 /// A request queued to the loop, waiting for its acknowledgement.
 #[derive(Debug, Clone, Copy)]
 struct InFlight {
@@ -95,17 +53,6 @@ struct InFlight {
     token: u64,
     command: Command,
     expires_ns: u64,
-}
-
-/// The RT thread's answer to a [`QueuedCommand`].
-#[derive(Debug, Clone, Copy)]
-pub struct CommandAck {
-    /// The command's id.
-    pub id: u64,
-    /// Applied, or why not (`Busy` when it expired before the loop took it).
-    pub outcome: CommandOutcome,
-    /// The state after applying it.
-    pub state: MachineState,
 }
 
 /// What the threads share besides the rings.
@@ -121,47 +68,6 @@ pub struct SharedStatus {
     pub realtime: AtomicBool,
     /// Samples the RT thread could not push because the ring was full.
     pub samples_dropped: AtomicU64,
-}
-
-/// The shm `state` sample of a cycle.
-pub fn state_sample(ring: &RingSample, origin_ns: u64, period_ns: u64) -> StateSample {
-    let s = &ring.sample;
-    let o = &s.output;
-    let m = &s.measurement;
-    StateSample {
-        schema_version: SCHEMA_VERSION,
-        machine_state: s.state as u32,
-        cycle: ring.sequence,
-        monotonic_ns: origin_ns + s.cycle * period_ns,
-        t_s: s.time_s,
-        fault_flags: s.faults.0,
-        law: match s.law {
-            LawKind::Proportional => ControlLaw::Proportional as u32,
-            LawKind::VariableStructure => ControlLaw::VariableStructure as u32,
-        },
-        y_d: s.reference.position_m,
-        y_d_dot: s.reference.velocity_mps,
-        y: m.position_m,
-        y_dot: o.velocity_mps,
-        y_ddot: o.acceleration_mps2,
-        p1: m.pressure_1_pa,
-        p2: m.pressure_2_pa,
-        p_supply: m.supply_pressure_pa,
-        p_delta: m.pressure_1_pa - m.pressure_2_pa,
-        p_delta_d: o.mechanical.p_delta_desired_pa,
-        tracking_error: m.position_m - s.reference.position_m,
-        s: o.mechanical.sliding_mps,
-        u_hat: o.u_hat_desired_pa_per_s,
-        u: s.command.command,
-        q_hat: s.q_hat_kgps,
-        wake_latency_ns: s.wake_latency_ns,
-        exec_time_ns: s.execution_ns,
-        missed_samples: s.missed_samples,
-        overruns: s.overruns,
-        saturated: u8::from(o.saturated && s.state == MachineState::Running),
-        adaptation_on: u8::from(s.adaptation_on),
-        reserved: [0; 6],
-    }
 }
 
 /// The text of an accepted command.

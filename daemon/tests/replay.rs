@@ -131,7 +131,11 @@ fn record_run() -> RunLog {
             recorder.keyframe(sequence + 1, control.keyframe()).unwrap();
         }
     }
-    assert_eq!(control.state(), MachineState::Fault, "the run ends in its fault");
+    assert_eq!(
+        control.state(),
+        MachineState::Fault,
+        "the run ends in its fault"
+    );
     assert!(control.faults().contains(FaultFlags::POSITION_LIMIT));
     recorder.finish()
 }
@@ -142,7 +146,10 @@ fn a_run_with_commands_held_samples_and_a_fault_replays_bit_identically() {
     let result = replay(&log, &ReplayOptions::default()).unwrap();
     let s = &result.summary;
     assert!(s.bit_identical, "{s:#?}");
-    assert_eq!((s.cycles, s.first_cycle, s.last_cycle), (CYCLES, 0, CYCLES - 1));
+    assert_eq!(
+        (s.cycles, s.first_cycle, s.last_cycle),
+        (CYCLES, 0, CYCLES - 1)
+    );
     assert_eq!(s.max_abs_u_diff, 0.0);
     assert_eq!(s.commands_applied, 5);
     let states: Vec<u32> = result.rows.iter().map(|r| r.state_replayed).collect();
@@ -154,7 +161,10 @@ fn a_run_with_commands_held_samples_and_a_fault_replays_bit_identically() {
         .find(|r| r.faults_replayed != 0)
         .expect("a fault");
     assert!(FaultFlags(fault_row.faults_replayed).contains(FaultFlags::POSITION_LIMIT));
-    assert_eq!(fault_row.cycle, BREACH_CYCLE, "latched in the cycle of the breach");
+    assert_eq!(
+        fault_row.cycle, BREACH_CYCLE,
+        "latched in the cycle of the breach"
+    );
     assert_eq!(fault_row.faults_recorded, fault_row.faults_replayed);
 }
 
@@ -168,7 +178,10 @@ fn a_replay_from_a_mid_run_keyframe_is_bit_identical_from_there() {
     };
     let s = replay(&log, &options).unwrap().summary;
     assert!(s.bit_identical, "{s:#?}");
-    assert_eq!(s.keyframe_cycle, 1000, "the last keyframe at or before the start");
+    assert_eq!(
+        s.keyframe_cycle, 1000,
+        "the last keyframe at or before the start"
+    );
     assert_eq!((s.first_cycle, s.last_cycle, s.cycles), (1100, 1900, 801));
 }
 
@@ -182,7 +195,11 @@ fn a_changed_gain_changes_the_command_and_says_so() {
     let s = replay(&log, &options).unwrap().summary;
     assert!(!s.bit_identical);
     assert!(s.max_abs_u_diff > 0.0, "{s:#?}");
-    assert!(s.fields_differing.contains(&"u".to_string()), "{:?}", s.fields_differing);
+    assert!(
+        s.fields_differing.contains(&"u".to_string()),
+        "{:?}",
+        s.fields_differing
+    );
     assert!(s.note.contains("open-loop"), "{}", s.note);
 }
 
@@ -282,5 +299,9 @@ fn a_gap_in_the_inputs_resumes_at_the_next_keyframe_and_is_counted() {
     );
     assert_eq!(s.recorded_cycles_not_replayed, 50);
     assert!(!s.bit_identical);
-    assert!(s.note.contains("resumed at the keyframe of cycle 750"), "{}", s.note);
+    assert!(
+        s.note.contains("resumed at the keyframe of cycle 750"),
+        "{}",
+        s.note
+    );
 }

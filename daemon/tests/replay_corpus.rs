@@ -38,7 +38,10 @@ fn every_log_of_the_corpus_replays_bit_identically() {
                 let s = result.summary;
                 testkit::report::measured(
                     "replay_corpus",
-                    &format!("{name}: {} of {recorded} cycles, bit_identical {}", s.cycles, s.bit_identical),
+                    &format!(
+                        "{name}: {} of {recorded} cycles, bit_identical {}",
+                        s.cycles, s.bit_identical
+                    ),
                 );
                 if !s.bit_identical || s.cycles != recorded {
                     failures.push(format!(

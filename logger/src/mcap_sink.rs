@@ -353,7 +353,11 @@ impl McapSink {
     /// Writes the run's config into the current file once: a metadata record `pneuma.config`
     /// (key `toml`) and an attachment `pneumad.toml`. Later calls for the same file do nothing
     /// (every keyframe carries the config; each file gets it once).
-    pub fn write_config_once(&mut self, config_toml: &str, log_time_ns: u64) -> Result<(), SinkError> {
+    pub fn write_config_once(
+        &mut self,
+        config_toml: &str,
+        log_time_ns: u64,
+    ) -> Result<(), SinkError> {
         let Some(segment) = self.segment.as_mut() else {
             return Ok(());
         };
@@ -529,7 +533,9 @@ mod tests {
                 vec![
                     "/pneuma/ax/state",
                     "/pneuma/ax/diagnostics",
-                    "/pneuma/ax/events"
+                    "/pneuma/ax/events",
+                    "/pneuma/ax/inputs",
+                    "/pneuma/ax/keyframes"
                 ]
             );
             let samples: Vec<StateSample> = read_topic(&bytes, "/pneuma/ax/state").unwrap();

@@ -9,8 +9,8 @@ use anyhow::Context;
 use serde::Serialize;
 use shm_schema::monotonic_now_ns;
 use shm_schema::{
-    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, InputSubscriber,
-    KeyframeMessage, KeyframeSubscriber, ShmError, StateSubscriber,
+    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, InputSubscriber, KeyframeMessage,
+    KeyframeSubscriber, ShmError, StateSubscriber,
 };
 
 use crate::gaps::{GapCounter, GapStats, Observation};
@@ -195,8 +195,23 @@ struct Subscriptions {
     state: StateSubscriber,
     diagnostics: DiagnosticsSubscriber,
     events: EventSubscriber,
-    inputs: InputSubscriber,
-    keyframes: KeyframeSubscriber,
+    /// `None`: the log will not be replayable (no subscriber slot left, see the warning).
+    inputs: Option<InputSubscriber>,
+    keyframes: Option<KeyframeSubscriber>,
+}
+
+/// A replay service's subscription, or `None` with a warning when it cannot be had (its
+/// subscriber slots are taken: [`shm_schema::node::REPLAY_SUBSCRIBERS_MAX`]); a service not
+/// created yet is waited for like the others.
+fn optional<T>(service: &str, opened: Result<T, ShmError>) -> Result<Option<T>, ShmError> {
+    match opened {
+        Ok(subscription) => Ok(Some(subscription)),
+        Err(error @ ShmError::DaemonNotRunning { .. }) => Err(error),
+        Err(error) => {
+            tracing::warn!(%error, "recording without the {service} service: this log will not be replayable (docs/replay.md)");
+            Ok(None)
+        }
+    }
 }
 
 fn open_all(client: &ClientNode, options: &RecordOptions) -> Result<Subscriptions, ShmError> {
@@ -204,8 +219,8 @@ fn open_all(client: &ClientNode, options: &RecordOptions) -> Result<Subscription
         state: client.open_state(options.state_buffer)?,
         diagnostics: client.open_diagnostics()?,
         events: client.open_events()?,
-        inputs: client.open_inputs(options.state_buffer)?,
-        keyframes: client.open_keyframes()?,
+        inputs: optional("inputs", client.open_inputs(options.state_buffer))?,
+        keyframes: optional("keyframes", client.open_keyframes())?,
     })
 }
 
@@ -318,7 +333,11 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
             )?;
             events_written += 1;
         }
-        while let Some(input) = inputs.receive().context("receiving inputs")? {
+        while let Some(input) = inputs
+            .as_ref()
+            .map_or(Ok(None), |inputs| inputs.receive())
+            .context("receiving inputs")?
+        {
             sink.write(
                 ChannelKind::Inputs,
                 input.sequence as u32,
@@ -328,11 +347,21 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
             )?;
             inputs_written += 1;
         }
-        while let Some(keyframe) = keyframes.receive().context("receiving keyframes")? {
+        while let Some(keyframe) = keyframes
+            .as_ref()
+            .map_or(Ok(None), |keyframes| keyframes.receive())
+            .context("receiving keyframes")?
+        {
             let message = KeyframeMessage::of(&keyframe);
             let now = wall_clock_ns();
             sink.write_config_once(&message.config_toml, now)?;
-            sink.write(ChannelKind::Keyframes, keyframe.sequence as u32, now, keyframe.sequence, &message)?;
+            sink.write(
+                ChannelKind::Keyframes,
+                keyframe.sequence as u32,
+                now,
+                keyframe.sequence,
+                &message,
+            )?;
             keyframes_written += 1;
         }
         gap_reporter.flush_if_due();

@@ -218,8 +218,10 @@ mod tests {
             ),
             (
                 keyframe_schema(),
-                serde_json::to_value(KeyframeMessage::of(&Keyframe::new(0, 0, 0, b"", b"").unwrap()))
-                    .unwrap(),
+                serde_json::to_value(KeyframeMessage::of(
+                    &Keyframe::new(0, 0, 0, b"", b"").unwrap(),
+                ))
+                .unwrap(),
             ),
         ];
         for (schema, message) in pairs {

@@ -21,8 +21,8 @@ pub mod estimators;
 pub mod inversion;
 pub mod laws;
 pub mod model;
-pub mod trajectory;
 mod serde_array;
+pub mod trajectory;
 
 pub use adaptation::{AdaptationConfig, FlowAdaptation};
 pub use controller::{

@@ -5,7 +5,10 @@ use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serializer};
 
 /// Serializes the array as a sequence.
-pub fn serialize<S: Serializer, const N: usize>(values: &[f64; N], s: S) -> Result<S::Ok, S::Error> {
+pub fn serialize<S: Serializer, const N: usize>(
+    values: &[f64; N],
+    s: S,
+) -> Result<S::Ok, S::Error> {
     s.collect_seq(values.iter())
 }
 

@@ -26,7 +26,7 @@ use crate::names::{axis_prefix, version_of_service_name, AxisName, ServiceNames,
 use crate::node::{
     build_node, command_service_builder, diagnostics_service_builder, event_service_builder,
     inputs_service_builder, keyframe_service_builder, state_service_builder, ShmNodeOptions,
-    ShmService, INPUT_HISTORY, KEYFRAME_HISTORY,
+    ShmService, INPUT_BUFFER_MAX, INPUT_HISTORY, KEYFRAME_HISTORY,
 };
 use crate::replay::{Keyframe, LoopInput};
 use crate::state::StateSample;
@@ -125,15 +125,15 @@ impl ClientNode {
         })
     }
 
-    /// Subscribes to `inputs` with a buffer of `buffer_size` records (as [`Self::open_state`]),
-    /// receiving the service's history first (up to the buffer).
+    /// Subscribes to `inputs` with a buffer of `buffer_size` records (at most
+    /// [`crate::node::INPUT_BUFFER_MAX`]), receiving the service's history first.
     pub fn open_inputs(&self, buffer_size: usize) -> Result<InputSubscriber, ShmError> {
         let service = inputs_service_builder(&self.node, &self.names, &self.options)?
             .open()
             .map_err(|error| self.pub_sub_open_error(&self.names.inputs, error))?;
         let subscriber = service
             .subscriber_builder()
-            .buffer_size(buffer_size.clamp(1, self.options.state_buffer_max))
+            .buffer_size(buffer_size.clamp(1, INPUT_BUFFER_MAX))
             .history_request(INPUT_HISTORY.min(buffer_size))
             .create()
             .map_err(|error| {

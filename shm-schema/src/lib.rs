@@ -34,6 +34,7 @@ pub mod names;
 pub mod node;
 pub mod replay;
 mod serde_arrays;
+pub mod services;
 pub mod state;
 pub mod text;
 

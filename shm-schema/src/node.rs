@@ -1,4 +1,4 @@
-//! [`ShmNode`]: the daemon's end of the four services, for its (non real-time) service thread.
+//! [`ShmNode`]: the daemon's end of the services, for its (non real-time) service thread.
 //!
 //! Create it before the control loop starts: it cleans up what a crashed earlier run left,
 //! creates every service and port, and refuses to start when another daemon serves the axis.
@@ -11,16 +11,12 @@
 //! The node uses iceoryx2's `ipc_threadsafe` service flavour so that an `ShmNode` can be built
 //! in one thread and moved into another.
 
-use iceoryx2::node::{Node, NodeBuilder};
+use iceoryx2::node::Node;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::server::Server;
 use iceoryx2::port::update_connections::UpdateConnections;
-use iceoryx2::prelude::{NodeName, ServiceName, SignalHandlingMode};
-use iceoryx2::service::builder::publish_subscribe::{
-    Builder as PubSubBuilder, PublishSubscribeOpenOrCreateError,
-};
-use iceoryx2::service::builder::request_response::Builder as ReqResBuilder;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
 use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
 use iceoryx2::service::port_factory::request_response::PortFactory as ReqResFactory;
 use iceoryx2::service::port_factory::server::ServerCreateError;
@@ -34,197 +30,15 @@ use crate::names::{AxisName, ServiceNames, SCHEMA_VERSION};
 use crate::replay::{Keyframe, LoopInput};
 use crate::state::{MachineState, StateSample};
 use crate::text::FixedText;
-
-/// The iceoryx2 service flavour every pneuma process uses (inter-process, ports are `Send`).
-pub type ShmService = iceoryx2::service::ipc_threadsafe::Service;
-
-/// Quality-of-service settings shared by the daemon (which creates the services) and the
-/// clients (which open them with the same settings, as iceoryx2 requires).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ShmNodeOptions {
-    /// Largest per-subscriber state buffer [samples] (4096 = 4 s at 1 kHz).
-    pub state_buffer_max: usize,
-    /// Most subscribers per service.
-    pub max_subscribers: usize,
-    /// Events kept for subscribers that attach late [events].
-    pub event_history: usize,
-    /// Most command clients at once.
-    pub max_clients: usize,
-}
-
-impl Default for ShmNodeOptions {
-    fn default() -> Self {
-        Self {
-            state_buffer_max: 4096,
-            max_subscribers: 8,
-            event_history: 64,
-            max_clients: 8,
-        }
-    }
-}
-
-/// Largest per-subscriber diagnostics buffer [records].
-pub(crate) const DIAGNOSTICS_BUFFER_MAX: usize = 16;
-
-pub(crate) fn service_name(name: &str) -> Result<ServiceName, ShmError> {
-    ServiceName::new(name).map_err(|error| ShmError::iceoryx(format!("service name {name}"), error))
-}
-
-/// iceoryx2 reports a node it may not create as an internal error; name the real cause when
-/// its node directory exists but is not ours to write.
-fn node_creation_error(name: &str, error: impl std::fmt::Debug) -> ShmError {
-    let global = &iceoryx2::prelude::Config::global_config().global;
-    for directory in [
-        global.root_path().to_string(),
-        global.node_dir().to_string(),
-    ] {
-        let Ok(path) = std::ffi::CString::new(directory.as_str()) else {
-            continue;
-        };
-        // SAFETY: access(2) with a valid NUL-terminated path only checks permissions.
-        let allowed = unsafe { libc::access(path.as_ptr(), libc::W_OK | libc::X_OK) } == 0;
-        if std::path::Path::new(&directory).exists() && !allowed {
-            return ShmError::PermissionDenied {
-                resource: directory,
-            };
-        }
-    }
-    ShmError::iceoryx(format!("create node {name}"), error)
-}
-
-/// Builds a node named `name` that leaves SIGINT/SIGTERM to the application, after removing
-/// the resources of dead nodes (a crashed earlier run).
-pub(crate) fn build_node(name: &str) -> Result<Node<ShmService>, ShmError> {
-    let node_name = NodeName::new(name)
-        .map_err(|error| ShmError::iceoryx(format!("node name {name}"), error))?;
-    let node = NodeBuilder::new()
-        .name(&node_name)
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ShmService>()
-        .map_err(|error| node_creation_error(name, error))?;
-    let cleanup = node.try_cleanup_dead_nodes();
-    if cleanup.cleanups > 0 || cleanup.failed_cleanups > 0 {
-        tracing::info!(
-            cleaned = cleanup.cleanups,
-            failed = cleanup.failed_cleanups,
-            "removed shared-memory resources of dead iceoryx2 nodes"
-        );
-    }
-    Ok(node)
-}
-
-/// The `state` service's settings: no overflow (the publisher discards and counts instead of
-/// overwriting), deep per-subscriber buffers, one publisher.
-pub(crate) fn state_service_builder(
-    node: &Node<ShmService>,
-    names: &ServiceNames,
-    options: &ShmNodeOptions,
-) -> Result<PubSubBuilder<StateSample, (), ShmService>, ShmError> {
-    Ok(node
-        .service_builder(&service_name(&names.state)?)
-        .publish_subscribe::<StateSample>()
-        .enable_safe_overflow(false)
-        .subscriber_max_buffer_size(options.state_buffer_max)
-        .subscriber_max_borrowed_samples(4)
-        .history_size(0)
-        .max_publishers(1)
-        .max_subscribers(options.max_subscribers))
-}
-
-/// The `diagnostics` service's settings: the latest record kept for late subscribers.
-pub(crate) fn diagnostics_service_builder(
-    node: &Node<ShmService>,
-    names: &ServiceNames,
-    options: &ShmNodeOptions,
-) -> Result<PubSubBuilder<Diagnostics, (), ShmService>, ShmError> {
-    Ok(node
-        .service_builder(&service_name(&names.diagnostics)?)
-        .publish_subscribe::<Diagnostics>()
-        .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(DIAGNOSTICS_BUFFER_MAX)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(1)
-        .max_publishers(1)
-        .max_subscribers(options.max_subscribers))
-}
-
-/// The `events` service's settings: a history of `options.event_history` events.
-pub(crate) fn event_service_builder(
-    node: &Node<ShmService>,
-    names: &ServiceNames,
-    options: &ShmNodeOptions,
-) -> Result<PubSubBuilder<EventRecord, (), ShmService>, ShmError> {
-    Ok(node
-        .service_builder(&service_name(&names.events)?)
-        .publish_subscribe::<EventRecord>()
-        .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(options.event_history * 2)
-        .subscriber_max_borrowed_samples(2)
-        .history_size(options.event_history)
-        .max_publishers(1)
-        .max_subscribers(options.max_subscribers))
-}
-
-/// Input records kept for subscribers that attach late (1 s at 1 kHz): a logger started with
-/// the daemon gets every cycle from the first.
-pub const INPUT_HISTORY: usize = 1024;
-
-/// The `inputs` service's settings: as `state` (one record per cycle, deep buffers, no
-/// overwriting), plus a history of [`INPUT_HISTORY`] records.
-pub(crate) fn inputs_service_builder(
-    node: &Node<ShmService>,
-    names: &ServiceNames,
-    options: &ShmNodeOptions,
-) -> Result<PubSubBuilder<LoopInput, (), ShmService>, ShmError> {
-    Ok(node
-        .service_builder(&service_name(&names.inputs)?)
-        .publish_subscribe::<LoopInput>()
-        .enable_safe_overflow(false)
-        .subscriber_max_buffer_size(options.state_buffer_max)
-        .subscriber_max_borrowed_samples(4)
-        .history_size(INPUT_HISTORY)
-        .max_publishers(1)
-        .max_subscribers(options.max_subscribers))
-}
-
-/// Keyframes kept for subscribers that attach late.
-pub const KEYFRAME_HISTORY: usize = 2;
-
-/// The `keyframes` service's settings: the latest [`KEYFRAME_HISTORY`] kept for late
-/// subscribers (a logger that attaches after the start still gets one to replay from).
-pub(crate) fn keyframe_service_builder(
-    node: &Node<ShmService>,
-    names: &ServiceNames,
-    options: &ShmNodeOptions,
-) -> Result<PubSubBuilder<Keyframe, (), ShmService>, ShmError> {
-    Ok(node
-        .service_builder(&service_name(&names.keyframes)?)
-        .publish_subscribe::<Keyframe>()
-        .enable_safe_overflow(true)
-        .subscriber_max_buffer_size(KEYFRAME_HISTORY * 2)
-        .subscriber_max_borrowed_samples(1)
-        .history_size(KEYFRAME_HISTORY)
-        .max_publishers(1)
-        .max_subscribers(options.max_subscribers))
-}
-
-/// The `command` service's settings: one server, a few requests in flight per client.
-pub(crate) fn command_service_builder(
-    node: &Node<ShmService>,
-    names: &ServiceNames,
-    options: &ShmNodeOptions,
-) -> Result<ReqResBuilder<CommandRequest, (), CommandResponse, (), ShmService>, ShmError> {
-    Ok(node
-        .service_builder(&service_name(&names.command)?)
-        .request_response::<CommandRequest, CommandResponse>()
-        .enable_safe_overflow_for_requests(false)
-        .enable_safe_overflow_for_responses(true)
-        .enable_fire_and_forget_requests(false)
-        .max_active_requests_per_client(4)
-        .max_response_buffer_size(2)
-        .max_servers(1)
-        .max_clients(options.max_clients))
-}
+// the services' settings lived here; their old paths stay valid
+pub(crate) use crate::services::{
+    build_node, command_service_builder, diagnostics_service_builder, event_service_builder,
+    inputs_service_builder, keyframe_service_builder, state_service_builder,
+};
+pub use crate::services::{
+    ShmNodeOptions, ShmService, INPUT_BUFFER_MAX, INPUT_HISTORY, KEYFRAME_HISTORY,
+    REPLAY_SUBSCRIBERS_MAX,
+};
 
 /// Counters of the daemon's publishing, for its diagnostics.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -469,14 +283,12 @@ impl ShmNode {
     /// Publishes a keyframe (`keyframes` service, the latest kept for late subscribers);
     /// never blocks.
     pub fn publish_keyframe(&mut self, keyframe: &Keyframe) -> Result<(), ShmError> {
-        let uninit = self
-            .keyframe_publisher
-            .loan_uninit()
-            .map_err(|error| ShmError::iceoryx(format!("loan on {}", self.names.keyframes), error))?;
-        uninit
-            .write_payload(*keyframe)
-            .send()
-            .map_err(|error| ShmError::iceoryx(format!("publish on {}", self.names.keyframes), error))?;
+        let uninit = self.keyframe_publisher.loan_uninit().map_err(|error| {
+            ShmError::iceoryx(format!("loan on {}", self.names.keyframes), error)
+        })?;
+        uninit.write_payload(*keyframe).send().map_err(|error| {
+            ShmError::iceoryx(format!("publish on {}", self.names.keyframes), error)
+        })?;
         self.stats.keyframes_published += 1;
         Ok(())
     }

@@ -232,11 +232,17 @@ mod tests {
         let keyframe = Keyframe::new(3, 4, 5, b"a = 1", &[1, 2, 3]).unwrap();
         assert_eq!(keyframe.config(), b"a = 1");
         assert_eq!(keyframe.state(), &[1, 2, 3]);
-        assert_eq!((keyframe.sequence, keyframe.next_cycle, keyframe.origin_ns), (3, 4, 5));
+        assert_eq!(
+            (keyframe.sequence, keyframe.next_cycle, keyframe.origin_ns),
+            (3, 4, 5)
+        );
         let big = vec![0u8; KEYFRAME_BYTES];
         assert_eq!(
             Keyframe::new(0, 0, 0, &big, &[1]).unwrap_err(),
-            KeyframeTooLarge { config: KEYFRAME_BYTES, state: 1 }
+            KeyframeTooLarge {
+                config: KEYFRAME_BYTES,
+                state: 1
+            }
         );
     }
 
@@ -292,7 +298,7 @@ impl KeyframeMessage {
     /// The encoded loop state; `None` when `state_hex` is not hex.
     pub fn state_bytes(&self) -> Option<Vec<u8>> {
         let hex = self.state_hex.as_bytes();
-        if hex.len() % 2 != 0 {
+        if !hex.len().is_multiple_of(2) {
             return None;
         }
         hex.chunks(2)
@@ -315,7 +321,10 @@ mod message_tests {
         assert_eq!(message.state_hex, "00abff");
         assert_eq!(message.config_toml, "x = 1\n");
         assert_eq!(message.state_bytes(), Some(vec![0, 0xab, 0xff]));
-        let bad = KeyframeMessage { state_hex: "0g".into(), ..message };
+        let bad = KeyframeMessage {
+            state_hex: "0g".into(),
+            ..message
+        };
         assert_eq!(bad.state_bytes(), None);
     }
 }

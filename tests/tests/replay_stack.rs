@@ -16,7 +16,19 @@ use testkit::stack::{binary, faults, stop, EmulatorClock, Stack};
 const COMMANDS: [(u64, &[&str]); 4] = [
     (700, &["gains", "kp=50", "lambda=40"]),
     (300, &["law", "vsc"]),
-    (300, &["trajectory", "sine", "--amplitude", "0.2", "--omega", "2", "--offset", "0.5"]),
+    (
+        300,
+        &[
+            "trajectory",
+            "sine",
+            "--amplitude",
+            "0.2",
+            "--omega",
+            "2",
+            "--offset",
+            "0.5",
+        ],
+    ),
     (300, &["adaptation", "reset"]),
 ];
 
@@ -69,20 +81,31 @@ fn a_run_with_commands_and_a_fault_replays_bit_identically() {
     let replay = stack.replay("run", &["--require-identical"]);
     println!("replay: {replay}");
     assert_eq!(replay["bit_identical"], true, "{replay}");
-    assert_eq!(replay["cycles"].as_u64(), Some(recorded), "every recorded cycle");
+    assert_eq!(
+        replay["cycles"].as_u64(),
+        Some(recorded),
+        "every recorded cycle"
+    );
     // each command the loop took (accepted, or refused by the loop) is applied again
     assert!(
         replay["commands_applied"].as_u64().unwrap_or(0) >= u64::from(accepted),
         "{accepted} accepted: {replay}"
     );
     if fault_cycle >= 3000 {
-        assert!(accepted >= 3, "{accepted} of {} commands accepted", COMMANDS.len());
+        assert!(
+            accepted >= 3,
+            "{accepted} of {} commands accepted",
+            COMMANDS.len()
+        );
     }
 
     // the gain is in use until the law switch: the command differs
     let changed = stack.replay("run", &["--set", "controller.k_p_per_s=80"]);
     assert_eq!(changed["bit_identical"], false, "{changed}");
-    assert!(changed["max_abs_u_diff"].as_f64().unwrap_or(0.0) > 0.0, "{changed}");
+    assert!(
+        changed["max_abs_u_diff"].as_f64().unwrap_or(0.0) > 0.0,
+        "{changed}"
+    );
 
     let what_if = stack.replay("run", &["--closed-loop"]);
     println!("closed-loop what-if: {what_if}");
@@ -90,11 +113,24 @@ fn a_run_with_commands_and_a_fault_replays_bit_identically() {
     let max_diff_m = what_if["max_abs_y_diff_m"].as_f64().unwrap_or(f64::MAX);
     testkit::report::measured(
         "replay_stack",
-        &format!("closed-loop what-if: max |y_sim - y_rec| {:.3} mm", max_diff_m * 1e3),
+        &format!(
+            "closed-loop what-if: max |y_sim - y_rec| {:.3} mm",
+            max_diff_m * 1e3
+        ),
     );
     // the sync-stepped emulator and the plant library are one model on one grid: the what-if
     // follows the recording up to the recorded fault (the injected offset is not in the plant)
-    assert!(what_if["running_cycles"].as_u64().unwrap_or(0) > 1000, "{what_if}");
-    assert_eq!(what_if["recorded_fault_cycle"].as_u64(), Some(fault_cycle), "{what_if}");
-    assert!(max_diff_m < 1e-3, "within 1 mm of the recorded positions: {what_if}");
+    assert!(
+        what_if["running_cycles"].as_u64().unwrap_or(0) > 1000,
+        "{what_if}"
+    );
+    assert_eq!(
+        what_if["recorded_fault_cycle"].as_u64(),
+        Some(fault_cycle),
+        "{what_if}"
+    );
+    assert!(
+        max_diff_m < 1e-3,
+        "within 1 mm of the recorded positions: {what_if}"
+    );
 }

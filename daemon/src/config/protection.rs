@@ -280,6 +280,35 @@ mod tests {
             .collect()
     }
 
+    /// A protection named twice stays off (a set, not a toggle), and the names serialize
+    /// back: the config a replay log carries (its TOML) keeps what was switched off.
+    #[test]
+    fn switched_off_protections_are_a_set_and_round_trip_through_toml() {
+        let twice = Protections::default()
+            .with(Protection::MinPressure)
+            .with(Protection::MinPressure);
+        assert!(twice.disabled(Protection::MinPressure));
+        assert_eq!(twice.names(), vec!["min_pressure"]);
+        let mut config = DaemonConfig::default();
+        config.limits.allow_disabled = Protections::default()
+            .with(Protection::Overruns)
+            .with(Protection::MinPressure);
+        let text = toml::to_string(&config).unwrap();
+        assert!(
+            text.contains(r#"allow_disabled = ["min_pressure", "overruns"]"#),
+            "{text}"
+        );
+        let back: DaemonConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back.limits.allow_disabled, config.limits.allow_disabled);
+        let listed: DaemonConfig =
+            toml::from_str("[limits]\nallow_disabled = [\"min_pressure\", \"min_pressure\"]\n")
+                .unwrap();
+        assert!(listed
+            .limits
+            .allow_disabled
+            .disabled(Protection::MinPressure));
+    }
+
     /// Every bound holds at its limit and refuses one step past it, naming its key; a
     /// protection switched off on purpose lifts its own bound and no other.
     #[test]

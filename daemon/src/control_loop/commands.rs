@@ -160,7 +160,9 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// The reference the next cycle would follow under the present plan.
     fn present_reference(&self) -> Reference {
-        self.state.plan.sample(self.reference_time_s(self.state.next_cycle))
+        self.state
+            .plan
+            .sample(self.reference_time_s(self.state.next_cycle))
     }
 
     /// A new plan from the next cycle on; following-error supervision keeps its origin (the
@@ -203,7 +205,8 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             });
         } else {
             self.state.gain_ramp = None;
-            self.state.controller
+            self.state
+                .controller
                 .set_gains(target)
                 .map_err(|_| RejectReason::NonPositiveGain)?;
         }

@@ -8,7 +8,8 @@ use crate::control_loop::LoopState;
 use crate::service::{state_sample, RingSample};
 
 use super::log::RunLog;
-use super::record::{config_text, keyframe, loop_input, KeyframeError, KeyframeSlot};
+use super::record::{config_text, keyframe, loop_input, KeyframeError};
+use crate::rings::KeyframeSlot;
 use shm_schema::KeyframeMessage;
 
 /// Collects keyframes and cycles into a [`RunLog`].
@@ -36,7 +37,11 @@ impl Recorder {
 
     /// A keyframe of `state`, taken after `sequence` executed cycles.
     pub fn keyframe(&mut self, sequence: u64, state: LoopState) -> Result<(), KeyframeError> {
-        let keyframe = keyframe(&KeyframeSlot { sequence, state }, self.origin_ns, &self.config_toml)?;
+        let keyframe = keyframe(
+            &KeyframeSlot { sequence, state },
+            self.origin_ns,
+            &self.config_toml,
+        )?;
         self.log
             .keyframes
             .insert(sequence, KeyframeMessage::of(&keyframe));
@@ -47,9 +52,10 @@ impl Recorder {
     pub fn cycle(&mut self, ring: &RingSample) {
         let state = state_sample(ring, self.origin_ns, self.period_ns);
         self.log.inputs.insert(ring.sequence, loop_input(ring));
-        self.log
-            .states
-            .insert(ring.sequence, serde_json::to_vec(&state).unwrap_or_default());
+        self.log.states.insert(
+            ring.sequence,
+            serde_json::to_vec(&state).unwrap_or_default(),
+        );
     }
 
     /// The log so far.
@@ -112,14 +118,19 @@ pub fn record_simulation(
 /// Writes `log` as `pneuma-logger record` writes a run (channels `/pneuma/<axis>/state`,
 /// `inputs`, `keyframes`; the config as metadata and attachment), replacing `path`. Log times
 /// are the loop times of the cycles.
-pub fn write_mcap(log: &RunLog, path: &std::path::Path, period_ns: u64) -> Result<(), CaptureError> {
+pub fn write_mcap(
+    log: &RunLog,
+    path: &std::path::Path,
+    period_ns: u64,
+) -> Result<(), CaptureError> {
     use pneuma_logger::mcap_sink::{ChannelKind, McapSink, SinkOptions};
     let error = |e: pneuma_logger::mcap_sink::SinkError| CaptureError::Mcap(e.to_string());
     let _ = std::fs::remove_file(path);
     let mut sink = McapSink::create(path, &log.axis, SinkOptions::default()).map_err(error)?;
     for (sequence, keyframe) in &log.keyframes {
         let t = sequence * period_ns;
-        sink.write_config_once(&keyframe.config_toml, t).map_err(error)?;
+        sink.write_config_once(&keyframe.config_toml, t)
+            .map_err(error)?;
         sink.write(ChannelKind::Keyframes, *sequence as u32, t, t, keyframe)
             .map_err(error)?;
     }
@@ -130,8 +141,14 @@ pub fn write_mcap(log: &RunLog, path: &std::path::Path, period_ns: u64) -> Resul
             .get(sequence)
             .and_then(|bytes| serde_json::from_slice::<shm_schema::StateSample>(bytes).ok())
         {
-            sink.write(ChannelKind::State, *sequence as u32, t, state.monotonic_ns, &state)
-                .map_err(error)?;
+            sink.write(
+                ChannelKind::State,
+                *sequence as u32,
+                t,
+                state.monotonic_ns,
+                &state,
+            )
+            .map_err(error)?;
         }
         sink.write(ChannelKind::Inputs, *sequence as u32, t, t, input)
             .map_err(error)?;

@@ -16,11 +16,11 @@ use super::engine::{apply_overrides, resume_with, ReplayError};
 use super::log::RunLog;
 use super::port::ReplayClock;
 use super::record::{cycle_inputs, keyframe_config, BadInput};
+use crate::config::MeasurementMode;
 use crate::control_loop::ControlLoop;
 use crate::port::{CycleInputs, DaqHealth, DaqPort, SampleFault, ValveCommand};
 use crate::service::{state_sample, RingSample};
 use crate::sim::SimulatedDaq;
-use crate::config::MeasurementMode;
 
 /// The plant's measurement, with the recorded cycle's validity, health and sample time.
 pub struct ClosedLoopDaq {
@@ -148,7 +148,12 @@ pub fn closed_loop(log: &RunLog, options: &ClosedLoopOptions) -> Result<ClosedLo
     let recorded_config = keyframe_config(keyframe.config_toml.as_bytes())?;
     let config = apply_overrides(&keyframe.config_toml, &options.overrides)?;
     let period_s = config.loop_.period_s();
-    let mut plant = SimulatedDaq::new(options.plant, MeasurementMode::Estimated, options.seed, period_s)?;
+    let mut plant = SimulatedDaq::new(
+        options.plant,
+        MeasurementMode::Estimated,
+        options.seed,
+        period_s,
+    )?;
     let mut start = *plant.plant_state();
     start.time_s = keyframe.next_cycle as f64 * period_s;
     plant.set_plant_state(start);
@@ -173,7 +178,10 @@ pub fn closed_loop(log: &RunLog, options: &ClosedLoopOptions) -> Result<ClosedLo
         if input.cycle != control.next_cycle() {
             return Err(BadInput {
                 cycle: input.cycle,
-                reason: format!("the simulated loop runs cycle {} next", control.next_cycle()),
+                reason: format!(
+                    "the simulated loop runs cycle {} next",
+                    control.next_cycle()
+                ),
             }
             .into());
         }
@@ -189,7 +197,11 @@ pub fn closed_loop(log: &RunLog, options: &ClosedLoopOptions) -> Result<ClosedLo
                 }
             }
         }
-        let state = state_sample(&RingSample::of(sequence, sample), keyframe.origin_ns, period_ns);
+        let state = state_sample(
+            &RingSample::of(sequence, sample),
+            keyframe.origin_ns,
+            period_ns,
+        );
         let recorded: Option<Recorded> = log
             .states
             .get(&sequence)

@@ -146,12 +146,15 @@ pub struct Replay {
 }
 
 /// Applies `KEY=VALUE` overrides to a config's TOML text.
-pub fn apply_overrides(config_toml: &str, overrides: &[String]) -> Result<DaemonConfig, ReplayError> {
+pub fn apply_overrides(
+    config_toml: &str,
+    overrides: &[String],
+) -> Result<DaemonConfig, ReplayError> {
     if overrides.is_empty() {
         return Ok(keyframe_config(config_toml.as_bytes())?);
     }
-    let mut table: toml::Table = toml::from_str(config_toml)
-        .map_err(|e| KeyframeError::Config(e.to_string()))?;
+    let mut table: toml::Table =
+        toml::from_str(config_toml).map_err(|e| KeyframeError::Config(e.to_string()))?;
     for given in overrides {
         let bad = |reason: String| ReplayError::Override {
             given: given.clone(),
@@ -185,12 +188,13 @@ pub fn apply_overrides(config_toml: &str, overrides: &[String]) -> Result<Daemon
         }
         current.insert(leaf.to_string(), value);
     }
-    let config: DaemonConfig = toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| {
-        ReplayError::Override {
-            given: overrides.join(" "),
-            reason: e.to_string(),
-        }
-    })?;
+    let config: DaemonConfig =
+        toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ReplayError::Override {
+                given: overrides.join(" "),
+                reason: e.to_string(),
+            })?;
     config.validate()?;
     Ok(config)
 }
@@ -341,7 +345,11 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
             };
             outcomes_differing += u64::from(outcome != recorded_outcome);
         }
-        let replayed = state_sample(&RingSample::of(sequence, sample), keyframe.origin_ns, period_ns);
+        let replayed = state_sample(
+            &RingSample::of(sequence, sample),
+            keyframe.origin_ns,
+            period_ns,
+        );
         if sequence < first_written {
             sequence += 1;
             continue;
@@ -358,7 +366,10 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
         };
         let recorded_cycle: Option<RecordedCycle> =
             recorded.and_then(|bytes| serde_json::from_slice(bytes).ok());
-        let u_recorded = recorded_cycle.as_ref().and_then(|r| r.u).unwrap_or(f64::NAN);
+        let u_recorded = recorded_cycle
+            .as_ref()
+            .and_then(|r| r.u)
+            .unwrap_or(f64::NAN);
         if u_recorded.is_finite() {
             max_abs_u_diff = max_abs_u_diff.max((replayed.u - u_recorded).abs());
         }
@@ -374,11 +385,16 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
             cycle: sequence,
             t_s: replayed.t_s,
             y_m: replayed.y,
-            y_d_recorded_m: recorded_cycle.as_ref().and_then(|r| r.y_d).unwrap_or(f64::NAN),
+            y_d_recorded_m: recorded_cycle
+                .as_ref()
+                .and_then(|r| r.y_d)
+                .unwrap_or(f64::NAN),
             y_d_replayed_m: replayed.y_d,
             u_recorded,
             u_replayed: replayed.u,
-            state_recorded: recorded_cycle.as_ref().map_or(u32::MAX, |r| r.machine_state),
+            state_recorded: recorded_cycle
+                .as_ref()
+                .map_or(u32::MAX, |r| r.machine_state),
             state_replayed: replayed.machine_state,
             faults_recorded: recorded_cycle.as_ref().map_or(0, |r| r.fault_flags),
             faults_replayed: replayed.fault_flags,
@@ -386,7 +402,10 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
         });
         sequence += 1;
     }
-    let (first_cycle, last_cycle) = (rows.first().map_or(0, |r| r.cycle), rows.last().map_or(0, |r| r.cycle));
+    let (first_cycle, last_cycle) = (
+        rows.first().map_or(0, |r| r.cycle),
+        rows.last().map_or(0, |r| r.cycle),
+    );
     let recorded_in_range = if rows.is_empty() {
         0
     } else {
@@ -411,7 +430,10 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
     }
     for gap in &gaps {
         if gap.resumed_at == u64::MAX {
-            note.push_str(&format!("; no inputs from cycle {} on: the replay ends there", gap.missing_from));
+            note.push_str(&format!(
+                "; no inputs from cycle {} on: the replay ends there",
+                gap.missing_from
+            ));
         } else {
             note.push_str(&format!(
                 "; no inputs from cycle {}: resumed at the keyframe of cycle {}",
@@ -454,8 +476,8 @@ fn adopt_controller_overrides<D: crate::port::DaqPort, C: crate::port::CycleCloc
     let (old, new) = (recorded.controller_settings(), config.controller_settings());
     if old.adaptation != new.adaptation || old.estimator != new.estimator {
         let period_s = config.loop_.period_s();
-        *control.controller_mut() = pneumatics::Controller::new(new, period_s)
-            .map_err(ConfigError::Invalid)?;
+        *control.controller_mut() =
+            pneumatics::Controller::new(new, period_s).map_err(ConfigError::Invalid)?;
         return Ok("; [adaptation]/[estimator] changed: the controller was rebuilt at the keyframe, its estimators and Q_hat restart from their initial values".into());
     }
     if old.controller != new.controller {

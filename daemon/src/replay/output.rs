@@ -98,12 +98,20 @@ pub fn write_replay(dir: &Path, replay: &Replay) -> Result<Vec<PathBuf>, OutputE
         Series {
             label: "y_d recorded",
             color: RECORDED,
-            points: replay.rows.iter().map(|r| (r.t_s, r.y_d_recorded_m * 1e3)).collect(),
+            points: replay
+                .rows
+                .iter()
+                .map(|r| (r.t_s, r.y_d_recorded_m * 1e3))
+                .collect(),
         },
         Series {
             label: "y_d replayed",
             color: REPLAYED,
-            points: replay.rows.iter().map(|r| (r.t_s, r.y_d_replayed_m * 1e3)).collect(),
+            points: replay
+                .rows
+                .iter()
+                .map(|r| (r.t_s, r.y_d_replayed_m * 1e3))
+                .collect(),
         },
     ];
     written.push(write_chart(
@@ -128,13 +136,23 @@ pub fn write_closed_loop(
     {
         let file = std::fs::File::create(&path).map_err(io_error(&path))?;
         let mut out = std::io::BufWriter::new(file);
-        writeln!(out, "cycle,t_s,y_d_m,y_recorded_m,y_simulated_m,u_recorded,u_simulated,state")
-            .map_err(io_error(&path))?;
+        writeln!(
+            out,
+            "cycle,t_s,y_d_m,y_recorded_m,y_simulated_m,u_recorded,u_simulated,state"
+        )
+        .map_err(io_error(&path))?;
         for r in &what_if.rows {
             writeln!(
                 out,
                 "{},{},{},{},{},{},{},{}",
-                r.cycle, r.t_s, r.y_d_m, r.y_recorded_m, r.y_simulated_m, r.u_recorded, r.u_simulated, r.state
+                r.cycle,
+                r.t_s,
+                r.y_d_m,
+                r.y_recorded_m,
+                r.y_simulated_m,
+                r.u_recorded,
+                r.u_simulated,
+                r.state
             )
             .map_err(io_error(&path))?;
         }
@@ -163,7 +181,10 @@ pub fn write_closed_loop(
         Series {
             label: "y simulated (what-if)",
             color: SIMULATED,
-            points: rows.iter().map(|r| (r.t_s, r.y_simulated_m * 1e3)).collect(),
+            points: rows
+                .iter()
+                .map(|r| (r.t_s, r.y_simulated_m * 1e3))
+                .collect(),
         },
     ];
     written.push(write_chart(

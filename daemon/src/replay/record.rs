@@ -11,20 +11,8 @@ use shm_schema::{Keyframe, LoopInput, SCHEMA_VERSION};
 use crate::config::DaemonConfig;
 use crate::control_loop::LoopState;
 use crate::port::{CycleInputs, DaqHealth, OutputStatus, SampleFault};
-use crate::service::RingSample;
+use crate::rings::{KeyframeSlot, RingSample};
 use pneumatics::Measurement;
-
-/// The loop's state between two cycles as the RT thread hands it over.
-#[derive(Debug, Clone, Copy)]
-pub struct KeyframeSlot {
-    /// Executed cycles before the state.
-    pub sequence: u64,
-    /// The state.
-    pub state: LoopState,
-}
-
-/// Capacity of the RT -> service keyframe ring.
-pub const KEYFRAME_RING_CAPACITY: usize = 4;
 
 /// Why a keyframe could not be made or read.
 #[derive(Debug, thiserror::Error)]
@@ -106,8 +94,14 @@ fn health_bits(inputs: &CycleInputs) -> u32 {
     set(h.emergency_code.is_some(), health::EMERGENCY);
     set(h.emergency_active, health::EMERGENCY_ACTIVE);
     set(h.output_status.is_some(), health::OUTPUT_STATUS);
-    set(h.output_status.is_some_and(|o| o.enabled), health::OUTPUT_ENABLED);
-    set(h.output_status.is_some_and(|o| o.safe_state), health::OUTPUT_SAFE_STATE);
+    set(
+        h.output_status.is_some_and(|o| o.enabled),
+        health::OUTPUT_ENABLED,
+    );
+    set(
+        h.output_status.is_some_and(|o| o.safe_state),
+        health::OUTPUT_SAFE_STATE,
+    );
     set(h.foreign_rpdo, health::FOREIGN_RPDO);
     set(inputs.sample_time_ns.is_some(), health::SAMPLE_TIME);
     bits
@@ -170,10 +164,12 @@ pub fn cycle_inputs(input: &LoopInput) -> Result<CycleInputs, BadInput> {
     let bits = input.health;
     let on = |bit: u32| bits & bit != 0;
     let emergency_code = if on(health::EMERGENCY) {
-        Some(
-            u16::try_from(input.emergency_code)
-                .map_err(|_| bad(format!("emergency_code {} is not 16 bits", input.emergency_code)))?,
-        )
+        Some(u16::try_from(input.emergency_code).map_err(|_| {
+            bad(format!(
+                "emergency_code {} is not 16 bits",
+                input.emergency_code
+            ))
+        })?)
     } else {
         None
     };
@@ -210,7 +206,10 @@ pub struct ReplayTap {
 
 impl ReplayTap {
     /// A tap on `keyframes` for a run of `config`.
-    pub fn new(keyframes: rtrb::Consumer<KeyframeSlot>, config: &DaemonConfig) -> Result<Self, KeyframeError> {
+    pub fn new(
+        keyframes: rtrb::Consumer<KeyframeSlot>,
+        config: &DaemonConfig,
+    ) -> Result<Self, KeyframeError> {
         Ok(Self {
             keyframes,
             config_toml: config_text(config)?,

@@ -327,7 +327,9 @@ fn logs_cell(run: &Run, expected_flag: Option<&str>) -> (String, bool) {
     } else {
         text.push_str(&format!(
             "; REPLAY NOT IDENTICAL ({} of {replayed} cycles differ, first {}, {} not replayed)",
-            run.replay["cycles_differing"], run.replay["first_difference"], run.replay["recorded_cycles_not_replayed"]
+            run.replay["cycles_differing"],
+            run.replay["first_difference"],
+            run.replay["recorded_cycles_not_replayed"]
         ));
         ok = false;
     }
