@@ -271,8 +271,13 @@ pub fn run(
 
     let (mut rt_rings, service_rings) =
         rings(config.shm.keyframe_interval_cycles(config.loop_.period_s()));
-    let replay_tap =
-        ReplayTap::new(service_rings.keyframes, config).context("the config for the keyframes")?;
+    // the replay records are not a protection: a config they cannot carry (a bug) runs
+    // without keyframes, loudly, rather than not at all
+    let replay_tap = ReplayTap::new(service_rings.keyframes, config)
+        .inspect_err(|error| {
+            tracing::error!(%error, "no keyframes: the logs of this run will not be replayable (docs/replay.md)");
+        })
+        .ok();
     let (origin_tx, origin_rx) = std::sync::mpsc::channel::<Result<u64, String>>();
 
     let rt_config = config.realtime.clone();
@@ -361,8 +366,10 @@ pub fn run(
         limits,
         origin_ns,
         period_ns,
-    )
-    .with_replay(replay_tap);
+    );
+    if let Some(tap) = replay_tap {
+        service = service.with_replay(tap);
+    }
     // the RT thread ends on a stop request or at the end of --duration
     let rt_watch = Arc::clone(&status);
     let finished = std::thread::Builder::new()

@@ -305,3 +305,44 @@ fn a_gap_in_the_inputs_resumes_at_the_next_keyframe_and_is_counted() {
         s.note
     );
 }
+
+#[test]
+fn a_keyframe_of_the_shipped_configs_fits_with_room_to_spare() {
+    use pneuma_daemon::replay::record::{config_text, encode_state, keyframe_config};
+    use pneuma_daemon::rings::KeyframeSlot;
+    for text in [
+        include_str!("../pneumad.example.toml"),
+        include_str!("../pneumad.cia401.example.toml"),
+    ] {
+        let (config, problems) = pneuma_daemon::DaemonConfig::parse_run_file(text).unwrap();
+        assert!(problems.is_empty(), "{problems:?}");
+        let toml = config_text(&config).unwrap();
+        assert_eq!(keyframe_config(toml.as_bytes()).unwrap(), config, "the config round-trips");
+        let control =
+            ControlLoop::new(&config, FaultyDaq::quiet(), SimulatedClock::default()).unwrap();
+        let state = encode_state(&control.keyframe()).unwrap();
+        let slot = KeyframeSlot {
+            sequence: 0,
+            state: control.keyframe(),
+        };
+        pneuma_daemon::replay::record::keyframe(&slot, 0, &toml).unwrap();
+        let used = toml.len() + state.len();
+        testkit::report::measured(
+            "replay",
+            &format!("keyframe: config {} B + state {} B of {}", toml.len(), state.len(), shm_schema::replay::KEYFRAME_BYTES),
+        );
+        assert!(used * 2 < shm_schema::replay::KEYFRAME_BYTES, "{used} bytes");
+    }
+}
+
+impl FaultyDaq {
+    /// The reference plant without faults.
+    fn quiet() -> Self {
+        let file = scenario("paper-prop-under50-estimated").expect("scenario");
+        Self {
+            inner: SimulatedDaq::new(file.plant, file.simulation.measurement, 1, 0.001).unwrap(),
+            lost: 0..0,
+            breach_from: u64::MAX,
+        }
+    }
+}

@@ -380,7 +380,7 @@ pub struct KeyframeSubscriber {
 }
 
 impl KeyframeSubscriber {
-    /// The next buffered keyframe (boxed: 32 KiB); `None` when empty.
+    /// The next buffered keyframe (boxed: 16 KiB); `None` when empty.
     pub fn receive(&self) -> Result<Option<Box<Keyframe>>, ShmError> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => {

@@ -16,7 +16,7 @@ use crate::names::SCHEMA_VERSION;
 pub const COMMANDS_PER_CYCLE: usize = 2;
 
 /// Bytes of a [`Keyframe`]'s payload (the config's TOML and the encoded loop state).
-pub const KEYFRAME_BYTES: usize = 32 * 1024;
+pub const KEYFRAME_BYTES: usize = 16 * 1024;
 
 /// [`LoopInput::read_status`]: the sample was good.
 pub const READ_OK: u32 = 0;
