@@ -280,6 +280,22 @@ mod tests {
             .collect()
     }
 
+    /// The position window's bounds scale with the stroke (a 0.5 m cylinder: -25 mm and
+    /// 525 mm), not only at the default 1 m where x and / agree.
+    #[test]
+    fn the_position_bounds_scale_with_the_stroke() {
+        let with = |min: f64, max: f64| {
+            refused(|c| {
+                c.cylinder.stroke_m = 0.5;
+                c.limits.position_min_m = min;
+                c.limits.position_max_m = max;
+            })
+        };
+        assert!(with(-0.025, 0.525).is_empty(), "{:?}", with(-0.025, 0.525));
+        assert!(with(-0.03, 0.5).contains(&"limits.position_min_m".to_string()));
+        assert!(with(0.0, 0.53).contains(&"limits.position_max_m".to_string()));
+    }
+
     /// A protection named twice stays off (a set, not a toggle), and the names serialize
     /// back: the config a replay log carries (its TOML) keeps what was switched off.
     #[test]
