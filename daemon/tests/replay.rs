@@ -317,7 +317,11 @@ fn a_keyframe_of_the_shipped_configs_fits_with_room_to_spare() {
         let (config, problems) = pneuma_daemon::DaemonConfig::parse_run_file(text).unwrap();
         assert!(problems.is_empty(), "{problems:?}");
         let toml = config_text(&config).unwrap();
-        assert_eq!(keyframe_config(toml.as_bytes()).unwrap(), config, "the config round-trips");
+        assert_eq!(
+            keyframe_config(toml.as_bytes()).unwrap(),
+            config,
+            "the config round-trips"
+        );
         let control =
             ControlLoop::new(&config, FaultyDaq::quiet(), SimulatedClock::default()).unwrap();
         let state = encode_state(&control.keyframe()).unwrap();
@@ -329,9 +333,17 @@ fn a_keyframe_of_the_shipped_configs_fits_with_room_to_spare() {
         let used = toml.len() + state.len();
         testkit::report::measured(
             "replay",
-            &format!("keyframe: config {} B + state {} B of {}", toml.len(), state.len(), shm_schema::replay::KEYFRAME_BYTES),
+            &format!(
+                "keyframe: config {} B + state {} B of {}",
+                toml.len(),
+                state.len(),
+                shm_schema::replay::KEYFRAME_BYTES
+            ),
         );
-        assert!(used * 2 < shm_schema::replay::KEYFRAME_BYTES, "{used} bytes");
+        assert!(
+            used * 2 < shm_schema::replay::KEYFRAME_BYTES,
+            "{used} bytes"
+        );
     }
 }
 

@@ -37,12 +37,32 @@ pub fn register_font(font: Option<&Path>) -> anyhow::Result<PathBuf> {
     Ok(path)
 }
 
-/// The figures `pneumad simulate` reports with its plots, from the recorded samples: the largest
-/// |y - y_d| after the first 2 s of the recording [mm] and the total variation of u after 2 s
-/// (sum of |u_k - u_k-1|, the chattering measure).
+/// Settling time after the arm that the tracking figures leave out, s: the window of
+/// `pneumad simulate`'s and `pneumad run --stats-json`'s `*_after_2s` figures.
+pub const SETTLING_S: f64 = 2.0;
+
+/// When the settled part of the recording starts: [`SETTLING_S`] after the first Running
+/// sample (the arm), `None` when the axis never ran.
+pub fn settled_from_s(samples: &[StateSample]) -> Option<f64> {
+    let running = shm_schema::MachineState::Running as u32;
+    let armed = samples.iter().find(|s| s.machine_state == running)?.t_s;
+    Some(armed + SETTLING_S)
+}
+
+/// The figures `pneumad simulate` and `pneumad run` report, from the recorded samples, with the
+/// same definition as the daemon's `--stats-json`: over the Running samples from
+/// [`SETTLING_S`] after the arm that had a good sample (a cycle whose `missed_samples` count
+/// went up held the last reading while y_d moved on), the largest |y - y_d| [mm]; and the
+/// total variation of u over them (sum of |u_k - u_k-1|, the chattering measure).
 pub fn tracking_figures(samples: &[StateSample]) -> Option<(f64, f64)> {
-    let start = samples.first()?.t_s + 2.0;
-    let settled: Vec<&StateSample> = samples.iter().filter(|s| s.t_s >= start).collect();
+    let start = settled_from_s(samples)?;
+    let running = shm_schema::MachineState::Running as u32;
+    let settled: Vec<&StateSample> = samples
+        .windows(2)
+        .filter(|pair| pair[1].missed_samples == pair[0].missed_samples)
+        .map(|pair| &pair[1])
+        .filter(|s| s.t_s >= start && s.machine_state == running)
+        .collect();
     if settled.is_empty() {
         return None;
     }
@@ -100,6 +120,19 @@ pub fn plot_samples(
 ) -> anyhow::Result<()> {
     anyhow::ensure!(!samples.is_empty(), "no state samples to plot");
     let points = decimate(samples, 4000);
+    let settled_from = settled_from_s(samples);
+    // the error panel is scaled to the settled error (the start-up transient of up to the
+    // stroke would flatten a millimetre-sized error), the transient marked by a line
+    let settled_error_mm = settled_from.and_then(|from| {
+        let (low, high) = samples
+            .iter()
+            .filter(|s| s.t_s >= from && s.tracking_error.is_finite())
+            .map(|s| 1e3 * s.tracking_error)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                (lo.min(v), hi.max(v))
+            });
+        low.is_finite().then_some((low, high))
+    });
     let panels: Vec<(&str, Vec<Series>)> = vec![
         (
             "position [m]",
@@ -143,14 +176,18 @@ pub fn plot_samples(
     root.fill(&WHITE)?;
     let root = root.titled(title, ("sans-serif", 22))?;
     let areas = root.split_evenly((panels.len(), 1));
-    for (area, (y_label, lines)) in areas.iter().zip(&panels) {
-        let (mut low, mut high) = lines
-            .iter()
-            .flat_map(|line| line.points.iter().map(|(_, v)| *v))
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-                (lo.min(v), hi.max(v))
-            });
+    for (index, (area, (y_label, lines))) in areas.iter().zip(&panels).enumerate() {
+        let error_panel = index == 1;
+        let (mut low, mut high) = match (error_panel, settled_error_mm) {
+            (true, Some(range)) => range,
+            _ => lines
+                .iter()
+                .flat_map(|line| line.points.iter().map(|(_, v)| *v))
+                .filter(|v| v.is_finite())
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                    (lo.min(v), hi.max(v))
+                }),
+        };
         if !low.is_finite() {
             (low, high) = (-1.0, 1.0);
         }
@@ -169,13 +206,26 @@ pub fn plot_samples(
             .label_style(("sans-serif", 13))
             .axis_desc_style(("sans-serif", 14))
             .draw()?;
+        let (y_low, y_high) = (low - pad, high + pad);
+        if let (true, Some(from), Some(_)) = (error_panel, settled_from, settled_error_mm) {
+            let grey = RGBColor(120, 120, 120);
+            chart
+                .draw_series(std::iter::once(PathElement::new(
+                    vec![(from, y_low), (from, y_high)],
+                    grey.stroke_width(1),
+                )))?
+                .label(format!("settled from here ({SETTLING_S} s after the arm; before: transient, off scale)"))
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], grey));
+        }
         for line in lines {
             let color = line.color;
+            // clipped to the panel (the transient of the error panel runs off its scale)
+            let clipped = line
+                .points
+                .iter()
+                .map(|&(t, v)| (t, v.clamp(y_low, y_high)));
             chart
-                .draw_series(LineSeries::new(
-                    line.points.iter().copied(),
-                    color.stroke_width(2),
-                ))?
+                .draw_series(LineSeries::new(clipped, color.stroke_width(2)))?
                 .label(line.label.clone())
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
@@ -207,7 +257,7 @@ pub fn plot_file(
     let (topic, samples) =
         read_state_samples(&bytes).with_context(|| format!("reading {}", input.display()))?;
     let figures = tracking_figures(&samples).map_or(String::new(), |(error_mm, variation)| {
-        format!("; after 2 s: max |y - y_d| {error_mm:.2} mm, total variation of u {variation:.1}")
+        format!("; {SETTLING_S} s after the arm: max |y - y_d| {error_mm:.2} mm, total variation of u {variation:.1}")
     });
     let title = format!("{topic}  ({} samples{figures})", samples.len());
     plot_samples(&samples, &title, out, width, height)?;
@@ -219,20 +269,32 @@ mod tests {
     use super::*;
 
     #[test]
-    fn tracking_figures_skip_the_first_two_seconds() {
-        let samples: Vec<StateSample> = (0..4000)
+    fn tracking_figures_count_from_two_seconds_after_the_arm() {
+        // Ready for 0.5 s, then Running: the figures start at 2.5 s, not at 2 s
+        let running = shm_schema::MachineState::Running as u32;
+        let samples: Vec<StateSample> = (0..4500)
             .map(|cycle| StateSample {
                 cycle,
                 t_s: cycle as f64 * 1e-3,
-                tracking_error: if cycle < 2000 { 0.1 } else { 0.004 },
+                machine_state: if cycle < 500 { 2 } else { running },
+                tracking_error: if cycle < 2500 { 0.1 } else { 0.004 },
                 u: if cycle % 2 == 0 { 0.5 } else { -0.5 },
                 ..Default::default()
             })
             .collect();
+        assert_eq!(settled_from_s(&samples), Some(2.5));
         let (error_mm, variation) = tracking_figures(&samples).unwrap();
-        assert!((error_mm - 4.0).abs() < 1e-9);
-        assert!((variation - 1999.0).abs() < 1e-9);
-        assert_eq!(tracking_figures(&samples[..100]), None);
+        assert!((error_mm - 4.0).abs() < 1e-9, "{error_mm}");
+        assert!((variation - 1999.0).abs() < 1e-9, "{variation}");
+        assert_eq!(tracking_figures(&samples[..100]), None, "never Running");
+        assert_eq!(tracking_figures(&samples[..2000]), None, "not settled yet");
+        // a held sample (missed_samples up by one) is left out, as the daemon leaves it out
+        let mut held = samples.clone();
+        held[3000].tracking_error = 0.05;
+        for later in &mut held[3000..] {
+            later.missed_samples = 1;
+        }
+        assert!((tracking_figures(&held).unwrap().0 - 4.0).abs() < 1e-9);
     }
 
     #[test]
