@@ -291,6 +291,28 @@ fn the_overrun_tolerance_is_exclusive() {
     assert!(lp.state.machine.faults().contains(FaultFlags::OVERRUNS));
 }
 
+/// A cycle that ends exactly at the next deadline is on time; one nanosecond later is an
+/// overrun, which skip-missed counts and steps past.
+#[test]
+fn a_cycle_ending_at_the_next_deadline_is_not_an_overrun() {
+    use crate::replay::ReplayClock;
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let daq = FixedDaq {
+        drop_from: u64::MAX,
+        writes: 0,
+        safes: 0,
+    };
+    let period_ns = u64::from(cfg.loop_.period_us) * 1000;
+    let mut lp = ControlLoop::new_running(&cfg, daq, ReplayClock::default()).unwrap();
+    lp.clock_mut().load(0, period_ns);
+    let s = lp.run_cycle();
+    assert_eq!((s.overruns, lp.next_cycle()), (0, 1), "ends at the deadline: on time");
+    lp.clock_mut().load(0, period_ns + 1);
+    let s = lp.run_cycle();
+    assert_eq!((s.overruns, lp.next_cycle()), (1, 3), "1 ns late: the next deadline skipped");
+}
+
 /// A DAQ whose sample clock stands still or steps back (a broken DAQ clock): the controller
 /// integrates over the nominal period, never over zero or a wrapped interval.
 struct StuckClockDaq {
