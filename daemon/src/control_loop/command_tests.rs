@@ -189,3 +189,44 @@ fn a_gain_set_applies_whole_and_ramps_while_running() {
     assert_eq!(lp.apply_command(kd), Ok(()));
     assert_eq!(lp.controller().settings().controller.k_d_n_s_per_m, 120.0);
 }
+
+/// Every gain of a ramp moves linearly from its old to its new value (none jumps to its
+/// target at the start), and the ramp ends at the target.
+#[test]
+fn every_gain_of_a_ramp_moves_linearly() {
+    use pneumatics::ControllerConfig;
+    let from = ControllerConfig::default();
+    let to = ControllerConfig {
+        k_d_n_s_per_m: from.k_d_n_s_per_m * 2.0,
+        lambda_per_s: from.lambda_per_s * 2.0,
+        k_p_per_s: from.k_p_per_s * 2.0,
+        vs_gain_pa_per_s: from.vs_gain_pa_per_s * 2.0,
+        vs_boundary_layer_pa: from.vs_boundary_layer_pa * 2.0,
+        ..from
+    };
+    let ramp = commands::GainRamp {
+        from,
+        to,
+        start_cycle: 100,
+        cycles: 10,
+    };
+    let mid = ramp.at(105);
+    let half = |a: f64, b: f64| (a + b) / 2.0;
+    assert_eq!(
+        mid.k_d_n_s_per_m,
+        half(from.k_d_n_s_per_m, to.k_d_n_s_per_m)
+    );
+    assert_eq!(mid.lambda_per_s, half(from.lambda_per_s, to.lambda_per_s));
+    assert_eq!(mid.k_p_per_s, half(from.k_p_per_s, to.k_p_per_s));
+    assert_eq!(
+        mid.vs_gain_pa_per_s,
+        half(from.vs_gain_pa_per_s, to.vs_gain_pa_per_s)
+    );
+    assert_eq!(
+        mid.vs_boundary_layer_pa,
+        half(from.vs_boundary_layer_pa, to.vs_boundary_layer_pa)
+    );
+    assert_eq!(ramp.at(99), from, "before the start");
+    assert_eq!(ramp.at(110), to, "at the end");
+    assert!(!ramp.done(109) && ramp.done(110));
+}

@@ -307,10 +307,38 @@ fn a_cycle_ending_at_the_next_deadline_is_not_an_overrun() {
     let mut lp = ControlLoop::new_running(&cfg, daq, ReplayClock::default()).unwrap();
     lp.clock_mut().load(0, period_ns);
     let s = lp.run_cycle();
-    assert_eq!((s.overruns, lp.next_cycle()), (0, 1), "ends at the deadline: on time");
+    assert_eq!(
+        (s.overruns, lp.next_cycle()),
+        (0, 1),
+        "ends at the deadline: on time"
+    );
     lp.clock_mut().load(0, period_ns + 1);
     let s = lp.run_cycle();
-    assert_eq!((s.overruns, lp.next_cycle()), (1, 3), "1 ns late: the next deadline skipped");
+    assert_eq!(
+        (s.overruns, lp.next_cycle()),
+        (1, 3),
+        "1 ns late: the next deadline skipped"
+    );
+}
+
+/// Under catch-up every late cycle counts one overrun and no deadline is skipped.
+#[test]
+fn catch_up_counts_each_late_cycle_and_runs_every_deadline() {
+    use crate::replay::ReplayClock;
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    cfg.loop_.overrun_policy = OverrunPolicy::CatchUp;
+    let daq = FixedDaq {
+        drop_from: u64::MAX,
+        writes: 0,
+        safes: 0,
+    };
+    let period_ns = u64::from(cfg.loop_.period_us) * 1000;
+    let mut lp = ControlLoop::new_running(&cfg, daq, ReplayClock::default()).unwrap();
+    lp.clock_mut().load(0, 3 * period_ns);
+    let overruns: Vec<u64> = (0..3).map(|_| lp.run_cycle().overruns).collect();
+    assert_eq!(overruns, vec![1, 2, 3]);
+    assert_eq!(lp.next_cycle(), 3, "every deadline run, late");
 }
 
 /// A DAQ whose sample clock stands still or steps back (a broken DAQ clock): the controller
