@@ -15,7 +15,6 @@
 //!   both in [`crate::sim_trace`], re-exported here); [`write_outputs`] writes `trace.csv`,
 //!   `summary.json`, `config.toml` and the PNG plots ([`crate::plots`]).
 
-use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use plant_emulator::{Plant, PlantSignals, PlantState, SensorModel};
@@ -26,7 +25,7 @@ use crate::clock::SimulatedClock;
 use crate::config::{ConfigError, MeasurementMode, SimulationFile};
 use crate::control_loop::ControlLoop;
 use crate::port::{CycleSample, DaqPort, SampleFault, ValveCommand};
-use crate::sim_trace::summarize;
+use crate::sim_trace::{summarize, write_file};
 // The trace and summary types, at their old paths (`sim::Summary`, `sim::trace_csv`, ...).
 pub use crate::sim_trace::{
     trace_csv, OutputError, SimulationResult, Summary, TraceRow, TRACE_HEADER,
@@ -279,16 +278,6 @@ pub fn trace_row(lp: &SimulatedLoop, sample: CycleSample) -> TraceRow {
         true_regressors: sig.map_or([0.0; 4], |s| s.regressors),
         true_q_kgps: sig.map_or(REFERENCE_FLOW_MAXIMA, |s| s.flow_maxima),
     }
-}
-
-fn write_file(path: &Path, bytes: &[u8]) -> Result<(), OutputError> {
-    let io = |source| OutputError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let mut f = std::fs::File::create(path).map_err(io)?;
-    f.write_all(bytes).map_err(io)?;
-    Ok(())
 }
 
 /// Writes `trace.csv`, `summary.json`, `config.toml` (every key the run used) and the PNG plots

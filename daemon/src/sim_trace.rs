@@ -279,3 +279,11 @@ pub enum OutputError {
         message: String,
     },
 }
+
+/// Writes `bytes` to `path` (the files of `pneumad simulate` and `pneumad replay`).
+pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<(), OutputError> {
+    std::fs::write(path, bytes).map_err(|source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}

@@ -21,8 +21,8 @@ pub const HISTOGRAM_BOUND_US: usize = 10_000;
 pub const OVERFLOW_CYCLES_KEPT: usize = 64;
 /// Fault records kept (later ones are counted, not listed).
 pub const FAULTS_KEPT: usize = 64;
-/// Trajectory time after which the tracking error counts, s.
-pub const TRACKING_WINDOW_START_S: f64 = 2.0;
+/// Trajectory time after which the tracking error counts, s (shared with the logger's plot).
+pub use shm_schema::state::TRACKING_WINDOW_START_S;
 
 /// One fault latched during the run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -39,7 +39,7 @@ pub fn register_font(font: Option<&Path>) -> anyhow::Result<PathBuf> {
 
 /// Settling time after the arm that the tracking figures leave out, s: the window of
 /// `pneumad simulate`'s and `pneumad run --stats-json`'s `*_after_2s` figures.
-pub const SETTLING_S: f64 = 2.0;
+pub use shm_schema::state::TRACKING_WINDOW_START_S as SETTLING_S;
 
 /// When the settled part of the recording starts: [`SETTLING_S`] after the first Running
 /// sample (the arm), `None` when the axis never ran.

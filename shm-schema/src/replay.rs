@@ -279,10 +279,11 @@ pub struct KeyframeMessage {
 impl KeyframeMessage {
     /// The log form of `keyframe` (a config that is not UTF-8 is kept lossily).
     pub fn of(keyframe: &Keyframe) -> Self {
+        use std::fmt::Write as _;
         let state = keyframe.state();
         let mut state_hex = String::with_capacity(state.len() * 2);
         for byte in state {
-            state_hex.push_str(&format!("{byte:02x}"));
+            let _ = write!(state_hex, "{byte:02x}");
         }
         Self {
             schema_version: keyframe.schema_version,

@@ -9,6 +9,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::names::SCHEMA_VERSION;
 
+/// Time after the arm from which the tracking figures count, s: one definition for the
+/// daemon's `--stats-json` (`tracking_error_mm.max_after_2s`), `pneumad simulate`'s
+/// `*_after_2s` figures, `pneumad replay --closed-loop` and the logger's plot.
+pub const TRACKING_WINDOW_START_S: f64 = 2.0;
+
 /// The daemon's safety state machine (docs/design.md#safety-state-machine).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[repr(u32)]

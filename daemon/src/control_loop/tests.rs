@@ -10,6 +10,24 @@ struct FixedDaq {
     safes: u32,
 }
 
+impl FixedDaq {
+    /// A DAQ that never drops a sample.
+    fn steady() -> Self {
+        Self {
+            drop_from: u64::MAX,
+            writes: 0,
+            safes: 0,
+        }
+    }
+}
+
+/// The default config with the reference held (the loop's checks without a trajectory).
+fn hold_config() -> DaemonConfig {
+    let mut cfg = DaemonConfig::default();
+    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    cfg
+}
+
 impl DaqPort for FixedDaq {
     fn read(&mut self, cycle: u64) -> Result<Measurement, SampleFault> {
         if cycle >= self.drop_from {
@@ -33,8 +51,7 @@ impl DaqPort for FixedDaq {
 
 #[test]
 fn sample_loss_latches_a_fault_after_the_tolerance() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let cfg = hold_config();
     let daq = FixedDaq {
         drop_from: 5,
         writes: 0,
@@ -93,8 +110,7 @@ impl DaqPort for ScriptedDaq {
 
 #[test]
 fn boot_waits_for_the_daq_arms_once_and_an_emcy_makes_the_valve_safe() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let cfg = hold_config();
     let daq = ScriptedDaq {
         cycle: 0,
         alive_from: 3,
@@ -155,11 +171,7 @@ impl CycleClock for SlowClock {
 #[test]
 fn overruns_skip_missed_deadlines() {
     let cfg = DaemonConfig::default();
-    let daq = FixedDaq {
-        drop_from: u64::MAX,
-        writes: 0,
-        safes: 0,
-    };
+    let daq = FixedDaq::steady();
     let mut lp = ControlLoop::new_running(&cfg, daq, SlowClock { now: 0 }).unwrap();
     let s = lp.run_cycle();
     assert_eq!(s.execution_ns, 2_500_000);
@@ -187,13 +199,8 @@ fn the_first_fault_name_follows_the_schemas_order() {
 /// cycle, whatever the state.
 #[test]
 fn make_safe_commands_the_safe_valve_outside_a_cycle() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
-    let daq = FixedDaq {
-        drop_from: u64::MAX,
-        writes: 0,
-        safes: 0,
-    };
+    let cfg = hold_config();
+    let daq = FixedDaq::steady();
     let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
     for _ in 0..3 {
         lp.run_cycle();
@@ -208,8 +215,7 @@ fn make_safe_commands_the_safe_valve_outside_a_cycle() {
 /// samples are checked (Ready, Running), none in Fault.
 #[test]
 fn time_run_time_and_missed_samples_are_counted_per_cycle() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let cfg = hold_config();
     let period_s = cfg.loop_.period_s();
     let daq = FixedDaq {
         drop_from: 5,
@@ -236,14 +242,9 @@ fn time_run_time_and_missed_samples_are_counted_per_cycle() {
 /// no rounding).
 #[test]
 fn the_following_error_limit_is_exclusive() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let mut cfg = hold_config();
     cfg.limits.max_following_error_m = 0.125;
-    let daq = FixedDaq {
-        drop_from: u64::MAX,
-        writes: 0,
-        safes: 0,
-    };
+    let daq = FixedDaq::steady();
     let lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
     let at_rest = |position_m: f64| Measurement {
         position_m,
@@ -273,13 +274,8 @@ fn the_following_error_limit_is_exclusive() {
 /// `overruns`.
 #[test]
 fn the_overrun_tolerance_is_exclusive() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
-    let daq = FixedDaq {
-        drop_from: u64::MAX,
-        writes: 0,
-        safes: 0,
-    };
+    let cfg = hold_config();
+    let daq = FixedDaq::steady();
     let mut lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
     lp.run_cycle();
     lp.state.consecutive_overruns = lp.max_consecutive_overruns;
@@ -296,13 +292,8 @@ fn the_overrun_tolerance_is_exclusive() {
 #[test]
 fn a_cycle_ending_at_the_next_deadline_is_not_an_overrun() {
     use crate::replay::ReplayClock;
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
-    let daq = FixedDaq {
-        drop_from: u64::MAX,
-        writes: 0,
-        safes: 0,
-    };
+    let cfg = hold_config();
+    let daq = FixedDaq::steady();
     let period_ns = u64::from(cfg.loop_.period_us) * 1000;
     let mut lp = ControlLoop::new_running(&cfg, daq, ReplayClock::default()).unwrap();
     lp.clock_mut().load(0, period_ns);
@@ -325,14 +316,9 @@ fn a_cycle_ending_at_the_next_deadline_is_not_an_overrun() {
 #[test]
 fn catch_up_counts_each_late_cycle_and_runs_every_deadline() {
     use crate::replay::ReplayClock;
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let mut cfg = hold_config();
     cfg.loop_.overrun_policy = OverrunPolicy::CatchUp;
-    let daq = FixedDaq {
-        drop_from: u64::MAX,
-        writes: 0,
-        safes: 0,
-    };
+    let daq = FixedDaq::steady();
     let period_ns = u64::from(cfg.loop_.period_us) * 1000;
     let mut lp = ControlLoop::new_running(&cfg, daq, ReplayClock::default()).unwrap();
     lp.clock_mut().load(0, 3 * period_ns);
@@ -372,8 +358,7 @@ impl DaqPort for StuckClockDaq {
 
 #[test]
 fn a_standing_or_backward_sample_clock_integrates_over_the_period() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
+    let cfg = hold_config();
     let period_s = cfg.loop_.period_s();
     let daq = StuckClockDaq {
         // forward one period, stands still, steps back
@@ -392,13 +377,8 @@ fn a_standing_or_backward_sample_clock_integrates_over_the_period() {
 /// `pressure_limit`, the other in range or not.
 #[test]
 fn one_chamber_out_of_its_pressure_range_is_a_pressure_limit() {
-    let mut cfg = DaemonConfig::default();
-    cfg.trajectory.kind = pneumatics::TrajectoryKind::Hold;
-    let daq = FixedDaq {
-        drop_from: u64::MAX,
-        writes: 0,
-        safes: 0,
-    };
+    let cfg = hold_config();
+    let daq = FixedDaq::steady();
     let lp = ControlLoop::new_running(&cfg, daq, SimulatedClock::default()).unwrap();
     let too_high = cfg.limits.max_pressure_pa * 1.01;
     let chambers = |p1: f64, p2: f64| Measurement {

@@ -58,11 +58,6 @@ impl Recorder {
         );
     }
 
-    /// The log so far.
-    pub fn log(&self) -> &RunLog {
-        &self.log
-    }
-
     /// The log.
     pub fn finish(self) -> RunLog {
         self.log

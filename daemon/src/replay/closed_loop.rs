@@ -10,16 +10,15 @@ use std::time::Instant;
 use plant_emulator::PlantConfig;
 use pneumatics::Measurement;
 use serde::Serialize;
-use shm_schema::RejectReason;
 
-use super::engine::{apply_overrides, resume_with, ReplayError};
+use super::engine::{apply_overrides, replay_cycle, resume_with, ReplayError};
 use super::log::RunLog;
-use super::port::ReplayClock;
-use super::record::{cycle_inputs, keyframe_config, BadInput};
+use super::port::{RecordedInputs, ReplayClock};
+use super::record::{cycle_inputs, keyframe_config};
 use crate::config::MeasurementMode;
 use crate::control_loop::ControlLoop;
 use crate::port::{CycleInputs, DaqHealth, DaqPort, SampleFault, ValveCommand};
-use crate::service::{state_sample, RingSample};
+use crate::service::state_sample;
 use crate::sim::SimulatedDaq;
 
 /// The plant's measurement, with the recorded cycle's validity, health and sample time.
@@ -28,12 +27,13 @@ pub struct ClosedLoopDaq {
     recorded: CycleInputs,
 }
 
-impl ClosedLoopDaq {
-    /// The recorded inputs of the next cycle.
-    pub fn load(&mut self, recorded: CycleInputs) {
+impl RecordedInputs for ClosedLoopDaq {
+    fn load(&mut self, recorded: CycleInputs) {
         self.recorded = recorded;
     }
+}
 
+impl ClosedLoopDaq {
     /// The plant.
     pub fn plant(&self) -> &SimulatedDaq {
         &self.plant
@@ -112,7 +112,8 @@ pub struct ClosedLoopSummary {
     pub max_abs_y_diff_m: f64,
     /// RMS of it, m.
     pub rms_y_diff_m: f64,
-    /// Largest |y - y_d| of the recorded run after 2 s of Running, m.
+    /// Largest |y - y_d| of the recorded run after 2 s of Running
+    /// ([`crate::stats::TRACKING_WINDOW_START_S`]), m.
     pub max_abs_tracking_error_recorded_m: f64,
     /// Largest |y - y_d| of the simulation after 2 s of Running, m.
     pub max_abs_tracking_error_simulated_m: f64,
@@ -175,33 +176,9 @@ pub fn closed_loop(log: &RunLog, options: &ClosedLoopOptions) -> Result<ClosedLo
         if options.to_cycle.is_some_and(|to| sequence > to) {
             break;
         }
-        if input.cycle != control.next_cycle() {
-            return Err(BadInput {
-                cycle: input.cycle,
-                reason: format!(
-                    "the simulated loop runs cycle {} next",
-                    control.next_cycle()
-                ),
-            }
-            .into());
-        }
-        control.daq_mut().load(cycle_inputs(input)?);
-        control
-            .clock_mut()
-            .load(input.wake_latency_ns, input.execution_ns);
-        let sample = control.run_cycle();
-        for applied in input.applied() {
-            if applied.reject_code != RejectReason::Expired as u32 {
-                if let Ok(command) = applied.request.decode() {
-                    let _ = control.apply_command(command);
-                }
-            }
-        }
-        let state = state_sample(
-            &RingSample::of(sequence, sample),
-            keyframe.origin_ns,
-            period_ns,
-        );
+        let cycle = replay_cycle(&mut control, sequence, input)?;
+        let sample = cycle.ring.sample;
+        let state = state_sample(&cycle.ring, keyframe.origin_ns, period_ns);
         let recorded: Option<Recorded> = log
             .states
             .get(&sequence)
@@ -220,7 +197,7 @@ pub fn closed_loop(log: &RunLog, options: &ClosedLoopOptions) -> Result<ClosedLo
             running += 1;
             diff_sq += diff * diff;
             max_diff = max_diff.max(diff.abs());
-            if sample.run_time_s >= 2.0 {
+            if sample.run_time_s >= crate::stats::TRACKING_WINDOW_START_S {
                 max_err_recorded = max_err_recorded.max((y_recorded - state.y_d).abs());
                 max_err_simulated = max_err_simulated.max((state.y - state.y_d).abs());
             }

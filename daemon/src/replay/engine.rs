@@ -12,11 +12,15 @@ use shm_schema::{RejectReason, StateSample};
 use shm_schema::KeyframeMessage;
 
 use super::log::RunLog;
-use super::port::{ReplayClock, ReplayDaq};
+use super::port::{RecordedInputs, ReplayClock, ReplayDaq};
 use super::record::{cycle_inputs, decode_state, keyframe_config, BadInput, KeyframeError};
 use crate::config::{ConfigError, DaemonConfig};
 use crate::control_loop::ControlLoop;
-use crate::service::{state_sample, RingSample};
+use crate::port::DaqPort;
+use crate::rings::{QueuedCommand, RingSample};
+use crate::run::rt_step;
+use crate::service::state_sample;
+use shm_schema::LoopInput;
 
 /// What to replay, and with which changes.
 #[derive(Debug, Clone, Default)]
@@ -221,6 +225,69 @@ struct RecordedCycle {
     fault_flags: u32,
 }
 
+/// One recorded cycle run again: the cycle and its commands, through the RT thread's own
+/// iteration ([`rt_step`]).
+pub(super) struct ReplayedCycle {
+    /// The cycle, with the commands applied after it and their outcomes.
+    pub ring: RingSample,
+    /// Commands applied again (the expired ones are refused again, not applied).
+    pub commands_applied: u64,
+    /// Commands whose outcome differs from the recorded one.
+    pub outcomes_differing: u64,
+}
+
+/// Runs the recorded cycle `input` (the `sequence`-th) on `control`: its inputs and timing
+/// loaded, the cycle run and the recorded commands applied after it by [`rt_step`], as the RT
+/// thread did (a recorded `expired` one is handed over already expired, so it is refused
+/// again). Errors when the log's cycles do not follow each other or a command does not decode.
+pub(super) fn replay_cycle<D: DaqPort + RecordedInputs>(
+    control: &mut ControlLoop<D, ReplayClock>,
+    sequence: u64,
+    input: &LoopInput,
+) -> Result<ReplayedCycle, BadInput> {
+    if input.cycle != control.next_cycle() {
+        return Err(BadInput {
+            cycle: input.cycle,
+            reason: format!(
+                "the replayed loop runs cycle {} next: the log's cycles do not follow each other",
+                control.next_cycle()
+            ),
+        });
+    }
+    let recorded = input.applied();
+    let mut commands = [None; shm_schema::replay::COMMANDS_PER_CYCLE];
+    let mut commands_applied = 0;
+    for (slot, applied) in commands.iter_mut().zip(recorded) {
+        let expired = applied.reject_code == RejectReason::Expired as u32;
+        let command = applied.request.decode().map_err(|e| BadInput {
+            cycle: input.cycle,
+            reason: format!("a recorded command does not decode: {e}"),
+        })?;
+        commands_applied += u64::from(!expired);
+        *slot = Some(QueuedCommand {
+            id: applied.request.request_id,
+            command,
+            expires_ns: if expired { 0 } else { u64::MAX },
+        });
+    }
+    control.daq_mut().load(cycle_inputs(input)?);
+    control
+        .clock_mut()
+        .load(input.wake_latency_ns, input.execution_ns);
+    let mut pending = commands.into_iter().flatten();
+    let ring = rt_step(control, sequence, || pending.next(), |_| {});
+    let outcomes_differing = ring.applied[..ring.applied_count as usize]
+        .iter()
+        .zip(recorded)
+        .filter(|(replayed, recorded)| replayed.reject_code != recorded.reject_code)
+        .count() as u64;
+    Ok(ReplayedCycle {
+        ring,
+        commands_applied,
+        outcomes_differing,
+    })
+}
+
 /// A loop over `daq` resumed from `keyframe` with `config` (overrides adopted).
 pub(super) fn resume_with<D: crate::port::DaqPort>(
     keyframe: &KeyframeMessage,
@@ -267,11 +334,7 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
         .unwrap_or(0)
         .max(log.states.keys().next().copied().unwrap_or(0));
     let recorded_config = keyframe_config(keyframe.config_toml.as_bytes())?;
-    let config = if options.overrides.is_empty() {
-        recorded_config.clone()
-    } else {
-        apply_overrides(&keyframe.config_toml, &options.overrides)?
-    };
+    let config = apply_overrides(&keyframe.config_toml, &options.overrides)?;
     let period_ns = u64::from(config.loop_.period_us) * 1000;
     let (mut control, controller_note) = resume(keyframe, &recorded_config, &config)?;
     let start_keyframe_cycle = keyframe.sequence;
@@ -313,43 +376,10 @@ pub fn replay(log: &RunLog, options: &ReplayOptions) -> Result<Replay, ReplayErr
             sequence = keyframe.sequence;
             continue;
         };
-        if input.cycle != control.next_cycle() {
-            return Err(BadInput {
-                cycle: input.cycle,
-                reason: format!(
-                    "the replayed loop runs cycle {} next: the log's cycles do not follow each other",
-                    control.next_cycle()
-                ),
-            }
-            .into());
-        }
-        control.daq_mut().load(cycle_inputs(input)?);
-        control
-            .clock_mut()
-            .load(input.wake_latency_ns, input.execution_ns);
-        let sample = control.run_cycle();
-        for applied in input.applied() {
-            let recorded_outcome = applied.reject_code;
-            let outcome = if recorded_outcome == RejectReason::Expired as u32 {
-                RejectReason::Expired as u32
-            } else {
-                let command = applied.request.decode().map_err(|e| BadInput {
-                    cycle: input.cycle,
-                    reason: format!("a recorded command does not decode: {e}"),
-                })?;
-                commands_applied += 1;
-                control
-                    .apply_command(command)
-                    .err()
-                    .map_or(0, |reason| reason as u32)
-            };
-            outcomes_differing += u64::from(outcome != recorded_outcome);
-        }
-        let replayed = state_sample(
-            &RingSample::of(sequence, sample),
-            keyframe.origin_ns,
-            period_ns,
-        );
+        let cycle = replay_cycle(&mut control, sequence, input)?;
+        commands_applied += cycle.commands_applied;
+        outcomes_differing += cycle.outcomes_differing;
+        let replayed = state_sample(&cycle.ring, keyframe.origin_ns, period_ns);
         if sequence < first_written {
             sequence += 1;
             continue;

@@ -1,63 +1,55 @@
 //! What `pneumad replay` writes into `--out`: `replay.csv` (a row per cycle), `summary.json`
 //! and two PNG plots, recorded against replayed.
 
-use std::io::Write as _;
+use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use plotters::style::RGBColor;
+use serde::Serialize;
 
 use super::engine::Replay;
 use crate::plots::{write_chart, Series};
-use crate::sim_trace::OutputError;
+use crate::sim_trace::{write_file, OutputError};
 
-fn io_error(path: &Path) -> impl Fn(std::io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io {
-        path: path.to_path_buf(),
+/// Creates `dir` and writes `summary.json` (pretty) into it; returns its path.
+fn write_summary(dir: &Path, summary: &impl Serialize) -> Result<PathBuf, OutputError> {
+    std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
+        path: dir.to_path_buf(),
         source,
-    }
+    })?;
+    let path = dir.join("summary.json");
+    let text = serde_json::to_string_pretty(summary).unwrap_or_default();
+    write_file(&path, format!("{text}\n").as_bytes())?;
+    Ok(path)
 }
 
 /// Writes `replay.csv`, `summary.json`, `replay_u.png` and `replay_reference.png` into `dir`
 /// (created if missing); returns the files written.
 pub fn write_replay(dir: &Path, replay: &Replay) -> Result<Vec<PathBuf>, OutputError> {
-    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
-    let mut written = Vec::new();
-
-    let path = dir.join("replay.csv");
-    {
-        let file = std::fs::File::create(&path).map_err(io_error(&path))?;
-        let mut out = std::io::BufWriter::new(file);
-        writeln!(
-            out,
-            "cycle,t_s,y_m,y_d_recorded_m,y_d_replayed_m,u_recorded,u_replayed,state_recorded,state_replayed,faults_recorded,faults_replayed,differing"
-        )
-        .map_err(io_error(&path))?;
-        for r in &replay.rows {
-            writeln!(
-                out,
-                "{},{},{},{},{},{},{},{},{},{},{},{}",
-                r.cycle,
-                r.t_s,
-                r.y_m,
-                r.y_d_recorded_m,
-                r.y_d_replayed_m,
-                r.u_recorded,
-                r.u_replayed,
-                r.state_recorded,
-                r.state_replayed,
-                r.faults_recorded,
-                r.faults_replayed,
-                r.differing.join(";")
-            )
-            .map_err(io_error(&path))?;
-        }
-        out.flush().map_err(io_error(&path))?;
+    let mut written = vec![write_summary(dir, &replay.summary)?];
+    let mut csv = String::from(
+        "cycle,t_s,y_m,y_d_recorded_m,y_d_replayed_m,u_recorded,u_replayed,state_recorded,state_replayed,faults_recorded,faults_replayed,differing\n",
+    );
+    for r in &replay.rows {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            r.cycle,
+            r.t_s,
+            r.y_m,
+            r.y_d_recorded_m,
+            r.y_d_replayed_m,
+            r.u_recorded,
+            r.u_replayed,
+            r.state_recorded,
+            r.state_replayed,
+            r.faults_recorded,
+            r.faults_replayed,
+            r.differing.join(";")
+        );
     }
-    written.push(path);
-
-    let path = dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&replay.summary).unwrap_or_default();
-    std::fs::write(&path, text + "\n").map_err(io_error(&path))?;
+    let path = dir.join("replay.csv");
+    write_file(&path, csv.as_bytes())?;
     written.push(path);
 
     const RECORDED: RGBColor = RGBColor(31, 119, 180);
@@ -130,38 +122,25 @@ pub fn write_closed_loop(
     dir: &Path,
     what_if: &super::closed_loop::ClosedLoop,
 ) -> Result<Vec<PathBuf>, OutputError> {
-    std::fs::create_dir_all(dir).map_err(io_error(dir))?;
-    let mut written = Vec::new();
-    let path = dir.join("closed_loop.csv");
-    {
-        let file = std::fs::File::create(&path).map_err(io_error(&path))?;
-        let mut out = std::io::BufWriter::new(file);
-        writeln!(
-            out,
-            "cycle,t_s,y_d_m,y_recorded_m,y_simulated_m,u_recorded,u_simulated,state"
-        )
-        .map_err(io_error(&path))?;
-        for r in &what_if.rows {
-            writeln!(
-                out,
-                "{},{},{},{},{},{},{},{}",
-                r.cycle,
-                r.t_s,
-                r.y_d_m,
-                r.y_recorded_m,
-                r.y_simulated_m,
-                r.u_recorded,
-                r.u_simulated,
-                r.state
-            )
-            .map_err(io_error(&path))?;
-        }
-        out.flush().map_err(io_error(&path))?;
+    let mut written = vec![write_summary(dir, &what_if.summary)?];
+    let mut csv =
+        String::from("cycle,t_s,y_d_m,y_recorded_m,y_simulated_m,u_recorded,u_simulated,state\n");
+    for r in &what_if.rows {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{}",
+            r.cycle,
+            r.t_s,
+            r.y_d_m,
+            r.y_recorded_m,
+            r.y_simulated_m,
+            r.u_recorded,
+            r.u_simulated,
+            r.state
+        );
     }
-    written.push(path);
-    let path = dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&what_if.summary).unwrap_or_default();
-    std::fs::write(&path, text + "\n").map_err(io_error(&path))?;
+    let path = dir.join("closed_loop.csv");
+    write_file(&path, csv.as_bytes())?;
     written.push(path);
 
     const RECORDED: RGBColor = RGBColor(31, 119, 180);

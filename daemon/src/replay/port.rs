@@ -6,12 +6,16 @@ use pneumatics::Measurement;
 
 use crate::port::{CycleClock, CycleInputs, DaqHealth, DaqPort, SampleFault, ValveCommand};
 
-/// A DAQ port that plays back one recorded cycle at a time ([`ReplayDaq::load`]).
+/// A port a replay hands each recorded cycle's inputs before the cycle runs.
+pub trait RecordedInputs {
+    /// The recorded inputs of the next cycle.
+    fn load(&mut self, inputs: CycleInputs);
+}
+
+/// A DAQ port that plays back one recorded cycle at a time ([`RecordedInputs::load`]).
 #[derive(Debug, Clone, Copy)]
 pub struct ReplayDaq {
     inputs: CycleInputs,
-    /// The last command written (what the replayed loop sent).
-    pub last_written: Option<ValveCommand>,
 }
 
 impl Default for ReplayDaq {
@@ -22,16 +26,13 @@ impl Default for ReplayDaq {
                 sample_time_ns: None,
                 health: DaqHealth::default(),
             },
-            last_written: None,
         }
     }
 }
 
-impl ReplayDaq {
-    /// The inputs the next cycle reads.
-    pub fn load(&mut self, inputs: CycleInputs) {
+impl RecordedInputs for ReplayDaq {
+    fn load(&mut self, inputs: CycleInputs) {
         self.inputs = inputs;
-        self.last_written = None;
     }
 }
 
@@ -44,13 +45,9 @@ impl DaqPort for ReplayDaq {
         self.inputs.sample_time_ns
     }
 
-    fn write(&mut self, _cycle: u64, command: ValveCommand) {
-        self.last_written = Some(command);
-    }
+    fn write(&mut self, _cycle: u64, _command: ValveCommand) {}
 
-    fn safe(&mut self) {
-        self.last_written = Some(ValveCommand::default());
-    }
+    fn safe(&mut self) {}
 
     fn health(&self) -> DaqHealth {
         self.inputs.health

@@ -5,7 +5,7 @@
 //! the service thread encodes it (CBOR: exact floats, NaN included) with the run's config
 //! (TOML) into a [`Keyframe`] and publishes it.
 
-use shm_schema::replay::{self as wire, health, AppliedCommand, COMMANDS_PER_CYCLE};
+use shm_schema::replay::{self as wire, health};
 use shm_schema::{Keyframe, LoopInput, SCHEMA_VERSION};
 
 use crate::config::DaemonConfig;
@@ -191,16 +191,12 @@ pub fn cycle_inputs(input: &LoopInput) -> Result<CycleInputs, BadInput> {
     })
 }
 
-/// An empty set of applied commands.
-pub const NO_COMMANDS: [AppliedCommand; COMMANDS_PER_CYCLE] =
-    [AppliedCommand::EMPTY; COMMANDS_PER_CYCLE];
-
 /// The service thread's end of the replay records: the keyframe ring from the RT thread and
 /// the config text every keyframe carries.
 pub struct ReplayTap {
     keyframes: rtrb::Consumer<KeyframeSlot>,
     config_toml: String,
-    published: u64,
+    /// Keyframes not published (the first says why; ShmNode counts the published ones).
     failed: u64,
 }
 
@@ -213,7 +209,6 @@ impl ReplayTap {
         Ok(Self {
             keyframes,
             config_toml: config_text(config)?,
-            published: 0,
             failed: 0,
         })
     }
@@ -225,7 +220,7 @@ impl ReplayTap {
                 .map_err(|e| e.to_string())
                 .and_then(|k| shm.publish_keyframe(&k).map_err(|e| e.to_string()));
             match result {
-                Ok(()) => self.published += 1,
+                Ok(()) => {}
                 Err(error) => {
                     self.failed += 1;
                     // the first failure says why; the rest are counted
@@ -235,10 +230,5 @@ impl ReplayTap {
                 }
             }
         }
-    }
-
-    /// Keyframes published and failed so far.
-    pub fn counts(&self) -> (u64, u64) {
-        (self.published, self.failed)
     }
 }
