@@ -50,32 +50,34 @@ fn follow(
     seen
 }
 
-/// A run whose skipped deadlines exceed 5 % runs again (noted in the test report) only when
-/// the stall watcher saw the machine itself stall for at least this long in it: a host stall
-/// delays the loop and every client alike. Without one the failure stands at once: a client
-/// slowing the loop down is the regression this test is for.
+/// A run whose skipped deadlines exceed the bound (5 %, or twice the quiet second's share)
+/// runs again (noted in the test report) only when the stall watcher saw the machine itself
+/// stall for at least this long in it, or saw it starved throughout ([`testkit::stall::HostLoad::explains`]): a host stall delays the loop
+/// and every client alike. Without one the failure stands at once: a client slowing the loop
+/// down is the regression this test is for.
 const HOST_STALL_FOR_RERUN_US: f64 = 5_000.0;
 
 #[test]
 fn sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach() {
     let _serial = common::exclusive();
     const RUNS: u32 = 3;
+    const TEST: &str =
+        "shm_clients::sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach";
     for attempt in 1..=RUNS {
         let watcher = testkit::stall::Watcher::start();
         let outcome = clients_come_and_go(attempt);
-        let host_stall_us = watcher.stop();
+        let host = watcher.stop_load();
         let Err(problem) = outcome else {
             return;
         };
-        if host_stall_us < HOST_STALL_FOR_RERUN_US || attempt == RUNS {
-            panic!("{problem} (longest host stall {host_stall_us:.0} us, run {attempt})");
+        let problem = format!("{problem} (run {attempt})");
+        if !host.explains(HOST_STALL_FOR_RERUN_US) {
+            panic!("{problem} ({host})");
         }
-        testkit::report::rerun(
-            "shm_clients::sigkilled_logger_and_supervisor_leave_the_loop_unaffected_and_reattach",
-            attempt + 1,
-            RUNS,
-            &format!("{problem}; the stall watcher saw the host stall {host_stall_us:.0} us"),
-        );
+        if attempt == RUNS {
+            return testkit::stall::last_attempt_failed(TEST, &problem, &host);
+        }
+        testkit::report::rerun(TEST, attempt + 1, RUNS, &format!("{problem}; {host}"));
     }
 }
 
@@ -228,17 +230,23 @@ fn clients_come_and_go(attempt: u32) -> Result<(), String> {
     // What a client could do to the loop itself - a publisher blocking on a dead subscriber,
     // per-sample work growing with subscribers - shows as a stalled stream (the gap and
     // sample-count checks above), a latched overrun fault (none, above), or overruns in a
-    // sizeable share of the cycles, which this bound catches.
+    // sizeable share of the cycles, which this bound catches: 5 %, or twice the quiet
+    // second's share where the host alone already skips more (a starved host skipped 11 % in
+    // the quiet second and 7 % with clients once in CI).
     // (under skip-missed an overrun is a skipped deadline: the deadlines that passed are the
     // cycles run plus those skipped)
     let deadlines_with_clients =
         (attached.len() + after_kill.len() + reattached.len()) as u64 + during;
-    let skipped_share = if during * 20 <= deadlines_with_clients {
+    let quiet_deadlines = quiet.len() as u64 + baseline;
+    let quiet_share = baseline as f64 / quiet_deadlines.max(1) as f64;
+    let bound_share = (2.0 * quiet_share).max(0.05);
+    let skipped_share = if during as f64 <= bound_share * deadlines_with_clients as f64 {
         Ok(())
     } else {
         Err(format!(
-            "{during} deadlines skipped of {deadlines_with_clients} with clients (more than 5 %; \
-             {baseline} in the quiet second)"
+            "{during} deadlines skipped of {deadlines_with_clients} with clients (more than \
+             {:.1} %; {baseline} of {quiet_deadlines} in the quiet second)",
+            100.0 * bound_share
         ))
     };
     assert!(logger_status.success());

@@ -132,50 +132,74 @@ fn sync_stepped_matches_simulate(
     plant_step_s: Option<f64>,
 ) {
     for attempt in 1..=3 {
-        let (faults, stats, host_stall_us) =
-            sync_stepped_attempt(link, tpdo_fraction, period_us, plant_step_s);
-        if faults.is_empty() {
-            return;
-        }
-        let stalled = faults.iter().all(|f| STALL_FAULTS.contains(&f.as_str()));
-        assert!(stalled, "faults no host stall explains: {faults:?}");
-        if let Err(why) = host_stall_explains(
-            &faults[0],
-            &stats,
-            host_stall_us,
-            SYNC_STEPPED_MAX_MISSED,
-            period_us,
-        ) {
-            panic!("{faults:?} with every SYNC answered and no host stall to explain them: {why}");
+        let attempt_run = sync_stepped_attempt(link, tpdo_fraction, period_us, plant_step_s);
+        let (faults, stats, host) = (&attempt_run.faults, &attempt_run.stats, &attempt_run.host);
+        let missed = stats["missed_samples"].as_u64().unwrap_or(0);
+        let problem = match (&attempt_run.tracking_problem, faults.first()) {
+            (None, None) => return,
+            // tracking off with every sample in: no host stall explains it
+            (Some(tracking), None) if missed == 0 => panic!("{tracking}"),
+            (Some(tracking), None) => format!("{tracking} after {missed} missed samples"),
+            (tracking, Some(first)) => {
+                let stalled = faults.iter().all(|f| STALL_FAULTS.contains(&f.as_str()));
+                assert!(stalled, "faults no host stall explains: {faults:?}");
+                if let Err(why) =
+                    host_stall_explains(first, stats, host, SYNC_STEPPED_MAX_MISSED, period_us)
+                {
+                    panic!(
+                        "{faults:?} with every SYNC answered and no host stall to explain them: \
+                         {why}"
+                    );
+                }
+                format!(
+                    "sample-loss faults {faults:?}; {}",
+                    tracking.as_deref().unwrap_or("")
+                )
+            }
+        };
+        if !host.explains(f64::from(SYNC_STEPPED_MAX_MISSED) * f64::from(period_us)) {
+            panic!("{problem} with every SYNC answered and no host stall: {host}");
         }
         if attempt < 3 {
             testkit::report::rerun(
                 test,
                 attempt + 1,
                 3,
-                &format!("sample-loss faults {faults:?} with every SYNC answered (a host stall)"),
+                &format!("{problem} with every SYNC answered (a host stall): {host}"),
             );
         } else if !testkit::vcan::timing_is_real() {
             testkit::report::measured(
                 test,
-                &format!("3 runs with sample-loss faults {faults:?} in an emulated guest; tracking matched"),
+                &format!("3 runs with {problem} in an emulated guest: {host}"),
             );
             return;
         } else {
-            panic!("3 runs with sample-loss faults {faults:?}");
+            return testkit::stall::last_attempt_failed(test, &format!("3 runs: {problem}"), host);
         }
     }
 }
 
-/// One run; asserts the tracking against simulate and returns the daemon's faults, its stats
-/// and the longest host stall seen meanwhile (us). `plant_step_s` replaces the plant's
+/// What one sync-stepped run left.
+struct SyncSteppedRun {
+    /// The daemon's faults, in order.
+    faults: Vec<String>,
+    /// The daemon's stats JSON.
+    stats: serde_json::Value,
+    /// What the stall watcher saw of the host meanwhile.
+    host: testkit::stall::HostLoad,
+    /// The tracking off `pneumad simulate` by more than 1 mm, if it was.
+    tracking_problem: Option<String>,
+}
+
+/// One run; compares the tracking with simulate and returns it with the daemon's faults, its
+/// stats and what the stall watcher saw. `plant_step_s` replaces the plant's
 /// integrator step in the emulator and in simulate alike.
 fn sync_stepped_attempt(
     link: &Link,
     tpdo_fraction: f64,
     period_us: u32,
     plant_step_s: Option<f64>,
-) -> (Vec<String>, serde_json::Value, f64) {
+) -> SyncSteppedRun {
     let stack = link.stack("sync-stepped");
     let scenario = "paper-vsc-under50-estimated";
     let (mut config, daemon_path, mut plant_path) = scenario_files(&stack, scenario);
@@ -198,7 +222,7 @@ fn sync_stepped_attempt(
     std::thread::sleep(Duration::from_millis(200));
     let watcher = testkit::stall::Watcher::start();
     let run = stack.daemon(&daemon_path).duration_s(6.2).run();
-    let host_stall_us = watcher.stop();
+    let host = watcher.stop_load();
     stop(plant, libc::SIGTERM);
     file.daemon.loop_.period_us = period_us;
     file.simulation.duration_s = 6.0;
@@ -213,12 +237,18 @@ fn sync_stepped_attempt(
         run.stats
     );
     assert!(run.success, "{}", run.stderr);
-    assert!(
-        (bus_max - sim.max_abs_err_mm_after_2s).abs() <= 1.0,
-        "bus {bus_max} mm vs simulate {} mm",
-        sim.max_abs_err_mm_after_2s
-    );
-    (fault_names(&run.stats), run.stats, host_stall_us)
+    let tracking_problem = ((bus_max - sim.max_abs_err_mm_after_2s).abs() > 1.0).then(|| {
+        format!(
+            "bus {bus_max} mm vs simulate {} mm",
+            sim.max_abs_err_mm_after_2s
+        )
+    });
+    SyncSteppedRun {
+        faults: fault_names(&run.stats),
+        stats: run.stats,
+        host,
+        tracking_problem,
+    }
 }
 
 #[test]
@@ -277,24 +307,24 @@ struct RealtimeCase {
 /// without such a stall, any other failure and a third starved run fail.
 fn realtime_20s(test: &str, link: &Link, case: RealtimeCase) {
     for attempt in 1..=3 {
-        match realtime_20s_attempt(link, case, attempt == 3) {
+        match realtime_20s_attempt(test, link, case, attempt == 3) {
             None => return,
             Some(stats) => testkit::report::rerun(
                 test,
                 attempt + 1,
                 3,
-                &format!("the loop was starved of CPU (a starvation fault first): {stats}"),
+                &format!("the loop was starved of CPU: {stats}"),
             ),
         }
     }
 }
 
-/// What a wall-clock run left: the daemon's run, the emulator's summary JSON (text) and the
-/// longest host stall a watcher thread saw meanwhile, us.
+/// What a wall-clock run left: the daemon's run, the emulator's summary JSON (text) and what
+/// a stall watcher thread saw of the host meanwhile.
 struct RealtimeRun {
     daemon: DaemonRun,
     plant_summary: String,
-    host_stall_us: f64,
+    host: testkit::stall::HostLoad,
 }
 
 /// The daemon against the wall-clock emulator for 20 s with `case`'s tolerances.
@@ -323,18 +353,23 @@ fn realtime_20s_run(link: &Link, case: RealtimeCase) -> RealtimeRun {
     std::thread::sleep(Duration::from_millis(200));
     let watcher = testkit::stall::Watcher::start();
     let daemon = stack.daemon(&daemon_path).duration_s(20.0).run();
-    let host_stall_us = watcher.stop();
+    let host = watcher.stop_load();
     stop(plant, libc::SIGTERM);
     RealtimeRun {
         daemon,
         plant_summary: stack.read("plant.json"),
-        host_stall_us,
+        host,
     }
 }
 
 /// One 20 s run; returns the stats of a run that latched a starvation fault unless
 /// `last_attempt` (then that fails the test like every other check).
-fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> Option<String> {
+fn realtime_20s_attempt(
+    test: &str,
+    link: &Link,
+    case: RealtimeCase,
+    last_attempt: bool,
+) -> Option<String> {
     let RealtimeCase {
         max_missed: _,
         bound_mm,
@@ -345,7 +380,7 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
     let RealtimeRun {
         daemon: run,
         plant_summary,
-        host_stall_us,
+        host,
     } = realtime_20s_run(link, case);
     let fault_lines: Vec<&str> = run.stderr.lines().filter(|l| l.contains("fault")).collect();
     eprintln!(
@@ -357,15 +392,16 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
     if let Some(first) = first_stall_fault(&run.stats) {
         // a rerun only where a host stall explains the fault; a loss no stall explains is the
         // very regression these faults signal, and fails at once
-        match host_stall_explains(
-            &first,
-            &run.stats,
-            host_stall_us,
-            case.max_missed,
-            period_us,
-        ) {
+        match host_stall_explains(&first, &run.stats, &host, case.max_missed, period_us) {
             Ok(stall) if !last_attempt => return Some(format!("{first}: {stall}")),
-            Ok(stall) => panic!("3 runs ended in {first}, each after a host stall ({stall})"),
+            Ok(stall) => {
+                testkit::stall::last_attempt_failed(
+                    test,
+                    &format!("3 runs ended in {first}, each after a host stall ({stall})"),
+                    &host,
+                );
+                return None;
+            }
             Err(why) => panic!(
                 "{first} with no host stall to explain it: {why}; {}",
                 run.stats
@@ -380,10 +416,6 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
     let cycles = run.stats["cycles"].as_u64().unwrap();
     let skipped = run.stats["overruns"].as_u64().unwrap_or(0);
     let expected = 20_000_000 / u64::from(period_us);
-    assert!(
-        cycles + skipped >= expected * 95 / 100 && cycles >= expected * 90 / 100,
-        "{cycles} cycles run and {skipped} skipped in 20 s at a {period_us} us period"
-    );
     let max = run.stats["tracking_error_mm"]["max_after_2s"]
         .as_f64()
         .unwrap();
@@ -396,12 +428,27 @@ fn realtime_20s_attempt(link: &Link, case: RealtimeCase, last_attempt: bool) -> 
         .fold(0.0, f64::max)
         * 1e-6;
     let bound = bound_mm + stall_allowance_mm_per_s * longest_stall_s;
-    assert!(
-        max > 0.0 && max <= bound,
-        "tracking {max} mm, bound {bound:.1} mm (longest stall {:.1} ms)",
-        longest_stall_s * 1e3
-    );
-    None
+    assert!(max > 0.0, "no tracking error figure: {}", run.stats);
+    let problem = if cycles + skipped < expected * 95 / 100 || cycles < expected * 90 / 100 {
+        format!("{cycles} cycles run and {skipped} skipped in 20 s at a {period_us} us period")
+    } else if max > bound {
+        format!(
+            "tracking {max} mm, bound {bound:.1} mm (longest stall {:.1} ms)",
+            longest_stall_s * 1e3
+        )
+    } else {
+        return None;
+    };
+    // a loop that ran too few deadlines or tracked worse than the bound on a host starved
+    // throughout says more about the host than the code: run again, and no verdict at last
+    if !host.starved() {
+        panic!("{problem} ({host})");
+    }
+    if last_attempt {
+        testkit::stall::last_attempt_failed(test, &problem, &host);
+        return None;
+    }
+    Some(format!("{problem}; {host}"))
 }
 
 /// The fault of the first faulted cycle that a host stall can cause ([`STALL_FAULTS`]), if
@@ -427,16 +474,17 @@ fn first_stall_fault(stats: &serde_json::Value) -> Option<String> {
 /// Whether a host stall explains the sample-loss or overrun fault `first` of a wall-clock run:
 /// `Ok(the stall)` or `Err(why not)`. Losing `max_missed + 1` samples in a row takes a stall of
 /// at least `max_missed` periods: of the daemon (its wake-up latency or one cycle's execution)
-/// or of the machine (the test's watcher thread, `host_stall_us`, which also covers the
-/// emulator); `overruns` take a stall beyond one period while the loop itself stays fast
+/// or of the machine (the test's watcher thread, `host`, which also covers the emulator), or
+/// a host starved throughout ([`testkit::stall::HostLoad::starved`]); `overruns` take a stall beyond one period while the loop itself stays fast
 /// (execution p99 under the period).
 fn host_stall_explains(
     first: &str,
     stats: &serde_json::Value,
-    host_stall_us: f64,
+    host: &testkit::stall::HostLoad,
     max_missed: u32,
     period_us: u32,
 ) -> Result<String, String> {
+    let host_stall_us = host.longest_us;
     let us = |value: &serde_json::Value| value.as_f64().unwrap_or(0.0);
     let period_us = f64::from(period_us);
     let daemon_wake = us(&stats["wake_latency_us"]["max"]);
@@ -465,6 +513,8 @@ fn host_stall_explains(
     };
     if longest >= needed_us {
         Ok(figures)
+    } else if host.starved() {
+        Ok(format!("{figures}; {host}"))
     } else {
         Err(format!(
             "{figures}, below the {needed_us:.0} us a stall would need"

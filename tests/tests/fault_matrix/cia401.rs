@@ -203,7 +203,7 @@ fn run_cia401_daemon_kill() -> MatrixRow {
         let _ = daemon.wait();
         // the consumer time runs on the emulator's wall clock; then room for a loaded machine
         std::thread::sleep(Duration::from_millis(CONSUMER_HEARTBEAT_MS + 1000));
-        let host_stall_us = watcher.stop();
+        let host = watcher.stop_load();
         stop(logger, libc::SIGINT);
         stop(emulator, libc::SIGTERM);
         let summary = stack.read_json("plant.json");
@@ -260,21 +260,21 @@ fn run_cia401_daemon_kill() -> MatrixRow {
             Some(ms) => {
                 let late_us = (ms - bound_ms) * 1e3;
                 last_problem = format!("consumer timeout {ms:.1} ms after the kill");
-                if host_stall_us >= late_us && attempt < ATTEMPTS {
+                if host.explains(late_us) && attempt < ATTEMPTS {
                     testkit::report::rerun(
                         "fault_matrix",
                         attempt + 1,
                         ATTEMPTS,
                         &format!(
                             "cia401 daemon kill: consumer timeout {ms:.1} ms after the kill \
-                             (a host stall of {host_stall_us:.0} us)"
+                             ({host})"
                         ),
                     );
                     continue;
                 }
                 problems.push(format!(
                     "consumer timeout {ms:.1} ms after the kill (bound {bound_ms} + \
-                     {allowance_ms} ms; longest host stall {host_stall_us:.0} us)"
+                     {allowance_ms} ms; {host})"
                 ));
             }
             None => problems.push("no consumer timeout line in the emulator's log".into()),
@@ -290,7 +290,7 @@ fn run_cia401_daemon_kill() -> MatrixRow {
             &format!(
                 "SIGKILL to the consumer timeout (error value applied): {measured_text} \
                  (consumer time {CONSUMER_HEARTBEAT_MS} ms, the daemon's heartbeat every \
-                 {MASTER_HEARTBEAT_MS} ms; longest host stall {host_stall_us:.0} us)"
+                 {MASTER_HEARTBEAT_MS} ms; {host})"
             ),
         );
         return MatrixRow {

@@ -224,7 +224,7 @@ pub(crate) fn run_command_flood() -> MatrixRow {
     }
     let limit_ms = WATCHDOG_USEC as f64 / 1e3;
     // a host stall can delay a ping by as long as it lasts: only what it does not explain counts
-    let explained_ms = limit_ms / 2.0 + run.host_stall_us / 1e3;
+    let explained_ms = limit_ms / 2.0 + run.host.longest_us / 1e3;
     if longest_gap_ms > limit_ms && longest_gap_ms > explained_ms {
         problems.push(format!(
             "{longest_gap_ms:.0} ms without WATCHDOG=1 (systemd aborts after {limit_ms:.0} ms)"

@@ -152,16 +152,17 @@ struct Run {
     logger: serde_json::Value,
     rows: Vec<StateRow>,
     daemon_exit_ok: bool,
-    /// The longest host stall a watcher thread saw while the daemon ran, us.
-    host_stall_us: f64,
+    /// What a stall watcher thread saw of the host while the daemon ran.
+    host: testkit::stall::HostLoad,
     /// `pneumad replay` of the recording: its summary (`Null` when it could not run).
     replay: serde_json::Value,
 }
 
 impl Run {
-    /// Whether a host stall long enough to lose `MAX_MISSED` samples in a row was seen.
+    /// Whether a host stall long enough to lose `MAX_MISSED` samples in a row was seen, or the
+    /// host was starved throughout.
     fn stalled(&self) -> bool {
-        self.host_stall_us >= MAX_MISSED as f64 * PERIOD_S * 1e6
+        self.host.explains(MAX_MISSED as f64 * PERIOD_S * 1e6)
     }
 }
 
@@ -225,7 +226,7 @@ fn run_processes(
     let mut daemon = command.spawn();
     during(&stack, &mut daemon, &mut emulator);
     let daemon_run = stack.wait_daemon(daemon, duration_s);
-    let host_stall_us = watcher.stop();
+    let host = watcher.stop_load();
     stop(logger, libc::SIGINT);
     stop(emulator, libc::SIGTERM);
     Run {
@@ -235,7 +236,7 @@ fn run_processes(
         plant: stack.read_json("plant.json"),
         logger: stack.read_json("run.json"),
         daemon_exit_ok: daemon_run.success,
-        host_stall_us,
+        host,
         stack,
     }
 }
@@ -274,13 +275,13 @@ fn run_past_early_faults(
             attempts + 1,
             ATTEMPTS,
             &format!(
-                "{what}: {raised:?} {} (a host stall of {:.0} us)",
+                "{what}: {raised:?} {} ({})",
                 if early {
                     "before the injection"
                 } else {
                     "in a case that raises nothing"
                 },
-                this.host_stall_us
+                this.host
             ),
         );
     }

@@ -107,8 +107,8 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
             attempts as u32 + 1,
             ATTEMPTS,
             &format!(
-                "a fault in the undisturbed run {attempts}: {raised:?} (a host stall of {:.0} us)",
-                run.host_stall_us
+                "a fault in the undisturbed run {attempts}: {raised:?} ({})",
+                run.host
             ),
         );
         attempts += 1;
