@@ -535,6 +535,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             adaptation_on: self.state.controller.adaptation().config().enabled,
             law: self.state.controller.law(),
             q_hat_kgps: *self.state.controller.q_hat(),
+            gains: self.gain_setting(),
             daq: self.daq.counters(),
             inputs: CycleInputs {
                 read,

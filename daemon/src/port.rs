@@ -224,6 +224,9 @@ pub struct CycleSample {
     pub law: LawKind,
     /// Q_hat after this cycle [Q1_fill, Q1_exh, Q2_fill, Q2_exh], kg/s (eq. 18).
     pub q_hat_kgps: [f64; 4],
+    /// The controller gains [kp, kd, lambda, k, phi] (GainKey order) the loop runs at, or a gain
+    /// ramp's end.
+    pub gains: [f64; 5],
     /// The DAQ port's counters after this cycle.
     pub daq: DaqCounters,
     /// The loop's inputs of this cycle beyond the clock's (`wake_latency_ns`,

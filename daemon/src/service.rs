@@ -453,6 +453,7 @@ impl Service {
         d.e2e_length_errors = s.daq.e2e_length_errors;
         d.e2e_timeouts = s.daq.tpdo_timeouts;
         d.q_hat = s.q_hat_kgps;
+        d.gains = s.gains;
         if let Some(shm) = self.shm.as_mut() {
             if let Err(error) = shm.publish_diagnostics(d) {
                 tracing::debug!(%error, "diagnostics not published");

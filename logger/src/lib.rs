@@ -41,3 +41,19 @@ pub fn inputs_topic(axis: &str) -> String {
 pub fn keyframes_topic(axis: &str) -> String {
     format!("/pneuma/{axis}/keyframes")
 }
+
+/// The failure of a tool on an axis's shared memory (logged first): no daemon on the axis
+/// (within `--wait`) or no answer is unavailable (exit 3), as for every pneuma binary; the rest
+/// a runtime failure.
+pub fn shm_failure(error: anyhow::Error) -> pneuma_cli::Failure {
+    tracing::error!("{error:#}");
+    let unavailable = matches!(
+        error.downcast_ref::<shm_schema::ShmError>(),
+        Some(shm_schema::ShmError::DaemonNotRunning { .. } | shm_schema::ShmError::Timeout { .. })
+    );
+    if unavailable {
+        pneuma_cli::Failure::unavailable(error)
+    } else {
+        pneuma_cli::Failure::runtime(error)
+    }
+}

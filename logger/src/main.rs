@@ -152,21 +152,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 fn main() -> ExitCode {
     pneuma_cli::init_logging("info");
     let cli = Cli::parse();
-    let result = run(cli).map_err(|error| {
-        tracing::error!("{error:#}");
-        // no daemon on the axis (within --wait): unavailable, as for every pneuma binary
-        let unavailable = matches!(
-            error.downcast_ref::<shm_schema::ShmError>(),
-            Some(
-                shm_schema::ShmError::DaemonNotRunning { .. }
-                    | shm_schema::ShmError::Timeout { .. }
-            )
-        );
-        if unavailable {
-            pneuma_cli::Failure::unavailable(error)
-        } else {
-            pneuma_cli::Failure::runtime(error)
-        }
-    });
+    let result = run(cli).map_err(pneuma_logger::shm_failure);
     pneuma_cli::exit("pneuma-logger", result)
 }

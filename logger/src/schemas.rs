@@ -99,7 +99,8 @@ pub fn diagnostics_schema() -> Value {
             "e2e_timeouts": integer("missing frames"),
             "state_samples_discarded": integer("state deliveries discarded by full subscriber buffers"),
             "q_hat": array_of_numbers("Q_hat [kg/s]", 4),
-            "adaptation_p_diag": array_of_numbers("adaptation gain P diagonal", 4)
+            "adaptation_p_diag": array_of_numbers("adaptation gain P diagonal", 4),
+            "gains": array_of_numbers("controller gains [kp 1/s, kd N s/m, lambda 1/s, k Pa/s, phi Pa], or a gain ramp's end", 5)
         }
     })
 }
@@ -232,5 +233,60 @@ mod tests {
                 schema["title"]
             );
         }
+    }
+
+    /// The panel ids under a layout tree node (a leaf is a panel id).
+    fn leaves(node: &Value, out: &mut Vec<String>) {
+        match node {
+            Value::String(id) => out.push(id.clone()),
+            Value::Object(split) => {
+                leaves(&split["first"], out);
+                leaves(&split["second"], out);
+            }
+            other => panic!("not a layout node: {other}"),
+        }
+    }
+
+    #[test]
+    fn the_foxglove_layout_plots_fields_of_the_logs_schemas() {
+        let layout: Value = serde_json::from_str(include_str!("../foxglove-layout.json")).unwrap();
+        let configs = layout["configById"].as_object().unwrap();
+        let mut panels = Vec::new();
+        leaves(&layout["layout"], &mut panels);
+        panels.sort();
+        let mut ids: Vec<String> = configs.keys().cloned().collect();
+        ids.sort();
+        assert_eq!(
+            panels, ids,
+            "every panel in the tree has a config and vice versa"
+        );
+        let topics = [
+            (crate::state_topic("axis0"), state_schema()),
+            (crate::diagnostics_topic("axis0"), diagnostics_schema()),
+        ];
+        let mut checked = 0;
+        for (id, config) in configs {
+            for path in config["paths"].as_array().into_iter().flatten() {
+                let path = path["value"].as_str().unwrap();
+                let (schema, field) = topics
+                    .iter()
+                    .find_map(|(topic, schema)| {
+                        path.strip_prefix(&format!("{topic}.")).map(|f| (schema, f))
+                    })
+                    .unwrap_or_else(|| panic!("{id}: {path} is on no pneuma topic"));
+                let field = field.split('[').next().unwrap();
+                assert!(
+                    schema["properties"].get(field).is_some(),
+                    "{id}: {path}: no field {field} in {}",
+                    schema["title"]
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 12, "{checked} paths");
+        assert_eq!(
+            configs["RawMessages!events"]["topicPath"],
+            crate::events_topic("axis0")
+        );
     }
 }

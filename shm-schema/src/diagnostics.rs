@@ -77,6 +77,10 @@ pub struct Diagnostics {
     pub q_hat: [f64; 4],
     /// Adaptation gain matrix P diagonal, same order as `q_hat` (paper eq. 19) [(kg/s)^2 s].
     pub adaptation_p_diag: [f64; 4],
+    /// The controller gains in [`crate::GainKey`] code order [kp, kd, lambda, k, phi] (units of
+    /// each key): the ones the loop runs at or, during a gain ramp, the ones it ramps to (what
+    /// an accepted `SetGain` set).
+    pub gains: [f64; 5],
 }
 
 impl Default for Diagnostics {
@@ -112,6 +116,7 @@ impl Default for Diagnostics {
             state_samples_discarded: 0,
             q_hat: [0.0; 4],
             adaptation_p_diag: [0.0; 4],
+            gains: [0.0; 5],
         }
     }
 }

@@ -172,6 +172,20 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
         self.state.reference_origin_cycle = self.state.next_cycle;
     }
 
+    /// The gains [kp, kd, lambda, k, phi] (GainKey order) the loop runs at, or a ramp's end.
+    pub(super) fn gain_setting(&self) -> [f64; 5] {
+        let c = self
+            .gain_target()
+            .unwrap_or(self.state.controller.settings().controller);
+        [
+            c.k_p_per_s,
+            c.k_d_n_s_per_m,
+            c.lambda_per_s,
+            c.vs_gain_pa_per_s,
+            c.vs_boundary_layer_pa,
+        ]
+    }
+
     /// The gains a set ends at: the present target (a ramp's end) with the set's keys.
     fn apply_gain_set(&mut self, set: &GainSet) -> CommandOutcome {
         if set.is_empty() {
