@@ -24,7 +24,7 @@ LONG_FILES = {
     "io-drivers/src/cannelloni.rs": "the cannelloni wire format and its malformed-packet counters: one format",
 }
 CRATES = ["pneumatics", "plant-emulator", "io-drivers", "realtime", "shm-schema", "daemon",
-          "logger", "supervisor", "tests", "testkit", "testpub", "cli"]
+          "logger", "supervisor", "tests", "testkit", "testpub", "cli", "bridge"]
 DOC_NAME = re.compile(r"\b([A-Z][A-Z0-9_-]*\.md)\b")
 UP_PATH = re.compile(r"((?:\.\./)+)([A-Za-z0-9_][\w.-]*)")
 

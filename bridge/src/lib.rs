@@ -1,0 +1,31 @@
+//! pneuma-bridge: everything that leaves the machine's shared memory, in one process off the
+//! RT path. It attaches to an axis's iceoryx2 services like the logger and the supervisor do
+//! and serves them outward; today that is Prometheus `GET /metrics`.
+//!
+//! - [`subscribe`]: the one shared-memory loop of the process (state and diagnostics,
+//!   drained every tick, decimated to 200 Hz / 10 Hz by default) handing [`subscribe::Update`]s
+//!   to its consumers. A further outward view (the Foxglove WebSocket server of issue 17) is
+//!   another consumer of this loop, in a module of its own beside [`store`] and [`http`].
+//! - [`metrics`]: the exposition text, pure ([`metrics::render`]); [`store`]: the latest
+//!   snapshot shared with the server; [`http`]: the `/metrics` server.
+//! - [`config`]: the TOML config (`pneuma-bridge.example.toml`, every default); [`error`].
+//!
+//! Why the text format is written by hand on a std `TcpListener` (no `prometheus` or
+//! `metrics-exporter-prometheus` crate, no tokio): the families are fixed by the schema, so a
+//! registry adds nothing but a second copy of every value; the whole exposition is one reused
+//! `String` per scrape and one server thread beside the subscription loop (two threads in
+//! all), with no async runtime, no per-metric allocation and no extra dependency. The one
+//! histogram (wake-up latency) is built from the daemon's own 1 us buckets, not re-sampled.
+//!
+//! The bridge cannot slow the daemon: the daemon's publishers discard (and count) instead of
+//! waiting for a full subscriber buffer, so a stalled bridge loses only its own samples
+//! (`pneuma_bridge_state_samples_missed_total`).
+
+pub mod config;
+pub mod error;
+pub mod http;
+pub mod metrics;
+pub mod store;
+pub mod subscribe;
+
+pub use error::BridgeError;
