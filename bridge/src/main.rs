@@ -1,122 +1,178 @@
-//! pneuma-bridge: the axis's shared memory to the outside (Foxglove live view). See the library
-//! docs.
+//! pneuma-bridge: serves an axis's shared-memory streams outward (Prometheus `/metrics`, the
+//! Foxglove live view).
+//! See the library docs; exit codes as every pneuma binary (pneuma_cli).
 
+use std::net::SocketAddr;
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
-use pneuma_bridge::foxglove::{LiveError, LiveOptions, LiveView};
-use shm_schema::{AxisName, ClientNode, ShmError};
+use pneuma_bridge::config::{BridgeConfig, Settings};
+use pneuma_bridge::foxglove::{self, LiveCounts, LiveError, LiveOptions};
+use pneuma_bridge::http::MetricsServer;
+use pneuma_bridge::store::MetricsStore;
+use pneuma_bridge::{subscribe, BridgeError};
+use pneuma_cli::{ExitKind, Failure};
+use shm_schema::ShmError;
 
 #[derive(Debug, Parser)]
 #[command(
     name = "pneuma-bridge",
     version,
-    about = "Serves an axis's shared-memory streams outside the machine: a Foxglove WebSocket live view with the gains, law and adaptation as parameters"
+    about = "Serves an axis's shared-memory streams outward: Prometheus /metrics and a Foxglove WebSocket live view with the gains, law and adaptation as parameters",
+    after_help = "Exit codes: 0 stopped by SIGINT/SIGTERM, 1 runtime failure, 2 bad arguments or config, 3 no daemon within --wait."
 )]
 struct Cli {
-    /// Axis name (as in the daemon's config).
-    #[arg(long, default_value = "axis0")]
-    axis: AxisName,
-    /// Address the Foxglove WebSocket server binds (it takes parameter writes: keep it local
-    /// unless the network is trusted).
-    #[arg(long, default_value = "127.0.0.1")]
-    foxglove_host: String,
-    /// Port of the Foxglove WebSocket server (0: a free one).
-    #[arg(long, default_value_t = 8765)]
-    foxglove_port: u16,
-    /// State messages per second to Foxglove at most (the daemon publishes every cycle).
-    #[arg(long, default_value_t = 200.0)]
-    foxglove_state_hz: f64,
-    /// Diagnostics messages per second to Foxglove at most.
-    #[arg(long, default_value_t = 10.0)]
-    foxglove_diagnostics_hz: f64,
-    /// Messages queued per Foxglove client; a slower client loses its oldest.
-    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..))]
-    foxglove_backlog: u64,
-    /// Offer arm, disarm and reset as the `machine` parameter. Off by default: a browser tab
-    /// is not an operator station with an emergency stop in reach.
+    /// TOML config (every key optional; defaults in bridge/pneuma-bridge.example.toml).
     #[arg(long)]
-    allow_operator_commands: bool,
-    /// How long a parameter write waits for the daemon's answer [ms].
-    #[arg(long, default_value_t = 500)]
-    command_timeout_ms: u64,
-    /// Give up when no daemon appears within this many seconds (default: wait until stopped).
+    config: Option<PathBuf>,
+    /// Axis name (as in the daemon's config); overrides the config's `axis`.
+    #[arg(long)]
+    axis: Option<String>,
+    /// Address of the /metrics listener; overrides `metrics.listen` (default 127.0.0.1:9464).
+    #[arg(long)]
+    listen: Option<SocketAddr>,
+    /// State samples handed on per second; overrides `rates.state_hz` (default 200).
+    #[arg(long)]
+    state_hz: Option<f64>,
+    /// Give up when no daemon appears within this many seconds at start-up; overrides `wait_s`.
     #[arg(long)]
     wait: Option<f64>,
+    /// Address of the Foxglove WebSocket server; overrides `foxglove.listen` (default
+    /// 127.0.0.1:8765; port 0: a free one, printed).
+    #[arg(long)]
+    foxglove_listen: Option<SocketAddr>,
+    /// No Foxglove live view; overrides `foxglove.enabled`.
+    #[arg(long)]
+    no_foxglove: bool,
 }
 
-fn start(
-    cli: &Cli,
-    options: &LiveOptions,
-    stop: &AtomicBool,
-) -> Result<Option<LiveView>, anyhow::Error> {
-    let began = Instant::now();
-    let mut said = false;
-    while !stop.load(Ordering::Relaxed) {
-        let node = ClientNode::new(&cli.axis, "bridge")?;
-        match LiveView::start(node, options.clone()) {
-            Ok(view) => return Ok(Some(view)),
-            Err(LiveError::Shm(error @ ShmError::DaemonNotRunning { .. })) => {
-                if cli
-                    .wait
-                    .is_some_and(|wait| began.elapsed().as_secs_f64() >= wait)
-                {
-                    return Err(error.into());
-                }
-                if !said {
-                    tracing::info!("{error}; waiting for it");
-                    said = true;
-                }
-                std::thread::sleep(Duration::from_millis(200));
-            }
-            Err(error) => return Err(error.into()),
-        }
+/// The failure of `error` with `context`: bad input (2), unavailable (3) or runtime (1), as
+/// the logger does.
+fn failure(context: &'static str) -> impl Fn(BridgeError) -> Failure {
+    move |error| {
+        let kind = if error.is_bad_input() {
+            ExitKind::BadInput
+        } else if error.is_unavailable() {
+            ExitKind::Unavailable
+        } else {
+            ExitKind::Failure
+        };
+        Failure::new(kind, anyhow::Error::from(error).context(context))
     }
-    Ok(None)
 }
 
-fn run(cli: Cli) -> Result<(), anyhow::Error> {
+type LiveThread = std::thread::JoinHandle<Result<Option<LiveCounts>, LiveError>>;
+
+/// The Foxglove live view on its own thread (it prints its URL once listening).
+fn spawn_live_view(
+    settings: &Settings,
+    options: LiveOptions,
+    stop: &Arc<AtomicBool>,
+) -> Result<LiveThread, Failure> {
+    let axis = settings.axis.clone();
+    let wait = settings.wait_for_daemon;
+    let stop = Arc::clone(stop);
+    std::thread::Builder::new()
+        .name("bridge-foxglove".to_owned())
+        .spawn(move || {
+            let result = foxglove::serve(&axis, &options, wait, &stop, |port| {
+                println!("Foxglove: ws://{}:{port} (axis {axis})", options.host);
+            });
+            if result.is_err() {
+                // one view failing stops the process (exit code from its error)
+                stop.store(true, Ordering::Relaxed);
+            }
+            result
+        })
+        .map_err(|error| Failure::runtime(anyhow::Error::from(error).context("the live view")))
+}
+
+/// The failure of the live view: no daemon within the wait is unavailable (3).
+fn live_failure(error: LiveError) -> Failure {
+    let kind = match &error {
+        LiveError::Shm(ShmError::DaemonNotRunning { .. } | ShmError::Timeout { .. }) => {
+            ExitKind::Unavailable
+        }
+        LiveError::Rate { .. } => ExitKind::BadInput,
+        _ => ExitKind::Failure,
+    };
+    Failure::new(kind, anyhow::Error::from(error).context("the Foxglove live view"))
+}
+
+fn run(cli: Cli) -> Result<(), Failure> {
+    let mut config = match &cli.config {
+        Some(path) => BridgeConfig::from_file(path).map_err(failure("the config"))?,
+        None => BridgeConfig::default(),
+    };
+    if let Some(axis) = cli.axis {
+        config.axis = axis;
+    }
+    if let Some(listen) = cli.listen {
+        config.metrics.listen = listen;
+    }
+    if let Some(hz) = cli.state_hz {
+        config.rates.state_hz = hz;
+    }
+    if let Some(wait) = cli.wait {
+        config.wait_s = wait;
+    }
+    if let Some(listen) = cli.foxglove_listen {
+        config.foxglove.listen = listen;
+    }
+    if cli.no_foxglove {
+        config.foxglove.enabled = false;
+    }
+    let settings = config.validate().map_err(failure("the config"))?;
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(signal, stop.clone()).context("installing signal handlers")?;
+        signal_hook::flag::register(signal, stop.clone())
+            .context("installing the signal handlers")?;
     }
-    let options = LiveOptions {
-        host: cli.foxglove_host.clone(),
-        port: cli.foxglove_port,
-        state_rate_hz: cli.foxglove_state_hz,
-        diagnostics_rate_hz: cli.foxglove_diagnostics_hz,
-        backlog: usize::try_from(cli.foxglove_backlog).unwrap_or(usize::MAX),
-        operator_commands: cli.allow_operator_commands,
-        command_timeout: Duration::from_millis(cli.command_timeout_ms),
-    };
-    let Some(view) = start(&cli, &options, &stop)? else {
-        return Ok(());
-    };
-    println!(
-        "Foxglove: ws://{}:{} (axis {})",
-        options.host,
-        view.port(),
-        cli.axis
-    );
-    let counts = view.run(&stop, Duration::from_millis(1))?;
-    println!(
-        "state received {} sent {}, diagnostics sent {}, events sent {}, parameter writes {}",
-        counts.state_received,
-        counts.state_sent,
-        counts.diagnostics_sent,
-        counts.events_sent,
-        counts.parameter_writes
-    );
+    let store = Arc::new(MetricsStore::new(
+        settings.axis.as_str(),
+        settings.latency_bounds.clone(),
+    ));
+    let server = MetricsServer::bind(settings.listen).map_err(failure("the metrics endpoint"))?;
+    let addr = server
+        .local_addr()
+        .map_err(failure("the metrics endpoint"))?;
+    server
+        .spawn(Arc::clone(&store))
+        .map_err(failure("the metrics endpoint"))?;
+    tracing::info!(axis = %settings.axis, "metrics at http://{addr}/metrics");
+    let live = settings
+        .foxglove
+        .clone()
+        .map(|options| spawn_live_view(&settings, options, &stop))
+        .transpose()?;
+    let followed = subscribe::run(&settings, &stop, |update| store.apply(&update));
+    // the live view stops with the loop, whatever ended it
+    stop.store(true, Ordering::Relaxed);
+    let live = live.map(|thread| thread.join());
+    followed.map_err(failure("following the daemon"))?;
+    match live {
+        Some(Ok(Ok(Some(counts)))) => println!(
+            "foxglove: state received {} sent {}, diagnostics sent {}, events sent {}, parameter writes {}",
+            counts.state_received,
+            counts.state_sent,
+            counts.diagnostics_sent,
+            counts.events_sent,
+            counts.parameter_writes
+        ),
+        Some(Ok(Err(error))) => return Err(live_failure(error)),
+        Some(Err(_)) => return Err(Failure::runtime(anyhow::anyhow!("the live view panicked"))),
+        Some(Ok(Ok(None))) | None => {}
+    }
+    tracing::info!("stopped");
     Ok(())
 }
 
 fn main() -> ExitCode {
     pneuma_cli::init_logging("info");
     let cli = Cli::parse();
-    let result = run(cli).map_err(pneuma_logger::shm_failure);
-    pneuma_cli::exit("pneuma-bridge", result)
+    pneuma_cli::exit("pneuma-bridge", run(cli))
 }

@@ -40,7 +40,7 @@ export RUST_LOG=${RUST_LOG:-info}
 stack_plant "$work/plant.log" "$work/plant.log" --clock realtime --seed 1 --rpdo-deadline-periods 20
 # port 0: a free one, printed by the bridge
 stack_spawn "$work/bridge.out" "$work/bridge.log" "$STACK_BIN/pneuma-bridge" --axis "$axis" \
-  --foxglove-port 0 --wait 30
+  --foxglove-listen 127.0.0.1:0 --listen 127.0.0.1:0 --wait 30
 bridge=$STACK_PID
 stack_daemon --timeout 60 "$work/pneumad.log" "$work/pneumad.log" --arm --duration 30
 daemon=$STACK_PID

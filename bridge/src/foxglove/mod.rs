@@ -24,7 +24,9 @@ use foxglove::websocket::Capability;
 use foxglove::{ChannelBuilder, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 use pneuma_logger::schemas;
 use serde_json::Value;
-use shm_schema::{ClientNode, DiagnosticsSubscriber, EventSubscriber, StateSubscriber};
+use shm_schema::{
+    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, ShmError, StateSubscriber,
+};
 
 use commands::{CommandRunner, Handler, SetRequest};
 use params::{ParamNames, Snapshot};
@@ -321,6 +323,40 @@ impl LiveView {
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
+}
+
+/// Waits for the daemon on `axis` (up to `wait`, `None`: until stopped), serves the live view
+/// until `stop` is set and returns its counts; `on_listening` gets the port once the server
+/// listens. `Ok(None)`: stopped before the daemon appeared.
+pub fn serve(
+    axis: &AxisName,
+    options: &LiveOptions,
+    wait: Option<Duration>,
+    stop: &AtomicBool,
+    on_listening: impl FnOnce(u16),
+) -> Result<Option<LiveCounts>, LiveError> {
+    let began = std::time::Instant::now();
+    let mut said = false;
+    while !stop.load(Ordering::Relaxed) {
+        match LiveView::start(ClientNode::new(axis, "bridge-foxglove")?, options.clone()) {
+            Ok(view) => {
+                on_listening(view.port());
+                return view.run(stop, Duration::from_millis(1)).map(Some);
+            }
+            Err(LiveError::Shm(error @ ShmError::DaemonNotRunning { .. })) => {
+                if wait.is_some_and(|wait| began.elapsed() >= wait) {
+                    return Err(error.into());
+                }
+                if !said {
+                    tracing::info!("live view: {error}; waiting for it");
+                    said = true;
+                }
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            Err(error) => return Err(error),
+        }
+    }
+    Ok(None)
 }
 
 #[cfg(test)]
