@@ -240,8 +240,7 @@ impl BridgeConfig {
             });
         }
         let state_period = period("rates.state_hz", self.rates.state_hz, 1000.0)?;
-        let diagnostics_period =
-            period("rates.diagnostics_hz", self.rates.diagnostics_hz, 100.0)?;
+        let diagnostics_period = period("rates.diagnostics_hz", self.rates.diagnostics_hz, 100.0)?;
         Ok(Settings {
             axis,
             wait_for_daemon: (self.wait_s > 0.0).then(|| Duration::from_secs_f64(self.wait_s)),

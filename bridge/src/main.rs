@@ -100,7 +100,10 @@ fn live_failure(error: LiveError) -> Failure {
         LiveError::Rate { .. } => ExitKind::BadInput,
         _ => ExitKind::Failure,
     };
-    Failure::new(kind, anyhow::Error::from(error).context("the Foxglove live view"))
+    Failure::new(
+        kind,
+        anyhow::Error::from(error).context("the Foxglove live view"),
+    )
 }
 
 fn run(cli: Cli) -> Result<(), Failure> {

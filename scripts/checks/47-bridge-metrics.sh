@@ -8,9 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . scripts/lib/stack.sh
-for binary in pneumad pneuma-plant pneuma-bridge; do
-  [ -x "$STACK_BIN/$binary" ] || { echo "missing $STACK_BIN/$binary (cargo build --release --bins)"; exit 1; }
-done
+stack_require pneumad pneuma-plant pneuma-bridge
 python3 -c 'import prometheus_client' || { echo "prometheus_client missing (scripts/install-deps)"; exit 1; }
 run=$(mktemp -d)
 axis="bridge$$"
@@ -26,15 +24,12 @@ trap 'exit 130' INT
 trap 'exit 143' TERM
 
 stack_bus auto
-# off PREEMPT_RT a process is descheduled for tens of ms now and then: the limits scripts/demo
-# uses there, so that the run stays in Running (a rig keeps 3, 10 and 3)
-stack_config "$run/pneumad.toml" bus.address="\"$STACK_DAEMON_BUS\"" shm.axis="\"$axis\"" \
-  loop.max_missed_samples=20 loop.max_consecutive_overruns=50 bus.daq_rpdo_deadline_periods=20
+stack_check_config "$run/pneumad.toml" "$axis"
 port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 url="http://127.0.0.1:$port/metrics"
 
 stack_spawn "$run/bridge.log" "$run/bridge.log" "$STACK_BIN/pneuma-bridge" --axis "$axis" \
-  --listen "127.0.0.1:$port" --wait 30
+  --listen "127.0.0.1:$port" --no-foxglove --wait 30
 bridge_pid=$STACK_PID
 stack_plant --timeout 60 "$run/plant.log" "$run/plant.log" --clock realtime --seed 1 --rpdo-deadline-periods 20
 plant_pid=$STACK_PID

@@ -10,9 +10,7 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 # shellcheck source=../lib/stack.sh
 . scripts/lib/stack.sh
-for binary in pneumad pneuma-plant pneuma-bridge; do
-  [ -x "$STACK_BIN/$binary" ] || { echo "missing $STACK_BIN/$binary (cargo build --release --bins)"; exit 1; }
-done
+stack_require pneumad pneuma-plant pneuma-bridge
 python3 -c 'import websockets' || { echo "missing PyPI websockets (scripts/install-deps)"; exit 1; }
 work=$(mktemp -d)
 axis="fox$$"
@@ -33,9 +31,7 @@ trap 'exit 130' INT
 trap 'exit 143' TERM
 
 stack_bus auto
-# off PREEMPT_RT, the demo's tolerances (scripts/demo): a descheduled loop is not the test here
-stack_config "$work/pneumad.toml" bus.address="\"$STACK_DAEMON_BUS\"" shm.axis="\"$axis\"" \
-  loop.max_missed_samples=20 loop.max_consecutive_overruns=50 bus.daq_rpdo_deadline_periods=20
+stack_check_config "$work/pneumad.toml" "$axis"
 export RUST_LOG=${RUST_LOG:-info}
 stack_plant "$work/plant.log" "$work/plant.log" --clock realtime --seed 1 --rpdo-deadline-periods 20
 # port 0: a free one, printed by the bridge

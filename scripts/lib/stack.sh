@@ -19,6 +19,12 @@
 #                                       OUT, stderr to ERR (the same file is fine); --timeout:
 #                                       under `timeout --kill-after=5 S` (signals reach the
 #                                       process through it). Sets STACK_PID.
+#   stack_require BINARY...             exit 1 naming the first BINARY missing in $STACK_BIN
+#   stack_check_config DST AXIS         stack_config for a check on this machine: the bus of
+#                                       stack_bus, shm.axis AXIS and the off-PREEMPT_RT
+#                                       tolerances of scripts/demo (20 missed samples, 50
+#                                       consecutive overruns, DAQ RPDO deadline 20 periods; a
+#                                       rig keeps 3, 10 and 3), so a descheduled loop stays Running
 #   stack_stop SIGNAL PID...            signal them, wait up to STACK_STOP_TIMEOUT s (default
 #                                       20) for each, then SIGKILL. (Set STACK_PIDS=() once
 #                                       everything is stopped, so that the exit trap does not
@@ -96,6 +102,18 @@ stack_daemon() {
 stack_logger() {
   local opts=(); if [ "$1" = --timeout ]; then opts=(--timeout "$2"); shift 2; fi
   stack_spawn "${opts[@]}" "$1" "$2" "$STACK_BIN/pneuma-logger" record "${@:3}"
+}
+
+stack_require() {
+  local binary
+  for binary in "$@"; do
+    [ -x "$STACK_BIN/$binary" ] || { echo "missing $STACK_BIN/$binary (cargo build --release --bins)"; exit 1; }
+  done
+}
+
+stack_check_config() {
+  stack_config "$1" bus.address="\"$STACK_DAEMON_BUS\"" shm.axis="\"$2\"" \
+    loop.max_missed_samples=20 loop.max_consecutive_overruns=50 bus.daq_rpdo_deadline_periods=20
 }
 
 stack_stop() {
