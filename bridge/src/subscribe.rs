@@ -14,7 +14,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use shm_schema::{
-    ClientNode, Diagnostics, DiagnosticsSubscriber, ShmError, StateSample, StateSubscriber,
+    wait_for_daemon, ClientNode, Diagnostics, DiagnosticsSubscriber, ShmError, StateSample,
+    StateSubscriber,
 };
 
 use crate::config::Settings;
@@ -23,8 +24,6 @@ use crate::metrics::BridgeCounters;
 
 /// How long the state publisher may be gone, with nothing received, before the bridge detaches.
 pub const DAEMON_GONE_AFTER: Duration = Duration::from_secs(1);
-/// Pause between two attempts to attach.
-const ATTACH_RETRY: Duration = Duration::from_millis(50);
 
 /// One hand-on of the loop.
 #[derive(Debug, Clone, Copy)]
@@ -113,33 +112,6 @@ fn open(client: &ClientNode, settings: &Settings) -> Result<Subscriptions, ShmEr
     })
 }
 
-/// Waits for the daemon's services; `Ok(None)` when stopped or `limit` has passed.
-fn attach(
-    client: &ClientNode,
-    settings: &Settings,
-    stop: &AtomicBool,
-    limit: Option<Duration>,
-) -> Result<Option<Subscriptions>, BridgeError> {
-    let started = Instant::now();
-    let mut told = false;
-    loop {
-        match open(client, settings) {
-            Ok(subscriptions) => return Ok(Some(subscriptions)),
-            Err(error @ ShmError::DaemonNotRunning { .. }) => {
-                if !told {
-                    tracing::info!("{error}; waiting for it");
-                    told = true;
-                }
-            }
-            Err(error) => return Err(error.into()),
-        }
-        if stop.load(Ordering::Relaxed) || limit.is_some_and(|limit| started.elapsed() >= limit) {
-            return Ok(None);
-        }
-        std::thread::sleep(ATTACH_RETRY);
-    }
-}
-
 /// Why [`follow`] returned.
 enum Ended {
     Stopped,
@@ -157,7 +129,7 @@ pub fn run(
     let mut counter = StateCounter::default();
     let mut limit = settings.wait_for_daemon;
     loop {
-        let Some(subscriptions) = attach(&client, settings, stop, limit)? else {
+        let Some(subscriptions) = wait_for_daemon(|| open(&client, settings), stop, limit)? else {
             if stop.load(Ordering::Relaxed) {
                 return Ok(());
             }

@@ -9,8 +9,8 @@ use anyhow::Context;
 use serde::Serialize;
 use shm_schema::monotonic_now_ns;
 use shm_schema::{
-    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, InputSubscriber, KeyframeMessage,
-    KeyframeSubscriber, ShmError, StateSubscriber,
+    wait_for_daemon, AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, InputSubscriber,
+    KeyframeMessage, KeyframeSubscriber, ShmError, StateSubscriber,
 };
 
 use crate::gaps::{GapCounter, GapStats, Observation};
@@ -224,35 +224,14 @@ fn open_all(client: &ClientNode, options: &RecordOptions) -> Result<Subscription
     })
 }
 
-/// Waits for the daemon's services (all of them: a daemon creates them one after the other, so
-/// the state service alone is not enough); `Ok(None)` when stopped or the wait timed out.
+/// Waits for the daemon's services; `Ok(None)` when stopped or the wait timed out.
 fn attach(
     client: &ClientNode,
     options: &RecordOptions,
     stop: &AtomicBool,
 ) -> anyhow::Result<Option<Subscriptions>> {
-    let started = Instant::now();
-    let mut told = false;
-    loop {
-        match open_all(client, options) {
-            Ok(subscriptions) => return Ok(Some(subscriptions)),
-            Err(error @ ShmError::DaemonNotRunning { .. }) => {
-                if !told {
-                    tracing::info!("{error}; waiting for it");
-                    told = true;
-                }
-            }
-            Err(error) => return Err(error).context("attaching to the daemon's services"),
-        }
-        if stop.load(Ordering::Relaxed)
-            || options
-                .wait_for_daemon
-                .is_some_and(|limit| started.elapsed() >= limit)
-        {
-            return Ok(None);
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_daemon(|| open_all(client, options), stop, options.wait_for_daemon)
+        .context("attaching to the daemon's services")
 }
 
 /// Records until the duration is over or `stop` is set. Errors only on setup or write failure.

@@ -5,6 +5,7 @@
 //! [`ShmError::SchemaMismatch`] naming the version the daemon speaks. Attaching or detaching a
 //! client never disturbs the daemon: its publishers discard instead of waiting.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
@@ -226,6 +227,38 @@ impl ClientNode {
             found: vec![SCHEMA_VERSION],
             expected: SCHEMA_VERSION,
         }
+    }
+}
+
+/// Pause between two attempts of [`wait_for_daemon`].
+pub const ATTACH_RETRY: Duration = Duration::from_millis(50);
+
+/// Calls `open` (a client's subscriptions, all of them: a daemon creates its services one
+/// after the other) until it succeeds, every [`ATTACH_RETRY`] while the daemon is not there
+/// ([`ShmError::DaemonNotRunning`], logged once); `Ok(None)` when `stop` is set or `limit` has
+/// passed (`None`: no limit); any other error at once. What the logger and the bridge wait with.
+pub fn wait_for_daemon<T>(
+    mut open: impl FnMut() -> Result<T, ShmError>,
+    stop: &AtomicBool,
+    limit: Option<Duration>,
+) -> Result<Option<T>, ShmError> {
+    let started = Instant::now();
+    let mut told = false;
+    loop {
+        match open() {
+            Ok(opened) => return Ok(Some(opened)),
+            Err(error @ ShmError::DaemonNotRunning { .. }) => {
+                if !told {
+                    tracing::info!("{error}; waiting for it");
+                    told = true;
+                }
+            }
+            Err(error) => return Err(error),
+        }
+        if stop.load(Ordering::Relaxed) || limit.is_some_and(|limit| started.elapsed() >= limit) {
+            return Ok(None);
+        }
+        std::thread::sleep(ATTACH_RETRY);
     }
 }
 

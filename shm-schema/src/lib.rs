@@ -41,8 +41,8 @@ pub mod text;
 pub use iceoryx2;
 
 pub use client::{
-    ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber, InputSubscriber,
-    KeyframeSubscriber, StateSubscriber,
+    wait_for_daemon, ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber,
+    InputSubscriber, KeyframeSubscriber, StateSubscriber,
 };
 pub use command::{
     AdaptationMode, Command, CommandKind, CommandLimits, CommandRequest, CommandResponse,
