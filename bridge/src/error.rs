@@ -26,7 +26,7 @@ pub enum BridgeError {
         source: Box<toml::de::Error>,
     },
     /// A config value out of its range.
-    #[error("config: {field}: {reason}")]
+    #[error("{field}: {reason}")]
     Invalid {
         /// The key, e.g. `rates.state_hz`.
         field: &'static str,
