@@ -94,7 +94,8 @@ fn spawn_live_view(
 /// The failure of the live view: no daemon within the wait is unavailable (3).
 fn live_failure(error: LiveError) -> Failure {
     let kind = match &error {
-        LiveError::Shm(ShmError::DaemonNotRunning { .. } | ShmError::Timeout { .. }) => {
+        LiveError::GaveUp { .. }
+        | LiveError::Shm(ShmError::DaemonNotRunning { .. } | ShmError::Timeout { .. }) => {
             ExitKind::Unavailable
         }
         LiveError::Rate { .. } => ExitKind::BadInput,

@@ -25,7 +25,8 @@ use foxglove::{ChannelBuilder, RawChannel, Schema, WebSocketServer, WebSocketSer
 use pneuma_logger::schemas;
 use serde_json::Value;
 use shm_schema::{
-    AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, ShmError, StateSubscriber,
+    AxisName, ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber, ShmError,
+    StateSubscriber,
 };
 
 use commands::{CommandRunner, Handler, SetRequest};
@@ -88,6 +89,12 @@ pub enum LiveError {
         name: &'static str,
         /// Its value.
         value: f64,
+    },
+    /// No daemon appeared on the axis within the wait given.
+    #[error("daemon not running on axis {axis} (gave up waiting)")]
+    GaveUp {
+        /// The axis.
+        axis: AxisName,
     },
     /// A message that does not serialize.
     #[error("cannot encode a message as JSON: {0}")]
@@ -195,20 +202,46 @@ pub struct LiveView {
     server: WebSocketServerHandle,
     // dropped after the server handle: the runtime runs the server's tasks
     _runtime: tokio::runtime::Runtime,
-    state: StateSubscriber,
-    diagnostics: DiagnosticsSubscriber,
-    events: EventSubscriber,
+    shm: Subscriptions,
     runner: CommandRunner,
     requests: mpsc::Receiver<SetRequest>,
     snapshot: Arc<Mutex<Snapshot>>,
     counts: LiveCounts,
-    // the node the ports above were opened on
-    _node: ClientNode,
+}
+
+/// The axis's services the live view uses, opened together.
+pub struct Attached {
+    subscriptions: Subscriptions,
+    commands: CommandClient,
+}
+
+struct Subscriptions {
+    state: StateSubscriber,
+    diagnostics: DiagnosticsSubscriber,
+    events: EventSubscriber,
+    // the node the ports were opened on
+    node: ClientNode,
+}
+
+impl Attached {
+    /// Opens `state`, `diagnostics`, `events` and a `command` client on `axis`.
+    pub fn open(axis: &AxisName) -> Result<Self, ShmError> {
+        let node = ClientNode::new(axis, "bridge-foxglove")?;
+        Ok(Self {
+            commands: node.open_commands()?,
+            subscriptions: Subscriptions {
+                state: node.open_state(STATE_BUFFER)?,
+                diagnostics: node.open_diagnostics()?,
+                events: node.open_events()?,
+                node,
+            },
+        })
+    }
 }
 
 impl LiveView {
-    /// Subscribes to the axis of `node` and starts the server.
-    pub fn start(node: ClientNode, options: LiveOptions) -> Result<Self, LiveError> {
+    /// Starts the server over the services in `shm`.
+    pub fn start(shm: Attached, options: LiveOptions) -> Result<Self, LiveError> {
         for (name, value) in [
             ("state rate", options.state_rate_hz),
             ("diagnostics rate", options.diagnostics_rate_hz),
@@ -217,12 +250,13 @@ impl LiveView {
                 return Err(LiveError::Rate { name, value });
             }
         }
-        let axis = node.axis().to_string();
-        let state = node.open_state(STATE_BUFFER)?;
-        let diagnostics = node.open_diagnostics()?;
-        let events = node.open_events()?;
+        let Attached {
+            subscriptions,
+            commands,
+        } = shm;
+        let axis = subscriptions.node.axis().to_string();
         let runner = CommandRunner::new(
-            node.open_commands()?,
+            commands,
             ParamNames::new(&axis, options.operator_commands),
             options.command_timeout,
         );
@@ -262,14 +296,11 @@ impl LiveView {
             channels,
             server,
             _runtime: runtime,
-            state,
-            diagnostics,
-            events,
+            shm: subscriptions,
             runner,
             requests,
             snapshot,
             counts: LiveCounts::default(),
-            _node: node,
         })
     }
 
@@ -284,14 +315,14 @@ impl LiveView {
         let mut diagnostics_gate = Decimator::new(self.options.diagnostics_rate_hz);
         while !stop.load(Ordering::Relaxed) {
             let mut latest = None;
-            while let Some(sample) = self.state.receive()? {
+            while let Some(sample) = self.shm.state.receive()? {
                 self.counts.state_received += 1;
                 if state_gate.pass(sample.monotonic_ns) && publish(&self.channels.state, &sample)? {
                     self.counts.state_sent += 1;
                 }
                 latest = Some(sample);
             }
-            while let Some(diagnostics) = self.diagnostics.receive()? {
+            while let Some(diagnostics) = self.shm.diagnostics.receive()? {
                 self.lock_snapshot().update_diagnostics(&diagnostics);
                 if diagnostics_gate.pass(diagnostics.monotonic_ns)
                     && publish(&self.channels.diagnostics, &diagnostics)?
@@ -299,7 +330,7 @@ impl LiveView {
                     self.counts.diagnostics_sent += 1;
                 }
             }
-            while let Some(event) = self.events.receive()? {
+            while let Some(event) = self.shm.events.receive()? {
                 if publish(&self.channels.events, &event)? {
                     self.counts.events_sent += 1;
                 }
@@ -335,28 +366,15 @@ pub fn serve(
     stop: &AtomicBool,
     on_listening: impl FnOnce(u16),
 ) -> Result<Option<LiveCounts>, LiveError> {
-    let began = std::time::Instant::now();
-    let mut said = false;
-    while !stop.load(Ordering::Relaxed) {
-        match LiveView::start(ClientNode::new(axis, "bridge-foxglove")?, options.clone()) {
-            Ok(view) => {
-                on_listening(view.port());
-                return view.run(stop, Duration::from_millis(1)).map(Some);
-            }
-            Err(LiveError::Shm(error @ ShmError::DaemonNotRunning { .. })) => {
-                if wait.is_some_and(|wait| began.elapsed() >= wait) {
-                    return Err(error.into());
-                }
-                if !said {
-                    tracing::info!("live view: {error}; waiting for it");
-                    said = true;
-                }
-                std::thread::sleep(Duration::from_millis(200));
-            }
-            Err(error) => return Err(error),
+    let Some(shm) = shm_schema::wait_for_daemon(|| Attached::open(axis), stop, wait)? else {
+        if stop.load(Ordering::Relaxed) {
+            return Ok(None);
         }
-    }
-    Ok(None)
+        return Err(LiveError::GaveUp { axis: axis.clone() });
+    };
+    let view = LiveView::start(shm, options.clone())?;
+    on_listening(view.port());
+    view.run(stop, Duration::from_millis(1)).map(Some)
 }
 
 #[cfg(test)]
