@@ -2,7 +2,8 @@
 # pneuma-bridge's Foxglove live view against a client nobody here wrote (PyPI `websockets`,
 # scripts/lib/foxglove_check.py): during a run of the realtime plant emulator and
 # `pneumad run --arm`, the client reads serverInfo and advertise (the MCAP log's topics and
-# schemas), decodes >= 150 state messages in one second (y, y_d, u), and sets the kp parameter
+# schemas), decodes >= 150 state messages in one second (y, y_d, u) while a second client that
+# has stopped reading stays subscribed (its backlog drops its own messages), and sets the kp parameter
 # in range (accepted, the daemon's next diagnostics carry it) and out of range (rejected with
 # the reason, nothing changed). About 30 s. STACK_BIN (default target/release) holds the
 # binaries.

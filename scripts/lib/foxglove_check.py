@@ -6,7 +6,8 @@ written from the protocol (ws-protocol v1 messages; PyPI `websockets`), not from
 
 1. connects offering the SDK's subprotocol, reads `serverInfo` and `advertise`: the state,
    diagnostics and events channels on the MCAP log's topics, JSON with the log's JSON schemas;
-2. subscribes to state (and diagnostics), waits for the axis to run, then counts the state
+2. opens a second client that subscribes to state and then stops reading (a stalled viewer, kept
+   connected to the end), subscribes to state (and diagnostics), waits for the axis to run, then counts the state
    messages that arrive within one second (binary opcode 1: u8 opcode, u32 subscription id,
    u64 timestamp, JSON payload), each decoded with finite y, y_d, u: at least --min-rate;
 3. sets the kp gain parameter in range: answered with the value set, an info status, and the
@@ -142,6 +143,14 @@ async def run(args):
         for topic, (schema_name, fields) in topics.items():
             check_channel(client.channels[topic], topic, schema_name, fields)
         figures["advertised"] = sorted(client.channels)
+        # a viewer that stops reading: subscribed to state, never read again (websockets stops
+        # reading its socket after one queued frame); the bridge's per-client backlog drops its
+        # messages, and the rate below is measured with it connected
+        stalled = await connect(args.url, subprotocols=SUBPROTOCOLS, max_size=None, max_queue=1, open_timeout=10)
+        slow = Client(stalled)
+        await slow.until(lambda: f"{prefix}/state" in slow.channels, 5, "advertise (stalled client)")
+        await slow.send({"op": "subscribe", "subscriptions": [{"id": 1, "channelId": slow.channels[f"{prefix}/state"]["id"]}]})
+        figures["stalled_client_connected_during_the_test"] = True
         for sub_id, topic in ((1, f"{prefix}/state"), (2, f"{prefix}/diagnostics")):
             client.subscriptions[sub_id] = topic
         await client.send({"op": "subscribe", "subscriptions": [
@@ -205,6 +214,8 @@ async def run(args):
         expect(diag2["gains"] == diag1["gains"], f"out of range changed the gains: {diag1['gains']} -> {diag2['gains']}")
         figures["out_of_range"] = {"kp_set": bad, "answer": value, "status": status["message"],
                                    "daemon_kp_next": diag2["gains"][0]}
+        # no closing handshake: its close frame would wait behind the frames it never read
+        stalled.transport.abort()
     return figures
 
 

@@ -190,6 +190,35 @@ fn a_gain_set_applies_whole_and_ramps_while_running() {
     assert_eq!(lp.controller().settings().controller.k_d_n_s_per_m, 120.0);
 }
 
+/// The cycle sample carries the gains a set ends at from the cycle after it, through the ramp
+/// (what diagnostics publishes and the Foxglove parameters show), in GainKey order.
+#[test]
+fn the_cycle_sample_carries_the_gains_set() {
+    use shm_schema::{GainKey, GainSet};
+    let mut lp = running_hold_loop();
+    let c = lp.controller().settings().controller;
+    let before = [
+        c.k_p_per_s,
+        c.k_d_n_s_per_m,
+        c.lambda_per_s,
+        c.vs_gain_pa_per_s,
+        c.vs_boundary_layer_pa,
+    ];
+    assert_eq!(lp.run_cycle().gains, before);
+    let set = GainSet::default()
+        .with(GainKey::Kp, 80.0)
+        .with(GainKey::Phi, 3e6);
+    assert_eq!(lp.apply_command(Command::SetGains(set)), Ok(()));
+    let expected = [80.0, before[1], before[2], before[3], 3e6];
+    // ramping (0.5 s): the sample says where it goes, the controller is still on the way
+    assert_eq!(lp.run_cycle().gains, expected);
+    assert!(lp.controller().settings().controller.k_p_per_s < 80.0);
+    for _ in 0..600 {
+        lp.run_cycle();
+    }
+    assert_eq!(lp.run_cycle().gains, expected);
+}
+
 /// Every gain of a ramp moves linearly from its old to its new value (none jumps to its
 /// target at the start), and the ramp ends at the target.
 #[test]
