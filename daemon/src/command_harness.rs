@@ -99,14 +99,7 @@ pub struct Broken {
 }
 
 fn check_gains(lp: &ControlLoop<HarnessDaq, SimulatedClock>, limits: &CommandLimits) -> bool {
-    let g = lp.controller().settings().controller;
-    let values = [
-        g.k_p_per_s,
-        g.k_d_n_s_per_m,
-        g.lambda_per_s,
-        g.vs_gain_pa_per_s,
-        g.vs_boundary_layer_pa,
-    ];
+    let values = crate::control_loop::gain_values(&lp.controller().settings().controller);
     GainKey::ALL.into_iter().all(|key| {
         let [min, max] = limits.gains.range(key);
         let v = values[key as usize - 1];

@@ -48,6 +48,7 @@ pub use crate::port::{
 };
 
 mod commands;
+pub use commands::gain_values;
 
 /// The reject reason of a state request the machine refused.
 fn state_refusal(refused: RequestRefused) -> RejectReason {

@@ -196,14 +196,7 @@ fn a_gain_set_applies_whole_and_ramps_while_running() {
 fn the_cycle_sample_carries_the_gains_set() {
     use shm_schema::{GainKey, GainSet};
     let mut lp = running_hold_loop();
-    let c = lp.controller().settings().controller;
-    let before = [
-        c.k_p_per_s,
-        c.k_d_n_s_per_m,
-        c.lambda_per_s,
-        c.vs_gain_pa_per_s,
-        c.vs_boundary_layer_pa,
-    ];
+    let before = super::gain_values(&lp.controller().settings().controller);
     assert_eq!(lp.run_cycle().gains, before);
     let set = GainSet::default()
         .with(GainKey::Kp, 80.0)

@@ -46,6 +46,17 @@ impl GainRamp {
     }
 }
 
+/// The run-time gains of `c` in [`GainKey`] code order: [kp, kd, lambda, k, phi].
+pub fn gain_values(c: &ControllerConfig) -> [f64; 5] {
+    [
+        c.k_p_per_s,
+        c.k_d_n_s_per_m,
+        c.lambda_per_s,
+        c.vs_gain_pa_per_s,
+        c.vs_boundary_layer_pa,
+    ]
+}
+
 fn with_set(mut gains: ControllerConfig, set: &GainSet) -> ControllerConfig {
     for (key, value) in set.iter() {
         match key {
@@ -174,16 +185,11 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
 
     /// The gains [kp, kd, lambda, k, phi] (GainKey order) the loop runs at, or a ramp's end.
     pub(super) fn gain_setting(&self) -> [f64; 5] {
-        let c = self
-            .gain_target()
-            .unwrap_or(self.state.controller.settings().controller);
-        [
-            c.k_p_per_s,
-            c.k_d_n_s_per_m,
-            c.lambda_per_s,
-            c.vs_gain_pa_per_s,
-            c.vs_boundary_layer_pa,
-        ]
+        gain_values(
+            &self
+                .gain_target()
+                .unwrap_or(self.state.controller.settings().controller),
+        )
     }
 
     /// The gains a set ends at: the present target (a ramp's end) with the set's keys.
