@@ -48,6 +48,7 @@ pub use crate::port::{
 };
 
 mod commands;
+pub use commands::gain_values;
 
 /// The reject reason of a state request the machine refused.
 fn state_refusal(refused: RequestRefused) -> RejectReason {
@@ -535,6 +536,7 @@ impl<D: DaqPort, C: CycleClock> ControlLoop<D, C> {
             adaptation_on: self.state.controller.adaptation().config().enabled,
             law: self.state.controller.law(),
             q_hat_kgps: *self.state.controller.q_hat(),
+            gains: self.gain_setting(),
             daq: self.daq.counters(),
             inputs: CycleInputs {
                 read,
