@@ -13,8 +13,8 @@
 //! `i` counts [i, i+1) us), not re-sampled: the bucket `le=B` is the sum of the daemon's
 //! buckets below B us (exact for every latency but one of exactly B us to the nanosecond, which
 //! the 1 us buckets cannot tell apart from B + 0.999 us), `+Inf` and `_count` are every sample
-//! including the daemon's overflow, `_sum` is `latency_sum_ns`. Execution time: the schema
-//! carries only its mean and maximum (no histogram), so they are gauges.
+//! including the daemon's overflow, `_sum` is `latency_sum_ns`. Execution time likewise, from
+//! the daemon's 1 us execution-time histogram (`exec_time_histogram`, `exec_time_sum_ns`).
 
 use std::fmt::Write as _;
 
@@ -254,31 +254,54 @@ pub fn count_below(histogram: &[u64; LATENCY_BUCKETS], bound_us: u32) -> u64 {
         .sum()
 }
 
+/// One of the daemon's 1 us histograms, as a Prometheus histogram.
+struct DaemonHistogram<'a> {
+    name: &'a str,
+    help: &'a str,
+    buckets: &'a [u64; LATENCY_BUCKETS],
+    /// Every sample, the overflow included.
+    samples: u64,
+    sum_ns: u64,
+}
+
 fn latency_histogram(text: &mut Exposition<'_>, d: &Diagnostics, bounds: &LatencyBounds) {
-    const NAME: &str = "pneuma_wake_latency_seconds";
-    text.family(
-        NAME,
-        "histogram",
-        "Wake-up latency (now - deadline, as cyclictest), from the daemon's 1 us histogram.",
+    histogram(
+        text,
+        &DaemonHistogram {
+            name: "pneuma_wake_latency_seconds",
+            help:
+                "Wake-up latency (now - deadline, as cyclictest), from the daemon's 1 us histogram.",
+            buckets: &d.latency_histogram,
+            samples: d.latency_samples,
+            sum_ns: d.latency_sum_ns,
+        },
+        bounds,
     );
+    histogram(
+        text,
+        &DaemonHistogram {
+            name: "pneuma_exec_time_seconds",
+            help: "Execution time of a cycle (wake-up to the command written), from the daemon's 1 us histogram.",
+            buckets: &d.exec_time_histogram,
+            samples: d.exec_time_samples,
+            sum_ns: d.exec_time_sum_ns,
+        },
+        bounds,
+    );
+}
+
+fn histogram(text: &mut Exposition<'_>, h: &DaemonHistogram<'_>, bounds: &LatencyBounds) {
+    text.family(h.name, "histogram", h.help);
     let mut le = String::with_capacity(16);
+    let bucket = format!("{}_bucket", h.name);
     for bound_us in bounds.as_us() {
         le.clear();
         let _ = write!(le, "{}", f64::from(*bound_us) / 1e6);
-        let count = count_below(&d.latency_histogram, *bound_us);
-        text.sample("pneuma_wake_latency_seconds_bucket", &[("le", &le)], count);
+        text.sample(&bucket, &[("le", &le)], count_below(h.buckets, *bound_us));
     }
-    text.sample(
-        "pneuma_wake_latency_seconds_bucket",
-        &[("le", "+Inf")],
-        d.latency_samples,
-    );
-    text.sample(
-        "pneuma_wake_latency_seconds_sum",
-        &[],
-        d.latency_sum_ns as f64 / 1e9,
-    );
-    text.sample("pneuma_wake_latency_seconds_count", &[], d.latency_samples);
+    text.sample(&bucket, &[("le", "+Inf")], h.samples);
+    text.sample(&format!("{}_sum", h.name), &[], h.sum_ns as f64 / 1e9);
+    text.sample(&format!("{}_count", h.name), &[], h.samples);
 }
 
 fn timing_gauges(text: &mut Exposition<'_>, d: &Diagnostics) {
@@ -296,7 +319,7 @@ fn timing_gauges(text: &mut Exposition<'_>, d: &Diagnostics) {
         ),
         (
             "pneuma_exec_time_avg_seconds",
-            "Mean execution time of a cycle (the schema has no execution-time histogram).",
+            "Mean execution time of a cycle.",
             seconds(d.exec_time_avg_ns),
         ),
         (

@@ -241,3 +241,33 @@ fn bucket_bounds_are_checked() {
         [1, 1000]
     );
 }
+
+#[test]
+fn execution_time_is_a_histogram_from_the_daemons_buckets_with_an_exact_sum() {
+    let mut d = Diagnostics::default();
+    let exec_ns = [95_000u64, 101_000, 450_000, 1_200_000];
+    for ns in exec_ns {
+        d.record_exec_time(ns);
+    }
+    assert_eq!(d.exec_time_avg_ns, exec_ns.iter().sum::<u64>() / 4);
+    assert_eq!(d.exec_time_max_ns, 1_200_000);
+    let text = render_to_string("ax", &snapshot(Some(d), None), &LatencyBounds::default());
+    let bucket = |le: &str| {
+        value(
+            &text,
+            &format!("pneuma_exec_time_seconds_bucket{{axis=\"ax\",le=\"{le}\"}}"),
+        )
+    };
+    assert_eq!(bucket("0.0001"), 1.0);
+    assert_eq!(bucket("0.0002"), 2.0);
+    assert_eq!(bucket("0.0005"), 3.0);
+    // 1.2 ms is past the daemon's 1000 buckets: only in +Inf and the count
+    assert_eq!(bucket("0.001"), 3.0);
+    assert_eq!(bucket("+Inf"), 4.0);
+    assert_eq!(
+        value(&text, "pneuma_exec_time_seconds_count{axis=\"ax\"}"),
+        4.0
+    );
+    let sum = value(&text, "pneuma_exec_time_seconds_sum{axis=\"ax\"}");
+    assert_eq!((sum * 1e9).round() as u64, exec_ns.iter().sum::<u64>());
+}

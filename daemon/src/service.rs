@@ -155,8 +155,6 @@ pub struct Service {
     origin_ns: u64,
     period_ns: u64,
     diagnostics: Box<Diagnostics>,
-    exec_sum_ns: u64,
-    exec_count: u64,
     last_state: MachineState,
     last_faults: FaultFlags,
     /// The DAQ port's bus-state change count last logged.
@@ -202,8 +200,6 @@ impl Service {
             origin_ns,
             period_ns,
             diagnostics,
-            exec_sum_ns: 0,
-            exec_count: 0,
             last_state: MachineState::Boot,
             last_faults: FaultFlags::NONE,
             last_bus_state_changes: 0,
@@ -248,10 +244,7 @@ impl Service {
                 }
             }
             self.diagnostics.record_latency(s.wake_latency_ns);
-            self.exec_sum_ns = self.exec_sum_ns.saturating_add(s.execution_ns);
-            self.exec_count += 1;
-            self.diagnostics.exec_time_max_ns =
-                self.diagnostics.exec_time_max_ns.max(s.execution_ns);
+            self.diagnostics.record_exec_time(s.execution_ns);
             if s.state != self.last_state {
                 let text = format!("{} -> {}", self.last_state.name(), s.state.name());
                 self.publish_event(
@@ -441,7 +434,6 @@ impl Service {
         d.cycle = ring.sequence;
         d.monotonic_ns = monotonic_now_ns();
         d.t_s = s.time_s;
-        d.exec_time_avg_ns = self.exec_sum_ns.checked_div(self.exec_count).unwrap_or(0);
         d.overruns = s.overruns;
         d.missed_samples = s.missed_samples;
         d.can_tx_frames = s.daq.tx_frames;

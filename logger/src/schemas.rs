@@ -100,6 +100,10 @@ pub fn diagnostics_schema() -> Value {
             "state_samples_discarded": integer("state deliveries discarded by full subscriber buffers"),
             "q_hat": array_of_numbers("Q_hat [kg/s]", 4),
             "adaptation_p_diag": array_of_numbers("adaptation gain P diagonal", 4),
+            "exec_time_samples": integer("execution-time samples in the histogram"),
+            "exec_time_sum_ns": integer("sum of the execution times [ns]"),
+            "exec_time_histogram": { "type": "array", "items": { "type": "integer" }, "description": "execution time, 1 us buckets" },
+            "exec_time_overflow": integer("execution times >= 1000 us"),
             "gains": array_of_numbers("controller gains [kp 1/s, kd N s/m, lambda 1/s, k Pa/s, phi Pa], or a gain ramp's end", 5)
         }
     })

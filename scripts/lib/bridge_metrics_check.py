@@ -35,6 +35,7 @@ FAMILIES = {
     "pneuma_can_bus_off": "counter",
     "pneuma_state_samples_discarded": "counter",
     "pneuma_wake_latency_seconds": "histogram",
+    "pneuma_exec_time_seconds": "histogram",
     "pneuma_wake_latency_min_seconds": "gauge",
     "pneuma_wake_latency_max_seconds": "gauge",
     "pneuma_exec_time_avg_seconds": "gauge",
@@ -90,17 +91,25 @@ def check_shape(families):
     states = [l["state"] for _, l, v in families["pneuma_machine_state"][1] if v == 1]
     assert len(states) == 1, f"current states: {states}"
     assert len(families["pneuma_q_hat_kilograms_per_second"][1]) == 4
-    samples = families["pneuma_wake_latency_seconds"][1]
-    buckets = [(float(l["le"]), v) for n, l, v in samples if n.endswith("_bucket")]
-    assert buckets == sorted(buckets), f"buckets not in le order: {buckets}"
-    assert buckets[-1][0] == math.inf, "no +Inf bucket"
-    counts = [v for _, v in buckets]
-    assert all(a <= b for a, b in zip(counts, counts[1:])), f"buckets not cumulative: {buckets}"
-    count = value(families, "pneuma_wake_latency_seconds", "pneuma_wake_latency_seconds_count")
-    assert count == counts[-1], f"_count {count} != +Inf bucket {counts[-1]}"
-    total = value(families, "pneuma_wake_latency_seconds", "pneuma_wake_latency_seconds_sum")
-    assert count == 0 or 0 < total, f"_sum {total} with {count} samples"
+    buckets, count, total = histogram_shape(families, "pneuma_wake_latency_seconds")
+    histogram_shape(families, "pneuma_exec_time_seconds")
     return states[0], buckets, count, total
+
+
+def histogram_shape(families, name):
+    """Checks one histogram family: buckets in le order up to +Inf, cumulative, _count equal to
+    the +Inf bucket, a positive _sum with samples; returns (buckets, count, sum)."""
+    samples = families[name][1]
+    buckets = [(float(l["le"]), v) for n, l, v in samples if n.endswith("_bucket")]
+    assert buckets == sorted(buckets), f"{name}: buckets not in le order: {buckets}"
+    assert buckets[-1][0] == math.inf, f"{name}: no +Inf bucket"
+    counts = [v for _, v in buckets]
+    assert all(a <= b for a, b in zip(counts, counts[1:])), f"{name}: buckets not cumulative: {buckets}"
+    count = value(families, name, f"{name}_count")
+    assert count == counts[-1], f"{name}: _count {count} != +Inf bucket {counts[-1]}"
+    total = value(families, name, f"{name}_sum")
+    assert count == 0 or 0 < total, f"{name}: _sum {total} with {count} samples"
+    return buckets, count, total
 
 
 def during(url, axis):
@@ -130,6 +139,8 @@ def final(url, axis, stats_path, timing_path):
             stats["e2e_errors"],
         ),
         "latency samples (_count)": (count, cycles),
+        "execution-time samples (_count)": (
+            value(families, "pneuma_exec_time_seconds", "pneuma_exec_time_seconds_count"), cycles),
         "machine state": (state, timing["final_state"]),
     }
     for name, (got, expected) in figures.items():
@@ -137,6 +148,8 @@ def final(url, axis, stats_path, timing_path):
     max_us = value(families, "pneuma_wake_latency_max_seconds") * 1e6
     assert abs(max_us - stats["wake_latency_us"]["max"]) < 1.0, f"latency max {max_us} us != {stats['wake_latency_us']['max']}"
     assert abs(total / count * 1e6 - stats["wake_latency_us"]["avg"]) < 1.0, "latency mean disagrees"
+    exec_max_us = value(families, "pneuma_exec_time_max_seconds") * 1e6
+    assert abs(exec_max_us - stats["exec_time_us"]["max"]) < 1.0, f"execution max {exec_max_us} us != {stats['exec_time_us']['max']}"
     latched = {l["fault"] for _, l, v in families["pneuma_fault_latched"][1] if v == 1}
     assert latched <= {f["fault"] for f in stats["faults"]}, f"latched {latched}, daemon {stats['faults']}"
     if state == "Running":

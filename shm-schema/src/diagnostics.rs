@@ -81,6 +81,15 @@ pub struct Diagnostics {
     /// each key): the ones the loop runs at or, during a gain ramp, the ones it ramps to (what
     /// an accepted `SetGain` set).
     pub gains: [f64; 5],
+    /// Number of execution-time samples in [`Self::exec_time_histogram`].
+    pub exec_time_samples: u64,
+    /// Sum of all execution times [ns], to keep the mean exact.
+    pub exec_time_sum_ns: u64,
+    /// Execution-time histogram, 1 us buckets as the latency's ([`LATENCY_BUCKETS`]) [counts].
+    #[serde(with = "crate::serde_arrays")]
+    pub exec_time_histogram: [u64; LATENCY_BUCKETS],
+    /// Execution times of [`LATENCY_BUCKETS`] us or more [counts].
+    pub exec_time_overflow: u64,
 }
 
 impl Default for Diagnostics {
@@ -117,6 +126,10 @@ impl Default for Diagnostics {
             q_hat: [0.0; 4],
             adaptation_p_diag: [0.0; 4],
             gains: [0.0; 5],
+            exec_time_samples: 0,
+            exec_time_sum_ns: 0,
+            exec_time_histogram: [0; LATENCY_BUCKETS],
+            exec_time_overflow: 0,
         }
     }
 }
@@ -140,6 +153,19 @@ impl Diagnostics {
         self.latency_sum_ns = self.latency_sum_ns.saturating_add(latency_ns);
         self.latency_samples += 1;
         self.latency_avg_ns = self.latency_sum_ns / self.latency_samples;
+    }
+
+    /// Adds one cycle's execution time to its histogram, mean and maximum (the pure update the
+    /// daemon's service thread calls for each cycle it drains).
+    pub fn record_exec_time(&mut self, exec_ns: u64) {
+        match self.exec_time_histogram.get_mut((exec_ns / 1000) as usize) {
+            Some(count) => *count += 1,
+            None => self.exec_time_overflow += 1,
+        }
+        self.exec_time_max_ns = self.exec_time_max_ns.max(exec_ns);
+        self.exec_time_sum_ns = self.exec_time_sum_ns.saturating_add(exec_ns);
+        self.exec_time_samples += 1;
+        self.exec_time_avg_ns = self.exec_time_sum_ns / self.exec_time_samples;
     }
 
     /// The latency below which `quantile` (0..=1) of the samples fall, from the histogram [ns]
