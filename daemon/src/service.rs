@@ -1,7 +1,9 @@
 //! The non-real-time service thread of `pneumad run`: everything the RT thread must not wait
-//! for. Each [`Service::poll`] (every millisecond or so):
+//! for. Each [`Service::poll`] (at the drain phase of every loop period, [`next_poll_ns`], and
+//! at least every millisecond):
 //! - drains the cycle samples the RT thread pushed into its SPSC ring, publishes each as a
-//!   shm `state` sample (never blocking: a full subscriber buffer discards and counts),
+//!   shm `state` sample (never blocking: a full subscriber buffer discards and counts), then
+//!   notifies `state_ready` once for the batch (clients waiting on it wake at once),
 //!   publishes state changes and faults as `events`, and keeps the diagnostics up to date;
 //! - serves the `command` service, after the samples and the watchdog and never waiting: at
 //!   most [`COMMANDS_PER_POLL`] new requests per iteration, each decoded and checked with
@@ -30,6 +32,9 @@ use shm_schema::{
 use crate::notify::{Notifier, WatchdogGate};
 // the ring elements and the state sample lived here; their old paths stay valid
 use crate::replay::record::ReplayTap;
+
+mod schedule;
+pub use schedule::{next_poll_ns, DRAIN_PHASE};
 pub use crate::rings::{
     state_sample, CommandAck, QueuedCommand, RingSample, COMMAND_RING_CAPACITY,
     SAMPLE_RING_CAPACITY,
@@ -235,8 +240,10 @@ impl Service {
     }
 
     fn drain_samples(&mut self) {
+        let mut published = false;
         while let Ok(ring) = self.samples.pop() {
             let s = ring.sample;
+            published = true;
             if let Some(shm) = self.shm.as_mut() {
                 shm.publish_state(&state_sample(&ring, self.origin_ns, self.period_ns));
                 if self.replay.is_some() {
@@ -282,6 +289,10 @@ impl Service {
             self.last_state = s.state;
             self.last_faults = s.faults;
             self.last_sample = Some(ring);
+        }
+        // one wake-up per batch for the clients waiting on `state_ready`
+        if let (true, Some(shm)) = (published, self.shm.as_ref()) {
+            shm.notify_state_ready();
         }
     }
 
@@ -520,11 +531,15 @@ impl Service {
         self.in_flight.len()
     }
 
-    /// Polls every `interval` until the RT thread has finished, then drains what is left.
+    /// Polls until the RT thread has finished, then drains what is left: at the drain phase of
+    /// every loop period ([`next_poll_ns`]), and at least every `interval`.
     pub fn run_until_rt_finished(&mut self, interval: Duration) {
+        let interval_ns = interval.as_nanos() as u64;
         while !self.status.rt_finished.load(Ordering::Acquire) {
             self.poll();
-            std::thread::sleep(interval);
+            let now_ns = monotonic_now_ns();
+            let next_ns = next_poll_ns(self.origin_ns, self.period_ns, now_ns, interval_ns);
+            std::thread::sleep(Duration::from_nanos(next_ns.saturating_sub(now_ns)));
         }
         self.poll();
         self.publish_diagnostics();
@@ -532,3 +547,4 @@ impl Service {
         self.publish_event(EventKind::Info, 0, 0, info);
     }
 }
+

@@ -10,7 +10,8 @@ use serde::Serialize;
 use shm_schema::monotonic_now_ns;
 use shm_schema::{
     wait_for_daemon, AxisName, ClientNode, DiagnosticsSubscriber, EventSubscriber, InputSubscriber,
-    KeyframeMessage, KeyframeSubscriber, ShmError, StateSubscriber,
+    KeyframeMessage, KeyframeSubscriber, ShmError, StateReadyListener, StateSample,
+    StateSubscriber,
 };
 
 use crate::gaps::{GapCounter, GapStats, Observation};
@@ -112,7 +113,8 @@ pub struct RecordSummary {
     pub latency_p99_us: Option<u64>,
     /// Largest publish-to-receive latency [us].
     pub latency_max_us: u64,
-    /// Most state samples drained in one poll (how far the logger fell behind).
+    /// Most state samples written in one batch (one every 10 ms; more: how far the writer fell
+    /// behind).
     pub max_backlog: u64,
 }
 
@@ -234,7 +236,94 @@ fn attach(
         .context("attaching to the daemon's services")
 }
 
+/// Capacity of the hand-over queue from the state receiver thread to the writer [samples]: 16 s
+/// at 1 kHz, about 3.8 MB, allocated when the recording starts.
+const HANDOVER_CAPACITY: usize = 16_384;
+
+/// How often the writer takes the received samples and drains the other subscriptions:
+/// 10 cycles at 1 kHz (the queue holds 16 s, the `inputs` buffer 2 s).
+const WRITE_INTERVAL: Duration = Duration::from_millis(10);
+
+/// What the state receiver thread measured.
+struct ReceiverOutcome {
+    /// Daemon sample time -> receipt, in this thread.
+    latency: LatencyHistogram,
+    /// Samples the writer had no room for (the queue was full).
+    dropped: u64,
+}
+
+/// The state receiver thread: drains the subscription into `queue` until `receiving` is
+/// cleared; when nothing came it waits on the daemon's `state_ready` event (`ready`) or, without
+/// one, sleeps `poll`. So the receive latency is bounded by `poll` (with the event: the wake-up
+/// after the daemon's publish), not by the writer's compression or file rotation. Keeps
+/// `publisher_connected` current.
+fn receive_state(
+    state: &StateSubscriber,
+    ready: Option<&StateReadyListener>,
+    queue: std::sync::mpsc::SyncSender<StateSample>,
+    poll: Duration,
+    receiving: &AtomicBool,
+    publisher_connected: &AtomicBool,
+) -> anyhow::Result<ReceiverOutcome> {
+    let mut outcome = ReceiverOutcome {
+        latency: LatencyHistogram::default(),
+        dropped: 0,
+    };
+    while receiving.load(Ordering::Relaxed) {
+        let mut drained = false;
+        while let Some(sample) = state.receive().context("receiving state")? {
+            let received_ns = monotonic_now_ns();
+            outcome
+                .latency
+                .record(received_ns.saturating_sub(sample.monotonic_ns));
+            drained = true;
+            match queue.try_send(sample) {
+                Ok(()) => {}
+                Err(std::sync::mpsc::TrySendError::Full(_)) => outcome.dropped += 1,
+                Err(std::sync::mpsc::TrySendError::Disconnected(_)) => return Ok(outcome),
+            }
+        }
+        if !drained {
+            publisher_connected.store(state.publisher_connected(), Ordering::Relaxed);
+            match ready {
+                // woken by the daemon's notification, or after `poll` at the latest
+                Some(ready) => {
+                    ready.wait(poll).context("waiting on state_ready")?;
+                }
+                None => std::thread::sleep(poll),
+            }
+        }
+    }
+    Ok(outcome)
+}
+
+/// Writes one received state sample, counting gaps.
+fn write_state(
+    sink: &mut McapSink,
+    gaps: &mut GapCounter,
+    gap_reporter: &mut GapReporter,
+    sample: StateSample,
+) -> anyhow::Result<()> {
+    match gaps.observe(sample.cycle) {
+        Observation::InOrder => {}
+        Observation::Gap { missing } => gap_reporter.note(sample.cycle, missing),
+        Observation::Restart => tracing::warn!(
+            cycle = sample.cycle,
+            "cycle number went back: daemon restarted"
+        ),
+    }
+    sink.write(
+        ChannelKind::State,
+        sample.cycle as u32,
+        wall_clock_ns(),
+        sample.monotonic_ns,
+        &sample,
+    )?;
+    Ok(())
+}
+
 /// Records until the duration is over or `stop` is set. Errors only on setup or write failure.
+/// The state samples are received in a thread of their own ([`receive_state`]) and written here.
 pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<RecordSummary> {
     let client =
         ClientNode::new(&options.axis, "logger").context("creating the logger's iceoryx2 node")?;
@@ -257,109 +346,150 @@ pub fn record(options: &RecordOptions, stop: &AtomicBool) -> anyhow::Result<Reco
 
     let started = Instant::now();
     let mut gaps = GapCounter::default();
-    let mut latency = LatencyHistogram::default();
     let (mut diagnostics_written, mut events_written, mut max_backlog) = (0u64, 0u64, 0u64);
     let (mut inputs_written, mut keyframes_written) = (0u64, 0u64);
     let mut gap_reporter = GapReporter::default();
     let mut daemon_gone_reported = false;
     let mut last_sample_at = Instant::now();
-    loop {
-        if stop.load(Ordering::Relaxed)
-            || options
-                .duration
-                .is_some_and(|limit| started.elapsed() >= limit)
-        {
-            break;
+    // the daemon's wake-up for new state samples; without it (an older daemon) the receiver polls
+    let ready = match client.open_state_ready() {
+        Ok(listener) => Some(listener),
+        Err(error) => {
+            tracing::info!(%error, "no state_ready event: polling for state samples");
+            None
         }
-        let mut drained = 0u64;
-        while let Some(sample) = state.receive().context("receiving state")? {
-            let received_ns = monotonic_now_ns();
-            latency.record(received_ns.saturating_sub(sample.monotonic_ns));
-            match gaps.observe(sample.cycle) {
-                Observation::InOrder => {}
-                Observation::Gap { missing } => gap_reporter.note(sample.cycle, missing),
-                Observation::Restart => tracing::warn!(
-                    cycle = sample.cycle,
-                    "cycle number went back: daemon restarted"
-                ),
+    };
+    let receiving = AtomicBool::new(true);
+    let publisher_connected = AtomicBool::new(true);
+    let (queue, received) = std::sync::mpsc::sync_channel::<StateSample>(HANDOVER_CAPACITY);
+    let receiver_outcome = std::thread::scope(|scope| -> anyhow::Result<ReceiverOutcome> {
+        let receiver = std::thread::Builder::new()
+            .name("state-receiver".into())
+            .spawn_scoped(scope, || {
+                receive_state(
+                    &state,
+                    ready.as_ref(),
+                    queue,
+                    options.poll_interval,
+                    &receiving,
+                    &publisher_connected,
+                )
+            })
+            .context("starting the state receiver thread")?;
+        let written = (|| -> anyhow::Result<()> {
+            loop {
+                if stop.load(Ordering::Relaxed)
+                    || options
+                        .duration
+                        .is_some_and(|limit| started.elapsed() >= limit)
+                {
+                    return Ok(());
+                }
+                // the writer takes what the receiver handed over every WRITE_INTERVAL (it
+                // needs no low latency; waking per sample would cost a context switch per
+                // cycle); the receiver thread keeps receiving while a chunk is compressed or a
+                // file rotated
+                std::thread::sleep(WRITE_INTERVAL);
+                let mut drained = 0u64;
+                loop {
+                    match received.try_recv() {
+                        Ok(next) => {
+                            write_state(&mut sink, &mut gaps, &mut gap_reporter, next)?;
+                            drained += 1;
+                        }
+                        Err(std::sync::mpsc::TryRecvError::Empty) => break,
+                        // the receiver ended: its error is returned below
+                        Err(std::sync::mpsc::TryRecvError::Disconnected) => return Ok(()),
+                    }
+                }
+                while let Some(record) = diagnostics.receive().context("receiving diagnostics")? {
+                    sink.write(
+                        ChannelKind::Diagnostics,
+                        record.cycle as u32,
+                        wall_clock_ns(),
+                        record.monotonic_ns,
+                        &record,
+                    )?;
+                    diagnostics_written += 1;
+                }
+                while let Some(event) = events.receive().context("receiving events")? {
+                    sink.write(
+                        ChannelKind::Events,
+                        event.sequence as u32,
+                        wall_clock_ns(),
+                        event.monotonic_ns,
+                        &event,
+                    )?;
+                    events_written += 1;
+                }
+                while let Some(input) = inputs
+                    .as_ref()
+                    .map_or(Ok(None), |inputs| inputs.receive())
+                    .context("receiving inputs")?
+                {
+                    sink.write(
+                        ChannelKind::Inputs,
+                        input.sequence as u32,
+                        wall_clock_ns(),
+                        input.sequence,
+                        &input,
+                    )?;
+                    inputs_written += 1;
+                }
+                while let Some(keyframe) = keyframes
+                    .as_ref()
+                    .map_or(Ok(None), |keyframes| keyframes.receive())
+                    .context("receiving keyframes")?
+                {
+                    let message = KeyframeMessage::of(&keyframe);
+                    let now = wall_clock_ns();
+                    sink.write_config_once(&message.config_toml, now)?;
+                    sink.write(
+                        ChannelKind::Keyframes,
+                        keyframe.sequence as u32,
+                        now,
+                        keyframe.sequence,
+                        &message,
+                    )?;
+                    keyframes_written += 1;
+                }
+                gap_reporter.flush_if_due();
+                max_backlog = max_backlog.max(drained);
+                if drained > 0 {
+                    last_sample_at = Instant::now();
+                    daemon_gone_reported = false;
+                } else {
+                    if !daemon_gone_reported
+                        && last_sample_at.elapsed() > Duration::from_secs(1)
+                        && !publisher_connected.load(Ordering::Relaxed)
+                    {
+                        tracing::warn!(
+                            "daemon gone; waiting for it to come back (recording continues)"
+                        );
+                        daemon_gone_reported = true;
+                    }
+                    sink.rotate_if_due(Instant::now())?;
+                }
             }
-            sink.write(
-                ChannelKind::State,
-                sample.cycle as u32,
-                wall_clock_ns(),
-                sample.monotonic_ns,
-                &sample,
-            )?;
-            drained += 1;
+        })();
+        receiving.store(false, Ordering::Relaxed);
+        let outcome = receiver
+            .join()
+            .map_err(|_| anyhow::anyhow!("the state receiver thread panicked"))?;
+        // what the receiver had handed over before it stopped
+        while let Ok(next) = received.try_recv() {
+            write_state(&mut sink, &mut gaps, &mut gap_reporter, next)?;
         }
-        while let Some(record) = diagnostics.receive().context("receiving diagnostics")? {
-            sink.write(
-                ChannelKind::Diagnostics,
-                record.cycle as u32,
-                wall_clock_ns(),
-                record.monotonic_ns,
-                &record,
-            )?;
-            diagnostics_written += 1;
-        }
-        while let Some(event) = events.receive().context("receiving events")? {
-            sink.write(
-                ChannelKind::Events,
-                event.sequence as u32,
-                wall_clock_ns(),
-                event.monotonic_ns,
-                &event,
-            )?;
-            events_written += 1;
-        }
-        while let Some(input) = inputs
-            .as_ref()
-            .map_or(Ok(None), |inputs| inputs.receive())
-            .context("receiving inputs")?
-        {
-            sink.write(
-                ChannelKind::Inputs,
-                input.sequence as u32,
-                wall_clock_ns(),
-                input.sequence,
-                &input,
-            )?;
-            inputs_written += 1;
-        }
-        while let Some(keyframe) = keyframes
-            .as_ref()
-            .map_or(Ok(None), |keyframes| keyframes.receive())
-            .context("receiving keyframes")?
-        {
-            let message = KeyframeMessage::of(&keyframe);
-            let now = wall_clock_ns();
-            sink.write_config_once(&message.config_toml, now)?;
-            sink.write(
-                ChannelKind::Keyframes,
-                keyframe.sequence as u32,
-                now,
-                keyframe.sequence,
-                &message,
-            )?;
-            keyframes_written += 1;
-        }
-        gap_reporter.flush_if_due();
-        max_backlog = max_backlog.max(drained);
-        if drained > 0 {
-            last_sample_at = Instant::now();
-            daemon_gone_reported = false;
-        } else {
-            if !daemon_gone_reported
-                && last_sample_at.elapsed() > Duration::from_secs(1)
-                && !state.publisher_connected()
-            {
-                tracing::warn!("daemon gone; waiting for it to come back (recording continues)");
-                daemon_gone_reported = true;
-            }
-            sink.rotate_if_due(Instant::now())?;
-            std::thread::sleep(options.poll_interval);
-        }
+        written?;
+        outcome
+    })?;
+    if receiver_outcome.dropped > 0 {
+        tracing::warn!(
+            dropped = receiver_outcome.dropped,
+            "the writer fell {HANDOVER_CAPACITY} samples behind: samples dropped (counted as gaps)"
+        );
     }
+    let latency = receiver_outcome.latency;
     let duration_s = started.elapsed().as_secs_f64();
     let bytes_before_close = sink.bytes_written();
     let files = sink.finish().context("closing the MCAP file")?;

@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::node::Node;
 use iceoryx2::port::client::Client;
+use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::{CallbackProgression, Config};
 use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
@@ -26,8 +27,9 @@ use crate::events::EventRecord;
 use crate::names::{axis_prefix, version_of_service_name, AxisName, ServiceNames, SCHEMA_VERSION};
 use crate::node::{
     build_node, command_service_builder, diagnostics_service_builder, event_service_builder,
-    inputs_service_builder, keyframe_service_builder, state_service_builder, ShmNodeOptions,
-    ShmService, INPUT_BUFFER_MAX, INPUT_HISTORY, KEYFRAME_HISTORY,
+    inputs_service_builder, keyframe_service_builder, state_ready_service_builder,
+    state_service_builder, ShmNodeOptions, ShmService, INPUT_BUFFER_MAX, INPUT_HISTORY,
+    KEYFRAME_HISTORY,
 };
 use crate::replay::{Keyframe, LoopInput};
 use crate::state::StateSample;
@@ -92,6 +94,20 @@ impl ClientNode {
             service,
             subscriber,
         })
+    }
+
+    /// Listens to `state_ready`: [`StateReadyListener::wait`] returns as soon as the daemon has
+    /// published state samples. Fails when the daemon offers no such event (then poll).
+    pub fn open_state_ready(&self) -> Result<StateReadyListener, ShmError> {
+        let service = state_ready_service_builder(&self.node, &self.names, &self.options)?
+            .open()
+            .map_err(|error| {
+                ShmError::iceoryx(format!("open service {}", self.names.state_ready), error)
+            })?;
+        let listener = service.listener_builder().create().map_err(|error| {
+            ShmError::iceoryx(format!("listen to {}", self.names.state_ready), error)
+        })?;
+        Ok(StateReadyListener { listener })
     }
 
     /// Subscribes to `diagnostics` (the latest record arrives at once when there is one).
@@ -292,6 +308,23 @@ fn check_version(payload: &'static str, got: u32) -> Result<(), ShmError> {
             got,
             expected: SCHEMA_VERSION,
         })
+    }
+}
+
+/// A listener on `state_ready` ([`ClientNode::open_state_ready`]).
+pub struct StateReadyListener {
+    listener: Listener<ShmService>,
+}
+
+impl StateReadyListener {
+    /// Waits until the daemon notifies that state samples were published, or `timeout`
+    /// passed; `true` when notified. Collects every notification pending, so one wait follows
+    /// one batch.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, ShmError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map(|notifications| notifications > 0)
+            .map_err(|error| ShmError::iceoryx("wait on state_ready", error))
     }
 }
 

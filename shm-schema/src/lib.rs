@@ -2,7 +2,7 @@
 //!
 //! The daemon publishes, the logger and the supervisor attach. Every payload is a fixed-size
 //! `#[repr(C)]` struct without heap data ([`iceoryx2::prelude::ZeroCopySend`]), so it lives in
-//! shared memory as is. Six services per axis, all under `pneuma/<axis>/v<SCHEMA_VERSION>/`:
+//! shared memory as is. Seven services per axis, all under `pneuma/<axis>/v<SCHEMA_VERSION>/`:
 //!
 //! | service | pattern | payload | module |
 //! |---|---|---|---|
@@ -12,6 +12,7 @@
 //! | `command` | request/response | [`CommandRequest`] / [`CommandResponse`] | [`command`] |
 //! | `inputs` | publish/subscribe, every cycle | [`LoopInput`] | [`replay`] |
 //! | `keyframes` | publish/subscribe with history, about 1 Hz | [`Keyframe`] | [`replay`] |
+//! | `state_ready` | event, after each batch of `state` samples | (none) | [`node`], [`client`] |
 //!
 //! Versioning, three layers: the schema version is part of every service name (a v1 tool does
 //! not find a v2 daemon's services and says so, see [`ShmError::SchemaMismatch`]); each payload
@@ -42,7 +43,7 @@ pub use iceoryx2;
 
 pub use client::{
     wait_for_daemon, ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber,
-    InputSubscriber, KeyframeSubscriber, StateSubscriber,
+    InputSubscriber, KeyframeSubscriber, StateReadyListener, StateSubscriber,
 };
 pub use command::{
     AdaptationMode, Command, CommandKind, CommandLimits, CommandRequest, CommandResponse,

@@ -85,6 +85,8 @@ pub struct ServiceNames {
     pub inputs: String,
     /// `pneuma/<axis>/v<N>/keyframes`
     pub keyframes: String,
+    /// `pneuma/<axis>/v<N>/state_ready` (event: new `state` samples are there)
+    pub state_ready: String,
 }
 
 impl ServiceNames {
@@ -103,6 +105,7 @@ impl ServiceNames {
             command: format!("{base}command"),
             inputs: format!("{base}inputs"),
             keyframes: format!("{base}keyframes"),
+            state_ready: format!("{base}state_ready"),
         }
     }
 }

@@ -13,6 +13,7 @@
 
 use iceoryx2::node::Node;
 use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::server::Server;
 use iceoryx2::port::update_connections::UpdateConnections;
@@ -33,7 +34,8 @@ use crate::text::FixedText;
 // the services' settings lived here; their old paths stay valid
 pub(crate) use crate::services::{
     build_node, command_service_builder, diagnostics_service_builder, event_service_builder,
-    inputs_service_builder, keyframe_service_builder, state_service_builder,
+    inputs_service_builder, keyframe_service_builder, state_ready_service_builder,
+    state_service_builder,
 };
 pub use crate::services::{
     ShmNodeOptions, ShmService, INPUT_BUFFER_MAX, INPUT_HISTORY, KEYFRAME_HISTORY,
@@ -107,6 +109,9 @@ pub struct ShmNode {
     inputs_service: PubSubFactory<ShmService, LoopInput, ()>,
     inputs_publisher: Publisher<ShmService, LoopInput, ()>,
     keyframe_publisher: Publisher<ShmService, Keyframe, ()>,
+    /// The `state_ready` notifier; `None` when the event service could not be had (clients
+    /// then poll, as without it).
+    state_ready: Option<Notifier<ShmService>>,
     _command_service: ReqResFactory<ShmService, CommandRequest, (), CommandResponse, ()>,
     command_server: Server<ShmService, CommandRequest, (), CommandResponse, ()>,
     /// Requests the handler answers later ([`ShmNode::receive_commands`]).
@@ -202,6 +207,28 @@ impl ShmNode {
                 other => ShmError::iceoryx(format!("create server on {}", names.command), other),
             })?;
 
+        let state_ready = state_ready_service_builder(&node, &names, options)
+            .and_then(|builder| {
+                builder.open_or_create().map_err(|error| {
+                    ShmError::iceoryx(
+                        format!("open or create service {}", names.state_ready),
+                        error,
+                    )
+                })
+            })
+            .and_then(|service| {
+                service.notifier_builder().create().map_err(|error| {
+                    ShmError::iceoryx(format!("create notifier on {}", names.state_ready), error)
+                })
+            });
+        let state_ready = match state_ready {
+            Ok(notifier) => Some(notifier),
+            Err(error) => {
+                tracing::warn!(%error, "no state_ready event: clients poll for state samples");
+                None
+            }
+        };
+
         tracing::info!(axis = %axis, schema = SCHEMA_VERSION, "shared-memory services created");
         Ok(Self {
             axis: axis.clone(),
@@ -214,6 +241,7 @@ impl ShmNode {
             inputs_service,
             inputs_publisher,
             keyframe_publisher,
+            state_ready,
             _command_service: command_service,
             command_server,
             deferred: Vec::with_capacity(MAX_DEFERRED),
@@ -266,6 +294,17 @@ impl ShmNode {
         let missed = subscribers.saturating_sub(delivered) as u64;
         self.stats.state_discarded += if failed { missed.max(1) } else { missed };
         delivered
+    }
+
+    /// Wakes the clients waiting on `state_ready` ([`crate::StateReadyListener`]); call it once
+    /// after a batch of [`ShmNode::publish_state`]. Never blocks; a failure only costs the
+    /// clients their wake-up (they also wake on their poll timeout).
+    pub fn notify_state_ready(&self) {
+        if let Some(notifier) = &self.state_ready {
+            if let Err(error) = notifier.notify() {
+                tracing::debug!(?error, "state_ready not notified");
+            }
+        }
     }
 
     /// Publishes one cycle's inputs (`inputs` service); never blocks. Returns the number of

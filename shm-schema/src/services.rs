@@ -5,6 +5,7 @@
 
 use iceoryx2::node::{Node, NodeBuilder};
 use iceoryx2::prelude::{NodeName, ServiceName, SignalHandlingMode};
+use iceoryx2::service::builder::event::Builder as EventBuilder;
 use iceoryx2::service::builder::publish_subscribe::Builder as PubSubBuilder;
 use iceoryx2::service::builder::request_response::Builder as ReqResBuilder;
 
@@ -130,6 +131,21 @@ pub(crate) fn diagnostics_service_builder(
 }
 
 /// The `events` service's settings: a history of `options.event_history` events.
+/// The `state_ready` event service: the daemon's service thread notifies it after each drain
+/// that published state samples, so a client can wait for samples instead of polling. One
+/// notifier (the daemon), a listener per client.
+pub(crate) fn state_ready_service_builder(
+    node: &Node<ShmService>,
+    names: &ServiceNames,
+    options: &ShmNodeOptions,
+) -> Result<EventBuilder<ShmService>, ShmError> {
+    Ok(node
+        .service_builder(&service_name(&names.state_ready)?)
+        .event()
+        .max_notifiers(1)
+        .max_listeners(options.max_subscribers))
+}
+
 pub(crate) fn event_service_builder(
     node: &Node<ShmService>,
     names: &ServiceNames,

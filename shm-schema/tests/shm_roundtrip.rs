@@ -54,6 +54,38 @@ fn state_samples_arrive_in_order_and_full_buffers_are_counted() {
 }
 
 #[test]
+fn state_ready_wakes_a_waiting_client_once_per_notification() {
+    let axis = unique_axis("ready");
+    let mut daemon = ShmNode::create(&axis, &ShmNodeOptions::default()).unwrap();
+    let client = ClientNode::new(&axis, "test").unwrap();
+    let subscriber = client.open_state(16).unwrap();
+    let ready = client.open_state_ready().unwrap();
+    // nothing notified: the wait ends on its timeout, not notified
+    assert!(!ready.wait(Duration::from_millis(5)).unwrap());
+    // a batch of three and one notification: one wake-up, then the three samples
+    for cycle in 0..3 {
+        daemon.publish_state(&sample(cycle));
+    }
+    daemon.notify_state_ready();
+    assert!(ready.wait(Duration::from_secs(5)).unwrap());
+    let cycles: Vec<u64> = std::iter::from_fn(|| subscriber.receive().unwrap())
+        .map(|s| s.cycle)
+        .collect();
+    assert_eq!(cycles, vec![0, 1, 2]);
+    // the pending notifications were all collected by that wait
+    assert!(!ready.wait(Duration::from_millis(5)).unwrap());
+    // a waiter in another thread wakes on the next notification
+    std::thread::scope(|scope| {
+        let waiter = scope.spawn(|| ready.wait(Duration::from_secs(10)).unwrap());
+        std::thread::sleep(Duration::from_millis(20));
+        daemon.publish_state(&sample(3));
+        daemon.notify_state_ready();
+        assert!(waiter.join().unwrap());
+    });
+    assert_eq!(subscriber.receive().unwrap().map(|s| s.cycle), Some(3));
+}
+
+#[test]
 fn commands_are_answered_and_logged_as_events() {
     let axis = unique_axis("cmd");
     let mut daemon = ShmNode::create(&axis, &ShmNodeOptions::default()).unwrap();

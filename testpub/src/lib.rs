@@ -418,6 +418,7 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
         sample.monotonic_ns = monotonic_now_ns();
         sample.exec_time_ns = sample.monotonic_ns.saturating_sub(woke_ns);
         shm.publish_state(&sample);
+        shm.notify_state_ready();
         summary.cycles += 1;
         exec_time_sum_ns += sample.exec_time_ns;
         diagnostics.exec_time_max_ns = diagnostics.exec_time_max_ns.max(sample.exec_time_ns);

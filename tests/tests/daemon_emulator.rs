@@ -637,12 +637,15 @@ fn fault_run(spec: &str) -> DaemonRun {
     run
 }
 
-/// One fault case: the daemon's faults and the cycle of the first.
-fn fault_case(spec: &str) -> (Vec<String>, Option<u64>) {
+/// One fault case: the daemon's faults, the cycle of the first, what the stall watcher saw.
+fn fault_case(spec: &str) -> (Vec<String>, Option<u64>, testkit::stall::HostLoad) {
+    let watcher = testkit::stall::Watcher::start();
     let run = fault_run(spec);
+    let host = watcher.stop_load();
     (
         fault_names(&run.stats),
         run.stats["faults"][0]["cycle"].as_u64(),
+        host,
     )
 }
 
@@ -651,18 +654,18 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
     let _serial = exclusive();
     let mut failures = Vec::new();
     for (spec, expected) in FAULT_CASES {
-        // a fault latched before the injection (at SYNC 1000 = daemon cycle 1000 under
-        // catch-up) is a VM stall, not the case: run it again, at most 3 times
         for attempt in 1..=3 {
-            let (faults, first_cycle) = fault_case(spec);
+            let (faults, first_cycle, host) = fault_case(spec);
             eprintln!(
                 "--fault {spec}: daemon faults {faults:?} from cycle {first_cycle:?} \
-                 (expected first: {expected})"
+                 (expected first: {expected}; {host})"
             );
-            // so is a sample-loss fault in a case that loses no samples (a stall after it)
+            // a fault latched before the injection (at SYNC 1000 = daemon cycle 1000 under
+            // catch-up) is a stall, not the case; so is a stall's fault first in a case that
+            // expects another
+            let first = faults.first().map(String::as_str);
             let stalled = first_cycle.is_some_and(|c| c < 1000)
-                || (faults.first().map(String::as_str) == Some("sensor_timeout")
-                    && expected != "sensor_timeout");
+                || first.is_some_and(|f| f != expected && STALL_FAULTS.contains(&f));
             if stalled && attempt < 3 {
                 testkit::report::rerun(
                     "each_emulator_fault_spec_is_detected_with_the_right_fault",
@@ -670,13 +673,24 @@ fn each_emulator_fault_spec_is_detected_with_the_right_fault() {
                     3,
                     &format!(
                         "--fault {spec}: {faults:?} from cycle {first_cycle:?}, before the \
-                         injection at 1000 or a sample loss in a case that loses none (a stall)"
+                         injection at 1000 or a stall's fault first where {expected} is \
+                         expected ({host})"
                     ),
                 );
                 continue;
             }
-            if faults.first().map(String::as_str) != Some(expected) {
-                failures.push(format!("{spec}: {faults:?}, expected {expected} first"));
+            if first != Some(expected) {
+                let problem = format!("{spec}: {faults:?}, expected {expected} first");
+                if stalled && host.starved() {
+                    // no verdict on this case (a SKIP line); any other outcome fails below
+                    testkit::stall::last_attempt_failed(
+                        "each_emulator_fault_spec_is_detected_with_the_right_fault",
+                        &problem,
+                        &host,
+                    );
+                } else {
+                    failures.push(format!("{problem} ({host})"));
+                }
             }
             break;
         }

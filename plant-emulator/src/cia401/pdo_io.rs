@@ -32,6 +32,12 @@ impl Cia401Node {
     /// A SYNC (see the module docs).
     pub(super) fn on_sync(&mut self, now_ns: u64, out: &mut Actions) {
         self.summary.syncs += 1;
+        let overdue = self
+            .delayed
+            .iter()
+            .filter(|(due, _)| *due <= now_ns)
+            .count();
+        self.summary.fault_effects.tpdo_delayed_overdue_at_sync += overdue as u64;
         if let Some(state) = self.pending_trace.take() {
             out.trace_row = Some(self.trace_row(state));
         }

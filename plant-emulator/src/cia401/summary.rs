@@ -15,6 +15,10 @@ pub struct Cia401FaultEffects {
     pub tpdo_duplicated: u64,
     /// TPDO frames sent late (`delay-tpdo`).
     pub tpdo_delayed: u64,
+    /// Delayed TPDOs still unsent, though due, when the next SYNC came: this process was late
+    /// (a host stall), so they arrive in the next SYNC window, where no master can tell them
+    /// from fresh ones (a CiA 401 TPDO has no counter).
+    pub tpdo_delayed_overdue_at_sync: u64,
     /// Delayed frames lost because the delay queue was full.
     pub delayed_queue_overflow: u64,
     /// Frames not sent because the module was silent.

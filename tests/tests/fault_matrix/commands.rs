@@ -80,7 +80,7 @@ pub(crate) fn run_repeated_trajectories_stuck_sensor() -> MatrixRow {
     if !logs_ok {
         problems.push("logs incomplete".into());
     }
-    MatrixRow {
+    let row = MatrixRow {
         fault: "position sensor stuck while trajectory commands keep coming".into(),
         injection: format!(
             "pneuma-plant serve --fault {spec}; `pneuma-supervisor trajectory {}` every 0.25 s from 0.6 s",
@@ -107,7 +107,8 @@ pub(crate) fn run_repeated_trajectories_stuck_sensor() -> MatrixRow {
         logs,
         passed: problems.is_empty(),
         problem: problems.join("; "),
-    }
+    };
+    run.judge(row, Some("following_error"))
 }
 
 /// systemd's watchdog interval of the flood row, us; pneumad pings every half of it.
@@ -247,7 +248,7 @@ pub(crate) fn run_command_flood() -> MatrixRow {
             run.daemon_exit_ok
         ));
     }
-    MatrixRow {
+    let row = MatrixRow {
         fault: "command flood while Running".into(),
         injection: format!(
             "{FLOOD_CLIENTS} shm command clients back to back for {FLOOD_S} s (arm, adaptation on), systemd watchdog {limit_ms:.0} ms"
@@ -265,5 +266,6 @@ pub(crate) fn run_command_flood() -> MatrixRow {
         logs,
         passed: problems.is_empty(),
         problem: problems.join("; "),
-    }
+    };
+    run.judge(row, None)
 }

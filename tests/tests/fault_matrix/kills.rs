@@ -19,21 +19,22 @@ use crate::{
 /// The emulator SIGKILLed mid-run (sync-stepped): the daemon loses its samples.
 pub(crate) fn run_emulator_kill() -> MatrixRow {
     // the kill comes 1.8 s after the daemon's start, past cycle 1000
-    let (run, attempts) = run_past_early_faults("emulator kill", 1000, false, |attempt| {
-        run_stack(
-            &axis_name("emukill", attempt as usize),
-            Clock::SyncStepped,
-            &[],
-            &[],
-            RPDO_DEADLINE_PERIODS,
-            3.0,
-            |_stack, _daemon, emulator| {
-                std::thread::sleep(Duration::from_millis(1800));
-                let _ = emulator.kill();
-                let _ = emulator.wait();
-            },
-        )
-    });
+    let (run, attempts) =
+        run_past_early_faults("emulator kill", 1000, Some("sensor_timeout"), |attempt| {
+            run_stack(
+                &axis_name("emukill", attempt as usize),
+                Clock::SyncStepped,
+                &[],
+                &[],
+                RPDO_DEADLINE_PERIODS,
+                3.0,
+                |_stack, _daemon, emulator| {
+                    std::thread::sleep(Duration::from_millis(1800));
+                    let _ = emulator.kill();
+                    let _ = emulator.wait();
+                },
+            )
+        });
     let raised = faults(&run.stats);
     let mut problems = Vec::new();
     let check = check_recording(&run.rows);
@@ -53,7 +54,7 @@ pub(crate) fn run_emulator_kill() -> MatrixRow {
     if !logs_ok {
         problems.push("logs incomplete".into());
     }
-    MatrixRow {
+    let row = MatrixRow {
         fault: "emulator (DAQ) killed".into(),
         injection: "SIGKILL to pneuma-plant serve (sync-stepped) 1.8 s after the daemon's start".into(),
         expected: "sensor_timeout (then heartbeat_lost)".into(),
@@ -69,7 +70,8 @@ pub(crate) fn run_emulator_kill() -> MatrixRow {
         logs,
         passed: problems.is_empty(),
         problem: problems.join("; "),
-    }
+    };
+    run.judge(row, Some("sensor_timeout"))
 }
 
 /// A UDP tap between daemon and emulator: forwards both ways and timestamps the daemon's

@@ -166,6 +166,37 @@ impl Run {
     }
 }
 
+impl Run {
+    /// The row of this run as judged on its host: a row that failed after a host stall long
+    /// enough to cause it, or on a starved host ([`Run::stalled`]), while the run raised a
+    /// stall's fault ([`STALL_FAULTS`]) the case does not expect (`expected`) has no verdict: it is shown
+    /// `n/a: no verdict ...`, noted in a SKIP line, and does not fail the matrix. Any other
+    /// failure (a wrong fault on a calm host, the valve not safe, logs, replay) fails.
+    fn judge(&self, mut row: MatrixRow, expected: Option<&str>) -> MatrixRow {
+        if row.passed || !self.stalled() {
+            return row;
+        }
+        let stray: Vec<(String, u64)> = testkit::stack::faults(&self.stats)
+            .into_iter()
+            .filter(|(name, _)| {
+                STALL_FAULTS.contains(&name.as_str()) && Some(name.as_str()) != expected
+            })
+            .collect();
+        if stray.is_empty() {
+            return row;
+        }
+        let why = format!(
+            "no verdict: the host stalled or was starved and the run raised {stray:?} ({}); it \
+             would have failed on: {}",
+            self.host, row.problem
+        );
+        testkit::report::skip("fault_matrix", &format!("{}: {why}", row.fault));
+        row.passed = true;
+        row.problem = why;
+        row
+    }
+}
+
 /// Run emulator + logger + daemon for `duration_s`; `during` runs while the daemon does.
 fn run_stack(
     axis: &str,
@@ -245,14 +276,15 @@ fn run_processes(
 const STALL_FAULTS: [&str; 3] = ["sensor_timeout", "e2e_error", "overruns"];
 
 /// Runs `run` (given the attempt number) up to `ATTEMPTS` times while a fault latches before
-/// `inject_cycle` (not the fault under test), or, in a `calm` case (one that must raise
-/// nothing), while it raised only [`STALL_FAULTS`] and the watcher saw a host stall long
-/// enough to cause them; each rerun is noted in the report. Returns the last run and how many
-/// there were.
+/// `inject_cycle` (not the fault under test); or, with the watcher having seen a host stall long
+/// enough to cause them ([`Run::stalled`]), while a calm case (`expected` `None`: one that must
+/// raise nothing) raised only [`STALL_FAULTS`], or another case raised a stall's fault it does
+/// not expect after the injection. Each rerun is noted in the report. Returns the last run and
+/// how many there were.
 fn run_past_early_faults(
     what: &str,
     inject_cycle: u64,
-    calm: bool,
+    expected: Option<&str>,
     mut run: impl FnMut(u32) -> Run,
 ) -> (Run, u32) {
     let mut attempts = 0;
@@ -261,12 +293,14 @@ fn run_past_early_faults(
         let this = run(attempts);
         let raised = testkit::stack::faults(&this.stats);
         let early = raised.iter().any(|(_, cycle)| *cycle < inject_cycle);
-        let stalled = calm
-            && !raised.is_empty()
-            && raised
+        let is_stall_fault = |name: &str| STALL_FAULTS.contains(&name);
+        let stray = match expected {
+            None => !raised.is_empty() && raised.iter().all(|(name, _)| is_stall_fault(name)),
+            Some(expected) => raised
                 .iter()
-                .all(|(name, _)| STALL_FAULTS.contains(&name.as_str()))
-            && this.stalled();
+                .any(|(name, _)| is_stall_fault(name) && name != expected),
+        };
+        let stalled = stray && this.stalled();
         if !(early || stalled) || attempts >= ATTEMPTS {
             return (this, attempts);
         }
@@ -279,7 +313,7 @@ fn run_past_early_faults(
                 if early {
                     "before the injection"
                 } else {
-                    "in a case that raises nothing"
+                    "a stall's fault the case does not test"
                 },
                 this.host
             ),

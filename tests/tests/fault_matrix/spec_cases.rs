@@ -274,12 +274,8 @@ pub(crate) fn run_spec_case_with(
     };
     let mut specs = vec![spec.clone()];
     specs.extend(case.also.iter().map(|also| also.to_string()));
-    let (run, attempts) = run_past_early_faults(
-        &spec,
-        inject_cycle,
-        case.expected.starts_with("none"),
-        |_| run(&specs),
-    );
+    let expected = (!case.expected.starts_with("none")).then_some(case.expected);
+    let (run, attempts) = run_past_early_faults(&spec, inject_cycle, expected, |_| run(&specs));
     let raised = faults(&run.stats);
     let mut problems = Vec::new();
     if raised.iter().any(|(_, cycle)| *cycle < inject_cycle) {
@@ -292,7 +288,7 @@ pub(crate) fn run_spec_case_with(
         problems.push("the emulator reports no fault activation".to_owned());
     }
     let retry_note = if attempts > 1 {
-        format!(" (run {attempts}: earlier runs stalled before the injection)")
+        format!(" (run {attempts}: earlier runs stalled)")
     } else {
         String::new()
     };
@@ -332,7 +328,7 @@ pub(crate) fn run_spec_case_with(
             passed: problems.is_empty(),
             problem: problems.join("; "),
         };
-        return (row, run);
+        return (run.judge(row, None), run);
     }
 
     let first = raised
@@ -423,5 +419,5 @@ pub(crate) fn run_spec_case_with(
         passed: problems.is_empty(),
         problem: problems.join("; "),
     };
-    (row, run)
+    (run.judge(row, Some(case.expected)), run)
 }

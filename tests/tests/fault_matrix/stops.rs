@@ -18,7 +18,7 @@ const STALL_MS: u64 = 60;
 /// cycle after SIGCONT latches `stall` and commands the safe valve; the DAQ meanwhile went safe
 /// on its own deadline.
 pub(crate) fn run_stall() -> MatrixRow {
-    let (run, attempts) = run_past_early_faults("stall", 1000, false, |attempt| {
+    let (run, attempts) = run_past_early_faults("stall", 1000, Some("stall"), |attempt| {
         run_stack(
             &axis_name("stall", attempt as usize),
             Clock::Realtime,
@@ -68,7 +68,7 @@ pub(crate) fn run_stall() -> MatrixRow {
     if !logs_ok {
         problems.push("logs incomplete".into());
     }
-    MatrixRow {
+    let row = MatrixRow {
         fault: format!("daemon stalled {STALL_MS} ms while Running"),
         injection: format!(
             "SIGSTOP to pneumad run --arm 1.5 s in, SIGCONT {STALL_MS} ms later (realtime emulator, RPDO deadline {REALTIME_RPDO_DEADLINE_PERIODS} periods on both sides)"
@@ -98,7 +98,8 @@ pub(crate) fn run_stall() -> MatrixRow {
         logs,
         passed: problems.is_empty(),
         problem: problems.join("; "),
-    }
+    };
+    run.judge(row, Some("stall"))
 }
 
 /// `signal` to an armed pneumad (sync-stepped emulator): it stops like SIGTERM, its last RPDO
@@ -137,7 +138,7 @@ pub(crate) fn run_stop_signal(name: &str, signal: i32) -> MatrixRow {
     if !logs_ok {
         problems.push("recording incomplete".into());
     }
-    MatrixRow {
+    let row = MatrixRow {
         fault: format!("{name} to the daemon while armed"),
         injection: format!("{name} to pneumad run --arm, 1.5 s in (sync-stepped emulator)"),
         expected: "stop as on SIGTERM: the last RPDO the safe command, exit 0".into(),
@@ -152,5 +153,6 @@ pub(crate) fn run_stop_signal(name: &str, signal: i32) -> MatrixRow {
         logs,
         passed: problems.is_empty(),
         problem: problems.join("; "),
-    }
+    };
+    run.judge(row, None)
 }

@@ -142,18 +142,23 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
                expected: &str,
                detected: String,
                passed: bool,
-               problem: String| MatrixRow {
-        fault: fault.into(),
-        injection: injection.into(),
-        expected: expected.into(),
-        detected,
-        cycles_to_safe: None,
-        observed_by: "daemon stats, MCAP".into(),
-        bound_cycles: None,
-        bound_note: "n/a: no fault, the loop keeps Running".into(),
-        logs: logs.clone(),
-        passed,
-        problem,
+               problem: String| {
+        run.judge(
+            MatrixRow {
+                fault: fault.into(),
+                injection: injection.into(),
+                expected: expected.into(),
+                detected,
+                cycles_to_safe: None,
+                observed_by: "daemon stats, MCAP".into(),
+                bound_cycles: None,
+                bound_note: "n/a: no fault, the loop keeps Running".into(),
+                logs: logs.clone(),
+                passed,
+                problem,
+            },
+            None,
+        )
     };
     let (code, stderr) = &seen.check_config;
     let names_key = stderr.contains("loop.period_us");

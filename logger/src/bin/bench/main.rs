@@ -6,6 +6,10 @@
 //! - `max-rate`: the real recorder (`record`, in a thread with its own node) against a publisher
 //!   sending bursts once per millisecond at increasing rates; the highest rate recorded without
 //!   a gap is the logger's maximum sustained rate.
+//! - `shm-anchor`: pneuma's state path and iceoryx2's plain publish-subscribe round trip side
+//!   by side ([`shm_anchor`]).
+
+mod shm_anchor;
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -61,6 +65,24 @@ enum Bench {
         /// Seconds per rate.
         #[arg(long, default_value_t = 3.0)]
         seconds: f64,
+    },
+    /// pneuma's state path against iceoryx2's plain publish-subscribe, side by side.
+    ShmAnchor {
+        /// Round trips timed per path and repeat.
+        #[arg(long, default_value_t = 20_000)]
+        round_trips: usize,
+        /// Round trips before the timed ones.
+        #[arg(long, default_value_t = 1000)]
+        warm_up: usize,
+        /// Runs of the three paths, in turn (iceoryx2 ipc, ipc_threadsafe, pneuma, ipc, ...).
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+        /// How the receiving sides wait: spin (iceoryx2's benchmark) or poll.
+        #[arg(long, value_enum, default_value = "spin")]
+        wait: shm_anchor::Wait,
+        /// Sleep between receives when polling [us].
+        #[arg(long, default_value_t = 1000)]
+        poll_us: u64,
     },
 }
 
@@ -230,5 +252,20 @@ fn main() -> anyhow::Result<()> {
             compression,
         } => sink(samples, compression),
         Bench::MaxRate { rates, seconds } => max_rate(&rates, seconds),
+        Bench::ShmAnchor {
+            round_trips,
+            warm_up,
+            repeats,
+            wait,
+            poll_us,
+        } => shm_anchor::shm_anchor(
+            &shm_anchor::AnchorOptions {
+                round_trips,
+                warm_up,
+                wait,
+                poll: Duration::from_micros(poll_us),
+            },
+            repeats,
+        ),
     }
 }
