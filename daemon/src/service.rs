@@ -34,11 +34,11 @@ use crate::notify::{Notifier, WatchdogGate};
 use crate::replay::record::ReplayTap;
 
 mod schedule;
-pub use schedule::{next_poll_ns, DRAIN_PHASE};
 pub use crate::rings::{
     state_sample, CommandAck, QueuedCommand, RingSample, COMMAND_RING_CAPACITY,
     SAMPLE_RING_CAPACITY,
 };
+pub use schedule::{next_poll_ns, DRAIN_PHASE};
 
 /// How long a command without a client deadline may wait for the RT loop to take it.
 pub const COMMAND_EXPIRY: Duration = Duration::from_millis(200);
@@ -547,4 +547,3 @@ impl Service {
         self.publish_event(EventKind::Info, 0, 0, info);
     }
 }
-
