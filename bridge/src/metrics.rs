@@ -109,7 +109,7 @@ pub fn render(out: &mut String, axis: &str, snapshot: &Snapshot, bounds: &Latenc
     }
     if let Some(diagnostics) = &snapshot.diagnostics {
         counter_families(&mut text, diagnostics);
-        latency_histogram(&mut text, diagnostics, bounds);
+        daemon_histograms(&mut text, diagnostics, bounds);
         timing_gauges(&mut text, diagnostics);
     }
     bridge_families(&mut text, &snapshot.bridge);
@@ -264,7 +264,8 @@ struct DaemonHistogram<'a> {
     sum_ns: u64,
 }
 
-fn latency_histogram(text: &mut Exposition<'_>, d: &Diagnostics, bounds: &LatencyBounds) {
+/// The wake-up latency and execution-time histograms.
+fn daemon_histograms(text: &mut Exposition<'_>, d: &Diagnostics, bounds: &LatencyBounds) {
     histogram(
         text,
         &DaemonHistogram {

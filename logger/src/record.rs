@@ -259,7 +259,7 @@ struct ReceiverOutcome {
 /// `publisher_connected` current.
 fn receive_state(
     state: &StateSubscriber,
-    ready: Option<&StateReadyListener>,
+    mut ready: Option<&StateReadyListener>,
     queue: std::sync::mpsc::SyncSender<StateSample>,
     poll: Duration,
     receiving: &AtomicBool,
@@ -285,10 +285,13 @@ fn receive_state(
         }
         if !drained {
             publisher_connected.store(state.publisher_connected(), Ordering::Relaxed);
-            match ready {
-                // woken by the daemon's notification, or after `poll` at the latest
-                Some(ready) => {
-                    ready.wait(poll).context("waiting on state_ready")?;
+            // woken by the daemon's notification, or after `poll` at the latest; a failed wait
+            // costs only the wake-up: poll from then on
+            match ready.map(|listener| listener.wait(poll)) {
+                Some(Ok(_)) => {}
+                Some(Err(error)) => {
+                    tracing::warn!(%error, "state_ready wait failed: polling for state samples");
+                    ready = None;
                 }
                 None => std::thread::sleep(poll),
             }

@@ -130,7 +130,6 @@ pub(crate) fn diagnostics_service_builder(
         .max_subscribers(options.max_subscribers))
 }
 
-/// The `events` service's settings: a history of `options.event_history` events.
 /// The `state_ready` event service: the daemon's service thread notifies it after each drain
 /// that published state samples, so a client can wait for samples instead of polling. One
 /// notifier (the daemon), a listener per client.
@@ -146,6 +145,7 @@ pub(crate) fn state_ready_service_builder(
         .max_listeners(options.max_subscribers))
 }
 
+/// The `events` service's settings: a history of `options.event_history` events.
 pub(crate) fn event_service_builder(
     node: &Node<ShmService>,
     names: &ServiceNames,

@@ -404,7 +404,6 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
         .duration
         .map(|duration| start_ns + duration.as_nanos() as u64);
     let mut deadline_ns = start_ns;
-    let mut exec_time_sum_ns = 0u64;
     while !stop.load(Ordering::Relaxed) && end_ns.is_none_or(|end| deadline_ns < end) {
         sleep_until_ns(deadline_ns);
         let woke_ns = monotonic_now_ns();
@@ -420,9 +419,7 @@ pub fn run(options: &RunOptions, stop: &AtomicBool) -> Result<RunSummary, ShmErr
         shm.publish_state(&sample);
         shm.notify_state_ready();
         summary.cycles += 1;
-        exec_time_sum_ns += sample.exec_time_ns;
-        diagnostics.exec_time_max_ns = diagnostics.exec_time_max_ns.max(sample.exec_time_ns);
-        diagnostics.exec_time_avg_ns = exec_time_sum_ns / summary.cycles;
+        diagnostics.record_exec_time(sample.exec_time_ns);
 
         if sample.cycle.is_multiple_of(5) {
             shm.poll_commands(|command| daemon.handle(command))?;

@@ -142,23 +142,27 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
                expected: &str,
                detected: String,
                passed: bool,
-               problem: String| {
-        run.judge(
-            MatrixRow {
-                fault: fault.into(),
-                injection: injection.into(),
-                expected: expected.into(),
-                detected,
-                cycles_to_safe: None,
-                observed_by: "daemon stats, MCAP".into(),
-                bound_cycles: None,
-                bound_note: "n/a: no fault, the loop keeps Running".into(),
-                logs: logs.clone(),
-                passed,
-                problem,
-            },
-            None,
-        )
+               problem: String,
+               rest_ok: bool| {
+        let row = MatrixRow {
+            fault: fault.into(),
+            injection: injection.into(),
+            expected: expected.into(),
+            detected,
+            cycles_to_safe: None,
+            observed_by: "daemon stats, MCAP".into(),
+            bound_cycles: None,
+            bound_note: "n/a: no fault, the loop keeps Running".into(),
+            logs: logs.clone(),
+            passed,
+            problem,
+        };
+        // only a row whose one failure is the loop's (not calm) can be the host's doing
+        if rest_ok {
+            run.judge(row, None)
+        } else {
+            row
+        }
     };
     let (code, stderr) = &seen.check_config;
     let names_key = stderr.contains("loop.period_us");
@@ -170,14 +174,15 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
     let unit_checks = unit
         .lines()
         .any(|line| line.starts_with("ExecStartPre=") && line.contains("check-config"));
-    let config_ok = *code == Some(2) && names_key && unit_checks && calm;
+    let refused_ok = *code == Some(2) && names_key && unit_checks;
+    let config_ok = refused_ok && calm;
     let check_config_line = stderr.lines().next().unwrap_or("").replace(
         &run.stack.path("bad.toml").display().to_string(),
         "bad.toml",
     );
     let command_rows = COMMAND_ROWS.iter().enumerate().map(|(group, spec)| {
         let seen_here: Vec<_> = seen.commands.iter().filter(|c| c.0 == group).collect();
-        let ok = seen_here.len() == spec.commands.len()
+        let answers_ok = seen_here.len() == spec.commands.len()
             && seen_here.iter().all(|(_, _, code, out)| {
                 *code == Some(1)
                     && out.contains("rejected")
@@ -186,8 +191,8 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
                         .iter()
                         .all(|needle| out.contains(needle))
             })
-            && calm
             && y_d_bounded;
+        let ok = answers_ok && calm;
         row(
             spec.fault,
             &spec
@@ -213,6 +218,7 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
             } else {
                 format!("commands {seen_here:?}; {problem_calm}")
             },
+            answers_ok,
         )
     });
     let mut rows = vec![
@@ -223,6 +229,7 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
             discarded_note.clone(),
             calm,
             problem_calm.clone(),
+            true,
         ),
         row(
             "supervisor killed",
@@ -231,6 +238,7 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
             discarded_note.clone(),
             calm,
             problem_calm.clone(),
+            true,
         ),
         row(
             "config reload with a bad file",
@@ -247,6 +255,7 @@ pub(crate) fn run_undisturbed() -> Vec<MatrixRow> {
             } else {
                 format!("exit {code:?}, names key {names_key}, unit checks {unit_checks}; {problem_calm}")
             },
+            refused_ok,
         ),
     ];
     rows.extend(command_rows);
