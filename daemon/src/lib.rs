@@ -28,6 +28,8 @@
 //! - [`service`]: the non-RT service thread (shm publishing, commands, diagnostics, notify);
 //! - [`notify`]: the systemd notify protocol (sd_notify over `$NOTIFY_SOCKET`);
 //! - [`stats`]: the run statistics (`--stats-json`, the exit summary);
+//! - [`positioning`]: overshoot, settling time and steady-state error of point-to-point moves
+//!   (`summary.json` of simulate);
 //! - [`sim`]: `pneumad simulate`: the simulated DAQ over `plant_emulator`, the built-in
 //!   scenarios, running and writing the outputs;
 //! - [`sim_trace`]: simulate's trace rows, summary and CSV, plain data;
@@ -44,6 +46,7 @@ pub mod node_link;
 pub mod notify;
 pub mod plots;
 pub mod port;
+pub mod positioning;
 pub mod reference;
 pub mod replay;
 pub mod rings;

@@ -87,6 +87,9 @@ pub struct Summary {
     pub sample_faults: u64,
     /// Loop state at the end ("running" or the fault).
     pub final_state: String,
+    /// Point-to-point trajectories: overshoot, settling time to ±1 mm and steady-state error
+    /// of the worst move and of each ([`crate::positioning`]); null for other trajectories.
+    pub positioning: Option<crate::positioning::PositioningSummary>,
 }
 
 /// The figures of merit of a run's rows; `name` labels the summary, `law` is the law at the end.
@@ -186,6 +189,15 @@ pub fn summarize(rows: &[TraceRow], file: &SimulationFile, name: &str, law: LawK
             saturated as f64 / rows.len() as f64
         },
         sample_faults: faults,
+        positioning: pneumatics::Trajectory::from_config(&file.daemon.trajectory)
+            .ok()
+            .and_then(|trajectory| {
+                let samples: Vec<(f64, f64)> = rows
+                    .iter()
+                    .map(|row| (row.sample.time_s, row.true_position_m))
+                    .collect();
+                crate::positioning::positioning(&samples, &trajectory)
+            }),
         final_state: last.map_or("running".to_string(), |r| {
             if r.sample.state == shm_schema::MachineState::Fault {
                 format!("fault:{}", first_fault_name(r.sample.faults))
