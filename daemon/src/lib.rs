@@ -57,6 +57,7 @@ pub mod sim_trace;
 pub mod state_machine;
 pub mod stats;
 pub mod stop;
+pub mod sweep;
 
 pub use clock::SimulatedClock;
 pub use config::{ConfigError, DaemonConfig, MeasurementMode, SimulationFile};

@@ -32,7 +32,9 @@ enum Command {
     /// (naming the key) when not.
     CheckConfig(CheckConfigArgs),
     /// Run the control loop in simulated time against the plant library, writing
-    /// trace.csv, summary.json, config.toml and PNG plots into --out.
+    /// trace.csv, summary.json, config.toml and PNG plots into --out. With --sweep FILE: a
+    /// grid of runs over the plant's parameters and controller variants (the operating
+    /// envelope, docs/envelope.md), writing sweep.csv, sweep.md, heat-map PNGs and sweep.toml.
     Simulate(SimulateArgs),
     /// Replay a run's MCAP log (pneuma-logger record): the loop rebuilt from the log's keyframe
     /// (config and state), the recorded inputs fed through it cycle by cycle; writes
@@ -112,6 +114,20 @@ struct SimulateArgs {
     /// A built-in scenario (see --list).
     #[arg(long, conflicts_with_all = ["config", "list"])]
     scenario: Option<String>,
+    /// A sweep file (TOML): a base (a built-in scenario or a simulation config), optional
+    /// [[variant]]s (dotted-key overrides, e.g. set = { "controller.law" = "proportional" }),
+    /// [grid] axes (lists of mass_kg, friction_scale, supply_pressure_pa, valve_flow_scale,
+    /// sensor_noise_scale, period_us), [works] max_error_mm and [[heatmap]] x/y pairs. Runs
+    /// every grid point under every variant in parallel (--jobs) and writes sweep.csv,
+    /// sweep.md, heatmap-<metric>-<x>-<y>[-<variant>].png and sweep.toml (the resolved file)
+    /// into --out. Format: daemon/src/sweep/mod.rs; example: docs/envelope/default.toml
+    /// (docs/envelope.md).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["scenario", "config", "list", "mcap"])]
+    sweep: Option<PathBuf>,
+    /// With --sweep: simulations run in parallel (default: the available cores). The outputs
+    /// do not depend on it.
+    #[arg(long, value_name = "N", requires = "sweep")]
+    jobs: Option<usize>,
     /// A TOML file: the daemon's config schema plus [plant] and [simulation]
     /// (see daemon/pneumad.example.toml).
     #[arg(long, conflicts_with = "list")]
@@ -119,7 +135,8 @@ struct SimulateArgs {
     /// Output directory (created if missing).
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Simulated duration, s (overrides [simulation] duration_s).
+    /// Simulated duration, s (overrides [simulation] duration_s; with --sweep, the sweep
+    /// file's duration_s).
     #[arg(long, allow_negative_numbers = true)]
     duration: Option<f64>,
     /// Also write run.mcap: the log `pneuma-logger record` would have written of this run
@@ -137,7 +154,32 @@ fn usage(error: anyhow::Error) -> Failure {
     Failure::bad_input(error)
 }
 
+/// `simulate --sweep`: bad file or arguments exit 2, a failure writing the outputs 1.
+fn sweep(path: &std::path::Path, args: &SimulateArgs) -> Result<(), Failure> {
+    use pneuma_daemon::sweep;
+    let out = args
+        .out
+        .as_ref()
+        .ok_or_else(|| usage(anyhow::anyhow!("--out DIR is required to run a sweep")))?;
+    let jobs = match args.jobs {
+        Some(0) => return Err(usage(anyhow::anyhow!("--jobs: must be at least 1"))),
+        Some(n) => n,
+        None => sweep::exec::default_jobs(),
+    };
+    let spec = sweep::load(path, args.duration)
+        .map_err(|e| usage(anyhow::anyhow!("{}: {e}", path.display())))?;
+    let result = sweep::run(&spec, jobs);
+    let written = sweep::write_outputs(&spec, &result, out).map_err(Failure::runtime)?;
+    for path in written {
+        println!("{}", path.display());
+    }
+    Ok(())
+}
+
 fn simulate(args: SimulateArgs) -> Result<(), Failure> {
+    if let Some(path) = &args.sweep {
+        return sweep(path, &args);
+    }
     if args.list {
         for name in sim::SCENARIOS {
             println!("{name}");

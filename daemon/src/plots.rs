@@ -1,8 +1,10 @@
 //! PNG plots of a simulation in the style of the paper's figures 3-8: tracking error, the
 //! normalized valve signal, and Q_hat/Q of the four flow maxima (the first 50 ms and the whole
-//! run). Drawn with `plotters` into bitmaps; text uses a TTF font loaded at run time
-//! ([`FONT_PATHS`], fonts-dejavu-core) through plotters' `ab_glyph` feature, so no system font
-//! library is needed; without a font the plots are drawn without text.
+//! run), and for a point-to-point run `positioning.png` (position against the ±1 mm bands,
+//! the zoomed error, velocity and friction near standstill: module `positioning`). Drawn with
+//! `plotters` into bitmaps; text uses a TTF font loaded at run time ([`FONT_PATHS`],
+//! fonts-dejavu-core) through plotters' `ab_glyph` feature, so no system font library is
+//! needed; without a font the plots are drawn without text.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -10,6 +12,8 @@ use std::sync::OnceLock;
 use plotters::prelude::*;
 
 use crate::sim_trace::{OutputError, Summary, TraceRow};
+
+mod positioning;
 
 /// Where the font is looked for, in order.
 pub const FONT_PATHS: [&str; 2] = [
@@ -154,7 +158,8 @@ const Q_LABELS: [&str; 4] = [
     "Q2^2 (exhaust 2)",
 ];
 
-/// Writes `tracking_error.png`, `valve_command.png` and `q_hat.png` into `dir`.
+/// Writes `tracking_error.png`, `valve_command.png` and `q_hat.png` into `dir`, and
+/// `positioning.png` when the summary has positioning figures (a point-to-point run).
 pub fn write_plots(
     dir: &Path,
     rows: &[TraceRow],
@@ -264,5 +269,8 @@ pub fn write_plots(
         root.present().map_err(|e| plot_err(&path)(e.to_string()))?;
     }
     written.push(path);
+    if let Some(figures) = &summary.positioning {
+        written.push(positioning::write(dir, rows, name, figures)?);
+    }
     Ok(written)
 }

@@ -10,7 +10,8 @@
 //! - [`SimulatedClock`]: time jumps to each deadline.
 //! - [`scenario`]: the built-in scenarios, `paper-{prop,vsc}-{under50,over50}` with
 //!   `-noadapt` and `-estimated` variants: 10 s at 1 ms, y_d = 0.5 + 0.45 sin(2 t), Table 2
-//!   gains, Q_hat(0) = 0.5 Q or 1.5 Q.
+//!   gains, Q_hat(0) = 0.5 Q or 1.5 Q; and the variations beyond the paper (noise, friction
+//!   and mass doubled, the quiet valve, friction adaptation).
 //! - [`run`]: runs a [`SimulationFile`] to a [`SimulationResult`] (trace rows + [`Summary`],
 //!   both in [`crate::sim_trace`], re-exported here); [`write_outputs`] writes `trace.csv`,
 //!   `summary.json`, `config.toml` and the PNG plots ([`crate::plots`]).
@@ -173,8 +174,8 @@ pub fn build_loop(file: &SimulationFile) -> Result<SimulatedLoop, ConfigError> {
 
 // ---- scenarios ------------------------------------------------------------------------------
 
-/// The built-in scenario names, in listing order.
-pub const SCENARIOS: [&str; 12] = [
+/// The paper's built-in scenarios, in listing order (docs/model.md#paper-scenarios).
+pub const PAPER_SCENARIOS: [&str; 12] = [
     "paper-prop-under50",
     "paper-prop-over50",
     "paper-vsc-under50",
@@ -189,17 +190,87 @@ pub const SCENARIOS: [&str; 12] = [
     "paper-vsc-over50-estimated",
 ];
 
+/// Every built-in scenario, in listing order: the paper's, then the variations beyond it
+/// (docs/model.md#beyond-the-paper): sensor noise doubled (`-noise2x`, and with the quiet
+/// valve `-noise2x-quiet`), plant friction doubled (`-friction2x`, and adapted
+/// `-friction2x-adaptive`), the nominal plant with friction adaptation (`-friction`) and
+/// the plant's mass doubled (`-mass2x`).
+pub const SCENARIOS: [&str; 24] = concat(PAPER_SCENARIOS, BEYOND_PAPER_SCENARIOS);
+
+/// The variations beyond the paper, in listing order.
+pub const BEYOND_PAPER_SCENARIOS: [&str; 12] = [
+    "paper-prop-under50-noise2x",
+    "paper-vsc-under50-noise2x",
+    "paper-prop-under50-noise2x-quiet",
+    "paper-vsc-under50-noise2x-quiet",
+    "paper-prop-under50-friction",
+    "paper-vsc-under50-friction",
+    "paper-prop-under50-friction2x",
+    "paper-vsc-under50-friction2x",
+    "paper-prop-under50-friction2x-adaptive",
+    "paper-vsc-under50-friction2x-adaptive",
+    "paper-prop-under50-mass2x",
+    "paper-vsc-under50-mass2x",
+];
+
+/// `a` then `b`, in a constant.
+const fn concat<const A: usize, const B: usize, const C: usize>(
+    a: [&'static str; A],
+    b: [&'static str; B],
+) -> [&'static str; C] {
+    assert!(A + B == C);
+    let mut out = [""; C];
+    let mut i = 0;
+    while i < A {
+        out[i] = a[i];
+        i += 1;
+    }
+    while i < C {
+        out[i] = b[i - A];
+        i += 1;
+    }
+    out
+}
+
+/// The quiet valve (docs/model.md#quiet-valve): the estimator settings that keep the valve
+/// command quiet under sensor noise, with friction compensation so that the motion observer
+/// can run at a lower bandwidth. Applied by the `-quiet` scenarios; a config file sets the
+/// same keys (daemon/pneumad.example.toml).
+pub fn apply_quiet_valve(file: &mut SimulationFile) {
+    let estimator = &mut file.daemon.estimator;
+    estimator.pressure_observer_bandwidth_rad_s = QUIET_PRESSURE_OBSERVER_RAD_S;
+    estimator.acceleration_filter_bandwidth_rad_s = QUIET_ACCELERATION_FILTER_RAD_S;
+    estimator.observer_bandwidth_rad_s = QUIET_OBSERVER_RAD_S;
+    estimator.law_position = pneumatics::LawPosition::Estimated;
+    file.daemon.adaptation.friction.enabled = true;
+}
+
+/// `[estimator] pressure_observer_bandwidth_rad_s` of the quiet valve, rad/s.
+pub const QUIET_PRESSURE_OBSERVER_RAD_S: f64 = 50.0;
+/// `[estimator] acceleration_filter_bandwidth_rad_s` of the quiet valve, rad/s.
+pub const QUIET_ACCELERATION_FILTER_RAD_S: f64 = 100.0;
+/// `[estimator] observer_bandwidth_rad_s` of the quiet valve, rad/s (the default is 100).
+pub const QUIET_OBSERVER_RAD_S: f64 = 70.0;
+
 /// The config of a built-in scenario, or `None` for an unknown name.
 ///
 /// `paper-{law}-{init}[-variant]`: law `prop` (eq. 14) or `vsc` (eqs. 15-16), Table 2 gains;
 /// `under50`: Q_hat(0) = 0.5 Q, `over50`: 1.5 Q (Q = the reference valve, docs/model.md#reference-plant); adaptation
 /// on unless `-noadapt`; measurement "exact" unless `-estimated` (then sensor noise
-/// [`ESTIMATED_POSITION_NOISE_M`], [`ESTIMATED_PRESSURE_NOISE_PA`] on top of 16-bit quantization).
+/// [`ESTIMATED_POSITION_NOISE_M`], [`ESTIMATED_PRESSURE_NOISE_PA`] on top of 16-bit
+/// quantization). The variations beyond the paper:
+/// - `-noise2x`: estimated, with twice that noise (10 um, 200 Pa); `-noise2x-quiet`: the same
+///   with [`apply_quiet_valve`];
+/// - `-friction`: exact, friction adaptation on (`[adaptation.friction]`);
+/// - `-friction2x`: exact, the plant's Coulomb, static and viscous friction doubled (20 N,
+///   30 N, 56 N s/m) and unknown to the controller; `-friction2x-adaptive`: with friction
+///   adaptation;
+/// - `-mass2x`: exact, the plant's moving mass 3 kg while the controller assumes 1.5 kg.
 pub fn scenario(name: &str) -> Option<SimulationFile> {
     if !SCENARIOS.contains(&name) {
         return None;
     }
-    let mut parts = name.split('-').skip(1);
+    let mut parts = name.splitn(4, '-').skip(1);
     let law = match parts.next()? {
         "prop" => LawKind::Proportional,
         "vsc" => LawKind::VariableStructure,
@@ -223,14 +294,33 @@ pub fn scenario(name: &str) -> Option<SimulationFile> {
     {
         *q0 = scale * q;
     }
+    let estimated = |file: &mut SimulationFile, noise_scale: f64| {
+        file.simulation.measurement = MeasurementMode::Estimated;
+        file.plant.sensors.position_noise_m = noise_scale * ESTIMATED_POSITION_NOISE_M;
+        file.plant.sensors.pressure_noise_pa = noise_scale * ESTIMATED_PRESSURE_NOISE_PA;
+    };
+    let double_friction = |file: &mut SimulationFile| {
+        let friction = &mut file.plant.friction;
+        friction.coulomb_n *= 2.0;
+        friction.static_n *= 2.0;
+        friction.sigma2_ns_per_m *= 2.0;
+    };
     match variant {
         None => {}
         Some("noadapt") => file.daemon.adaptation.enabled = false,
-        Some("estimated") => {
-            file.simulation.measurement = MeasurementMode::Estimated;
-            file.plant.sensors.position_noise_m = ESTIMATED_POSITION_NOISE_M;
-            file.plant.sensors.pressure_noise_pa = ESTIMATED_PRESSURE_NOISE_PA;
+        Some("estimated") => estimated(&mut file, 1.0),
+        Some("noise2x") => estimated(&mut file, 2.0),
+        Some("noise2x-quiet") => {
+            estimated(&mut file, 2.0);
+            apply_quiet_valve(&mut file);
         }
+        Some("friction") => file.daemon.adaptation.friction.enabled = true,
+        Some("friction2x") => double_friction(&mut file),
+        Some("friction2x-adaptive") => {
+            double_friction(&mut file);
+            file.daemon.adaptation.friction.enabled = true;
+        }
+        Some("mass2x") => file.plant.cylinder.mass_kg *= 2.0,
         Some(_) => return None,
     }
     Some(file)
@@ -287,10 +377,7 @@ pub fn write_outputs(
     file: &SimulationFile,
     dir: &Path,
 ) -> Result<Vec<PathBuf>, OutputError> {
-    std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    crate::sim_trace::create_dir(dir)?;
     let mut written = Vec::new();
     let trace = dir.join("trace.csv");
     write_file(&trace, trace_csv(&result.rows).as_bytes())?;

@@ -87,8 +87,9 @@ pub struct Summary {
     pub sample_faults: u64,
     /// Loop state at the end ("running" or the fault).
     pub final_state: String,
-    /// Point-to-point trajectories: overshoot, settling time to ±1 mm and steady-state error
-    /// of the worst move and of each ([`crate::positioning`]); null for other trajectories.
+    /// Point-to-point trajectories: overshoot, settling time to ±1 mm, steady-state error and
+    /// stick-slip of the worst move and of each ([`crate::positioning`]); null for other
+    /// trajectories.
     pub positioning: Option<crate::positioning::PositioningSummary>,
 }
 
@@ -192,9 +193,13 @@ pub fn summarize(rows: &[TraceRow], file: &SimulationFile, name: &str, law: LawK
         positioning: pneumatics::Trajectory::from_config(&file.daemon.trajectory)
             .ok()
             .and_then(|trajectory| {
-                let samples: Vec<(f64, f64)> = rows
+                let samples: Vec<crate::positioning::MotionSample> = rows
                     .iter()
-                    .map(|row| (row.sample.time_s, row.true_position_m))
+                    .map(|row| crate::positioning::MotionSample {
+                        time_s: row.sample.time_s,
+                        position_m: row.true_position_m,
+                        velocity_mps: row.true_velocity_mps,
+                    })
                     .collect();
                 crate::positioning::positioning(&samples, &trajectory)
             }),
@@ -292,7 +297,15 @@ pub enum OutputError {
     },
 }
 
-/// Writes `bytes` to `path` (the files of `pneumad simulate` and `pneumad replay`).
+/// Creates the output directory `dir` (and its parents) if missing.
+pub(crate) fn create_dir(dir: &std::path::Path) -> Result<(), OutputError> {
+    std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
+        path: dir.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes `bytes` to `path` (the files of `pneumad simulate`, `replay` and `--sweep`).
 pub(crate) fn write_file(path: &std::path::Path, bytes: &[u8]) -> Result<(), OutputError> {
     std::fs::write(path, bytes).map_err(|source| OutputError::Io {
         path: path.to_path_buf(),

@@ -10,7 +10,11 @@ use testkit::alloc::allocations_during as count_during;
 #[test]
 fn steady_state_cycles_do_not_allocate() {
     // one test function: the counter is global, parallel tests would disturb it
-    for name in ["paper-prop-under50", "paper-vsc-over50-estimated"] {
+    for name in [
+        "paper-prop-under50",
+        "paper-vsc-over50-estimated",
+        "paper-vsc-under50-noise2x-quiet",
+    ] {
         let file = pneuma_daemon::sim::scenario(name).unwrap();
         let mut lp = pneuma_daemon::sim::build_loop(&file).unwrap();
         for _ in 0..500 {

@@ -44,7 +44,7 @@ fn run_with(file: &SimulationFile, name: &str, method: IntegratorMethod) -> sim:
 
 #[test]
 fn every_scenario_stays_within_the_bound_of_rk4_at_10_us() {
-    for name in sim::SCENARIOS {
+    for name in sim::PAPER_SCENARIOS {
         let file = sim::scenario(name).expect("a built-in scenario");
         assert_eq!(file.plant.integrator.method, IntegratorMethod::Dopri5);
         assert_eq!(file.plant.integrator.step_s, 1e-5);

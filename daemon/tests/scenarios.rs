@@ -141,4 +141,96 @@ fn scenarios_meet_the_papers_figures() {
         );
         assert_eq!(s["measurement"], "estimated");
     }
+    beyond_the_paper(&summaries);
+    paper_figures_unchanged(&summaries);
+}
+
+/// The figures of the paper's scenarios as they were before the parts beyond the paper
+/// existed (main 2b1f5bc): with those parts off the runs must not move.
+fn paper_figures_unchanged(summaries: &[(String, Value)]) {
+    let get = |name: &str| find(summaries, name);
+    for (name, before) in [
+        ("paper-prop-under50", 7.028965172097279),
+        ("paper-vsc-under50", 7.020568029154739),
+        ("paper-vsc-under50-estimated", 7.062837852178316),
+    ] {
+        let now = num(get(name), "max_abs_err_mm_after_2s");
+        assert!(
+            (now - before).abs() <= 1e-9 * before,
+            "{name}: max error {now} mm, was {before} mm with the new parts off"
+        );
+    }
+}
+
+/// Issue 19's goals on the scenarios beyond the paper (docs/model.md#beyond-the-paper).
+fn beyond_the_paper(summaries: &[(String, Value)]) {
+    let get = |name: &str| find(summaries, name);
+    for law in ["prop", "vsc"] {
+        let exact = get(&format!("paper-{law}-under50"));
+        let exact_tv = num(exact, "u_total_variation");
+        // the problem: twice the sensor noise makes the valve chatter
+        let noisy = get(&format!("paper-{law}-under50-noise2x"));
+        let noisy_tv = num(noisy, "u_total_variation");
+        assert!(
+            noisy_tv > 5.0 * exact_tv,
+            "{law}: noise2x u TV {noisy_tv} vs exact {exact_tv}"
+        );
+        // the quiet valve: within 2x the exact case, tracking <= 8 mm, Q_hat within 5 % by 1 s
+        let name = format!("paper-{law}-under50-noise2x-quiet");
+        let quiet = get(&name);
+        let quiet_tv = num(quiet, "u_total_variation");
+        assert!(
+            quiet_tv <= 2.0 * exact_tv,
+            "{name}: u TV {quiet_tv} vs 2 x exact {exact_tv}"
+        );
+        let err = num(quiet, "max_abs_err_mm_after_2s");
+        assert!(err <= 8.0, "{name}: max error {err} mm");
+        let within = num(quiet, "q_all_within_5pct_ms");
+        assert!(
+            within <= 1000.0,
+            "{name}: Q_hat within 5 % after {within} ms"
+        );
+        // friction doubled: the paper's controller error doubles, friction adaptation
+        // brings it under 8 mm; the nominal case with it under 5 mm
+        let paper_err = num(exact, "max_abs_err_mm_after_2s");
+        let doubled = num(
+            get(&format!("paper-{law}-under50-friction2x")),
+            "max_abs_err_mm_after_2s",
+        );
+        assert!(
+            doubled > 1.8 * paper_err,
+            "{law}: friction2x {doubled} mm vs nominal {paper_err} mm"
+        );
+        let name = format!("paper-{law}-under50-friction2x-adaptive");
+        let adapted = num(get(&name), "max_abs_err_mm_after_2s");
+        assert!(adapted <= 8.0, "{name}: max error {adapted} mm");
+        let name = format!("paper-{law}-under50-friction");
+        let nominal = num(get(&name), "max_abs_err_mm_after_2s");
+        assert!(nominal <= 5.0, "{name}: max error {nominal} mm");
+        // mass doubled and unknown: robust (within 10 % of the nominal error)
+        let name = format!("paper-{law}-under50-mass2x");
+        let heavy = num(get(&name), "max_abs_err_mm_after_2s");
+        assert!(
+            heavy <= 1.1 * paper_err,
+            "{name}: max error {heavy} mm vs nominal {paper_err} mm"
+        );
+        for name in [
+            format!("paper-{law}-under50-friction"),
+            format!("paper-{law}-under50-friction2x-adaptive"),
+        ] {
+            let within = num(get(&name), "q_all_within_5pct_ms");
+            assert!(
+                within <= 1000.0,
+                "{name}: Q_hat within 5 % after {within} ms"
+            );
+        }
+    }
+}
+
+fn find<'a>(summaries: &'a [(String, Value)], name: &str) -> &'a Value {
+    &summaries
+        .iter()
+        .find(|(n, _)| n == name)
+        .unwrap_or_else(|| panic!("{name} not run"))
+        .1
 }

@@ -49,6 +49,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::friction_adaptation::FrictionAdaptationConfig;
 use crate::model::{FlowMaxima, InvalidParam, FLOW_NAMES, REFERENCE_FLOW_MAXIMA};
 use crate::model::{Q1_EXH, Q1_FILL, Q2_EXH, Q2_FILL};
 
@@ -69,6 +70,9 @@ pub struct AdaptationConfig {
     pub max_q_hat_kgps: FlowMaxima,
     /// Forgetting rate beta, 1/s (0 = off, the paper's rule). Default 0.
     pub forgetting_rate_per_s: f64,
+    /// Friction compensation and its adaptation (`[adaptation.friction]`, not in the paper;
+    /// [`crate::friction_adaptation`]). Off by default.
+    pub friction: FrictionAdaptationConfig,
 }
 
 impl Default for AdaptationConfig {
@@ -80,6 +84,7 @@ impl Default for AdaptationConfig {
             min_q_hat_kgps: [1e-4; 4],
             max_q_hat_kgps: [0.1; 4],
             forgetting_rate_per_s: 0.0,
+            friction: FrictionAdaptationConfig::default(),
         }
     }
 }

@@ -25,110 +25,21 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::adaptation::{AdaptationConfig, FlowAdaptation};
-use crate::estimators::{EstimatorConfig, FlowEstimator, MotionEstimate, MotionEstimator};
+use crate::adaptation::FlowAdaptation;
+use crate::estimators::LawPosition;
+use crate::estimators::{
+    FlowEstimator, MotionEstimate, MotionEstimator, PressureObserver, SignalFilter,
+};
+use crate::friction_adaptation::{FrictionAdaptation, FrictionEstimate, FrictionRegressor};
 use crate::inversion::invert_u_hat;
 use crate::laws::{
     mechanical_law, proportional_law, variable_structure_law, LawKind, MechanicalOutput,
 };
-use crate::model::{CylinderParams, FlowMaxima, InvalidParam};
+use crate::model::{FlowMaxima, InvalidParam};
 use crate::trajectory::Reference;
 
-/// Gains and limits of the cascade laws (`[controller]`). Defaults: the paper's Table 2 in the
-/// unit reading documented in [`crate::laws`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ControllerConfig {
-    /// Pneumatic law at start: "proportional" (eq. (14)) or "variable_structure"
-    /// (eqs. (15)-(16)).
-    /// Default "proportional".
-    pub law: LawKind,
-    /// K_D of eq. (12), N s/m. Default 100.
-    pub k_d_n_s_per_m: f64,
-    /// lambda of eq. (13), 1/s. Default 50.
-    pub lambda_per_s: f64,
-    /// K_p of eq. (14), 1/s. Default 40.
-    pub k_p_per_s: f64,
-    /// k of eq. (15), Pa/s (Table 2's 2000 bar/s). Default 2e8.
-    pub vs_gain_pa_per_s: f64,
-    /// Phi of eqs. (15)-(16), Pa (Table 2's 20 bar). Default 2e6.
-    pub vs_boundary_layer_pa: f64,
-    /// Duration of the bumpless blend after a law switch, s (0 = switch at once). Default 0.05.
-    pub law_blend_s: f64,
-    /// Largest |u| the inversion may command, in (0, 1]. Default 1.
-    pub command_limit: f64,
-}
-
-impl Default for ControllerConfig {
-    fn default() -> Self {
-        Self {
-            law: LawKind::Proportional,
-            k_d_n_s_per_m: 100.0,
-            lambda_per_s: 50.0,
-            k_p_per_s: 40.0,
-            vs_gain_pa_per_s: 2e8,
-            vs_boundary_layer_pa: 2e6,
-            law_blend_s: 0.05,
-            command_limit: 1.0,
-        }
-    }
-}
-
-impl ControllerConfig {
-    /// Checks the config; errors name the key relative to `[controller]`.
-    pub fn validate(&self) -> Result<(), InvalidParam> {
-        use crate::model::require_positive;
-        require_positive("k_d_n_s_per_m", self.k_d_n_s_per_m)?;
-        require_positive("lambda_per_s", self.lambda_per_s)?;
-        require_positive("k_p_per_s", self.k_p_per_s)?;
-        require_positive("vs_gain_pa_per_s", self.vs_gain_pa_per_s)?;
-        require_positive("vs_boundary_layer_pa", self.vs_boundary_layer_pa)?;
-        if !(self.law_blend_s.is_finite() && self.law_blend_s >= 0.0) {
-            return Err(InvalidParam::new(
-                "law_blend_s",
-                format!("must be finite and >= 0, got {}", self.law_blend_s),
-            ));
-        }
-        if !(self.command_limit > 0.0 && self.command_limit <= 1.0) {
-            return Err(InvalidParam::new(
-                "command_limit",
-                format!("must be in (0, 1], got {}", self.command_limit),
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// Everything the controller needs to be built: the model it assumes and its three sections.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct ControllerSettings {
-    /// The cylinder the controller assumes (`[cylinder]`).
-    pub cylinder: CylinderParams,
-    /// Gains and limits (`[controller]`).
-    pub controller: ControllerConfig,
-    /// Flow adaptation (`[adaptation]`).
-    pub adaptation: AdaptationConfig,
-    /// Estimators (`[estimator]`).
-    pub estimator: EstimatorConfig,
-}
-
-impl ControllerSettings {
-    /// Checks all sections for loop period `period_s`; the error's field is the dotted key
-    /// (`controller.k_p_per_s`, `adaptation.initial_information_s`, ...).
-    pub fn validate(&self, period_s: f64) -> Result<(), InvalidParam> {
-        fn prefix(section: &'static str) -> impl Fn(InvalidParam) -> InvalidParam {
-            move |e| InvalidParam::new(format!("{section}.{}", e.field), e.reason)
-        }
-        self.cylinder.validate().map_err(prefix("cylinder"))?;
-        self.controller.validate().map_err(prefix("controller"))?;
-        self.adaptation.validate().map_err(prefix("adaptation"))?;
-        self.estimator
-            .validate(period_s)
-            .map_err(prefix("estimator"))?;
-        Ok(())
-    }
-}
+mod settings;
+pub use settings::{ControllerConfig, ControllerSettings};
 
 /// What the plant's simulation knows and a rig does not ("exact" mode,
 /// docs/model.md#estimators).
@@ -198,6 +109,10 @@ pub struct ControlOutput {
     pub flows_kgps: (f64, f64),
     /// Whether the adaptation updated this step.
     pub adapted: bool,
+    /// The friction compensation in g_d this step ([`crate::friction_adaptation`]; zeros when
+    /// off; absent from outputs recorded before it existed).
+    #[serde(default)]
+    pub friction: FrictionEstimate,
 }
 
 /// Law selection with a bumpless blend.
@@ -218,6 +133,26 @@ pub struct Controller {
     motion: MotionEstimator,
     flows: FlowEstimator,
     previous_command: f64,
+    // The parts beyond the paper. `serde(default)`: a loop state recorded before they existed
+    // (a replay log, docs/replay.md) decodes with them off, and replays bit for bit.
+    #[serde(default)]
+    friction: FrictionAdaptation,
+    /// The compensation of the previous step, N (the motion observer's known force).
+    #[serde(default)]
+    previous_friction_n: f64,
+    /// Whether the previous command saturated (the friction estimate is held then).
+    #[serde(default)]
+    previous_saturated: bool,
+    /// eq. (P17): the optional chamber pressure observer.
+    #[serde(default)]
+    pressures: Option<PressureObserver>,
+    /// Position and velocity the laws used at the previous step (the pressure observer's
+    /// prediction over the interval since); `None` before the first step.
+    #[serde(default)]
+    previous_motion: Option<(f64, f64)>,
+    /// eq. (P18): the optional low-pass on the acceleration of the rate term.
+    #[serde(default)]
+    acceleration: SignalFilter<1>,
 }
 
 impl Controller {
@@ -235,8 +170,16 @@ impl Controller {
                 weight: 1.0,
             },
             adaptation: FlowAdaptation::new(settings.adaptation),
+            friction: FrictionAdaptation::new(settings.adaptation.friction),
+            previous_friction_n: 0.0,
+            previous_saturated: false,
             motion: MotionEstimator::from_config(&settings.estimator),
             flows: FlowEstimator::new(settings.estimator.flow_filter_bandwidth_rad_s),
+            pressures: (settings.estimator.pressure_observer_bandwidth_rad_s > 0.0).then(|| {
+                PressureObserver::new(settings.estimator.pressure_observer_bandwidth_rad_s)
+            }),
+            previous_motion: None,
+            acceleration: SignalFilter::new(settings.estimator.acceleration_filter_bandwidth_rad_s),
             previous_command: 0.0,
         })
     }
@@ -288,9 +231,15 @@ impl Controller {
         self.adaptation.set_enabled(enabled);
     }
 
-    /// Resets Q_hat and P to their initial values.
+    /// The friction compensation's state (estimates, config).
+    pub fn friction(&self) -> &FrictionAdaptation {
+        &self.friction
+    }
+
+    /// Resets Q_hat and P, and the friction estimate, to their initial values.
     pub fn reset_adaptation(&mut self) {
         self.adaptation.reset();
+        self.friction.reset();
     }
 
     /// The command sent last (u_{k-1}).
@@ -302,6 +251,13 @@ impl Controller {
     pub fn reset_estimators(&mut self) {
         self.motion.reset();
         self.flows.reset();
+        if let Some(p) = self.pressures.as_mut() {
+            p.reset();
+        }
+        self.acceleration.reset();
+        self.previous_motion = None;
+        self.previous_friction_n = 0.0;
+        self.previous_saturated = false;
         self.previous_command = 0.0;
     }
 
@@ -334,17 +290,39 @@ impl Controller {
             cylinder.supply_pressure_pa = m.supply_pressure_pa;
         }
         let gains = &settings.controller;
-        let (y, p1, p2) = (m.position_m, m.pressure_1_pa, m.pressure_2_pa);
+        let y = m.position_m;
+        let (p1_raw, p2_raw) = (m.pressure_1_pa, m.pressure_2_pa);
+        // eq. (P17): the pressures the laws see (the measured ones when the observer is off)
+        let [p1, p2] = match self.pressures.as_mut() {
+            Some(observer) => {
+                let (y_prev, v_prev) = self.previous_motion.unwrap_or((y, 0.0));
+                observer.update(
+                    &cylinder,
+                    y_prev,
+                    v_prev,
+                    [p1_raw, p2_raw],
+                    self.previous_command,
+                    self.adaptation.q_hat(),
+                    dt_s,
+                )
+            }
+            None => [p1_raw, p2_raw],
+        };
         // p_Delta = p1 - p2, the pressure difference of eq. (4)
         let p_delta_pa = p1 - p2;
         let u_prev = self.previous_command;
 
         // 1. estimators
         // eq. (4): the pressure part A p_Delta / M of y'' = (A p_Delta - F) / M (the observer
-        // learns -F/M)
-        let pressure_accel = cylinder.area_m2 * p_delta_pa / cylinder.mass_kg;
+        // learns -F/M; with friction compensation on, the known part F_hat is taken out first
+        // and the observer learns only the rest)
+        let pressure_accel =
+            (cylinder.area_m2 * p_delta_pa - self.previous_friction_n) / cylinder.mass_kg;
         let motion_estimate = self.motion.update(y, pressure_accel, dt_s);
-        let flow_estimate = self.flows.update(&cylinder, y, p1, p2, u_prev, dt_s);
+        // (the flow estimator filters flows and regressors itself, eq. (P14): raw pressures)
+        let flow_estimate = self
+            .flows
+            .update(&cylinder, y, p1_raw, p2_raw, u_prev, dt_s);
 
         // 2.-3. measurement source, adaptation (eqs. (19)-(20))
         let (velocity_mps, acceleration_mps2, adaptation_input) = match m.truth {
@@ -352,7 +330,7 @@ impl Controller {
                 truth.velocity_mps,
                 truth.acceleration_mps2,
                 Some((
-                    cylinder.flow_regressors(p1, p2, u_prev),
+                    cylinder.flow_regressors(p1_raw, p2_raw, u_prev),
                     (truth.flow_1_kgps, truth.flow_2_kgps),
                 )),
             ),
@@ -367,11 +345,20 @@ impl Controller {
             None => ([0.0; 4], (0.0, 0.0), false),
         };
         let q_hat = *self.adaptation.q_hat();
+        // eq. (P18): the acceleration of the rate term s' (raw when the filter is off)
+        let [acceleration_mps2] = self.acceleration.update(&[acceleration_mps2], dt_s);
+        self.previous_motion = Some((y, velocity_mps));
 
         // 4. mechanical law, eqs. (12)-(13)
-        let mechanical = mechanical_law(
+        // the position the laws see: the motion observer's estimate when so configured (and
+        // the sample carries no truth), else the measured one (eq. (P19))
+        let y_law = match (settings.estimator.law_position, m.truth) {
+            (LawPosition::Estimated, None) => motion_estimate.position_m,
+            _ => y,
+        };
+        let mut mechanical = mechanical_law(
             reference,
-            y,
+            y_law,
             velocity_mps,
             acceleration_mps2,
             cylinder.mass_kg,
@@ -379,6 +366,31 @@ impl Controller {
             gains.k_d_n_s_per_m,
             gains.lambda_per_s,
         );
+        // eq. (P21): g_d = M y_r'' - K_D s + F_hat, F_hat adapted by eq. (P22)
+        let (regressor_velocity_mps, regressor_accel_mps2) =
+            match settings.adaptation.friction.regressor {
+                FrictionRegressor::Desired => (reference.velocity_mps, reference.acceleration_mps2),
+                // eq. (13): y_r' = y_d' - lambda y~, and its rate y_r''
+                FrictionRegressor::Reference => (
+                    reference.velocity_mps - gains.lambda_per_s * mechanical.position_error_m,
+                    reference.acceleration_mps2
+                        - gains.lambda_per_s * mechanical.velocity_error_mps,
+                ),
+            };
+        let friction = self.friction.update(
+            regressor_velocity_mps,
+            reference.velocity_mps,
+            mechanical.sliding_mps,
+            dt_s,
+            self.adaptation.config().enabled && !self.previous_saturated,
+        );
+        if self.friction.is_enabled() {
+            let rate = self
+                .friction
+                .estimate_rate(regressor_velocity_mps, regressor_accel_mps2);
+            mechanical.add_force(friction.force_n, rate, cylinder.area_m2);
+        }
+        self.previous_friction_n = friction.force_n;
         // eq. (8). With it, eq. (11): the mechanical subsystem (9) sees the disturbance
         // d(t) = A p~_Delta - F, which law (12) rejects; d(t) is not computed (F is unknown).
         let p_delta_error_pa = p_delta_pa - mechanical.p_delta_desired_pa;
@@ -429,6 +441,7 @@ impl Controller {
             gains.command_limit,
         );
         self.previous_command = inversion.command;
+        self.previous_saturated = inversion.saturated;
 
         ControlOutput {
             command: inversion.command,
@@ -449,6 +462,7 @@ impl Controller {
             regressors,
             flows_kgps,
             adapted,
+            friction,
         }
     }
 }

@@ -26,12 +26,14 @@ mod linalg;
 mod low_pass;
 mod motion;
 mod observer;
+mod pressure;
 mod svf;
 
 pub use flow::{FlowEstimate, FlowEstimator};
-pub use low_pass::LowPass2;
+pub use low_pass::{LowPass2, SignalFilter};
 pub use motion::{MotionEstimate, MotionEstimator};
 pub use observer::MotionObserver;
+pub use pressure::PressureObserver;
 pub use svf::StateVariableFilter3;
 
 use serde::{Deserialize, Serialize};
@@ -49,6 +51,20 @@ pub enum MotionEstimatorKind {
     Svf,
 }
 
+/// Which position the laws use in estimated mode (`[estimator] law_position`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum LawPosition {
+    /// The measured position (as the paper, whose positions are exact).
+    #[default]
+    Measured,
+    /// The motion observer's position estimate (eq. (P19)): the sensor's noise and its
+    /// quantization steps reach the laws only through the observer's correction gain, the
+    /// same filtering the velocity already gets. (Only in estimated mode: with "exact"
+    /// measurements the measured position is the truth.)
+    Estimated,
+}
+
 /// Configuration of the estimators (`[estimator]`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -63,6 +79,16 @@ pub struct EstimatorConfig {
     /// Corner of the (double, critically damped) low-pass on flows and regressors, rad/s.
     /// Default 300.
     pub flow_filter_bandwidth_rad_s: f64,
+    /// Bandwidth of the chamber pressure observer ([`PressureObserver`], eq. (P17)) whose
+    /// estimates the laws, the motion observer and the inversion use instead of the measured
+    /// pressures, rad/s; 0 = off (the measured pressures, as the paper). Default 0.
+    pub pressure_observer_bandwidth_rad_s: f64,
+    /// Corner of the (double) low-pass on the acceleration estimate the mechanical law's rate
+    /// term uses, rad/s; 0 = off. Default 0.
+    pub acceleration_filter_bandwidth_rad_s: f64,
+    /// The position the laws use in estimated mode: "measured" or "estimated" (the motion
+    /// observer's). Default "measured".
+    pub law_position: LawPosition,
 }
 
 impl Default for EstimatorConfig {
@@ -72,6 +98,9 @@ impl Default for EstimatorConfig {
             observer_bandwidth_rad_s: 100.0,
             svf_bandwidth_rad_s: 250.0,
             flow_filter_bandwidth_rad_s: 300.0,
+            pressure_observer_bandwidth_rad_s: 0.0,
+            acceleration_filter_bandwidth_rad_s: 0.0,
+            law_position: LawPosition::Measured,
         }
     }
 }
@@ -96,6 +125,23 @@ impl EstimatorConfig {
                     format!(
                         "must be below the Nyquist rate pi/period = {nyquist:.1} rad/s, got {w}"
                     ),
+                ));
+            }
+        }
+        for (name, w) in [
+            (
+                "pressure_observer_bandwidth_rad_s",
+                self.pressure_observer_bandwidth_rad_s,
+            ),
+            (
+                "acceleration_filter_bandwidth_rad_s",
+                self.acceleration_filter_bandwidth_rad_s,
+            ),
+        ] {
+            if !(w.is_finite() && w >= 0.0 && w < nyquist) {
+                return Err(InvalidParam::new(
+                    name,
+                    format!("must be 0 (off) or in (0, pi/period = {nyquist:.1}) rad/s, got {w}"),
                 ));
             }
         }

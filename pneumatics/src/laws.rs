@@ -68,6 +68,18 @@ pub struct MechanicalOutput {
     pub p_delta_desired_rate_pa_per_s: f64,
 }
 
+impl MechanicalOutput {
+    /// Adds a force `force_n` (N) with rate `rate_n_per_s` (N/s) to g_d and its rate, and the
+    /// matching `/ A` to p_Delta_d and its rate (the friction compensation, eq. (P21)).
+    #[inline]
+    pub fn add_force(&mut self, force_n: f64, rate_n_per_s: f64, area_m2: f64) {
+        self.force_desired_n += force_n;
+        self.force_desired_rate_n_per_s += rate_n_per_s;
+        self.p_delta_desired_pa = self.force_desired_n / area_m2;
+        self.p_delta_desired_rate_pa_per_s = self.force_desired_rate_n_per_s / area_m2;
+    }
+}
+
 /// The mechanical law, eqs. (12)-(13), and the derivative of its output (eq. (P8)).
 ///
 /// Inputs: the reference, measured (or estimated) position `y` (m), velocity `y'` (m/s) and

@@ -2,7 +2,8 @@
 //! any `step`), after Sobczyk, Perondi and Cunha, "Cascade nonlinear control with parameter
 //! adaptation applied to a pneumatic servodrive": the model (eqs. (1)-(7), (17)), trajectories,
 //! the cascade laws (eqs. (12)-(16)), the diffeomorphism (inversion of eq. (6)), the adaptation
-//! of the valve's maximum mass flow rates (eqs. (18)-(20)) and the estimators a real rig needs.
+//! of the valve's maximum mass flow rates (eqs. (18)-(20)), and beyond the paper the estimators
+//! a real rig needs and an adaptive friction compensation.
 //! Equation numbers are the paper's; `P1`, `P2`, ... are the project's own additions.
 //!
 //! `pneumatics/README.md` maps every equation to the function and file that implement it
@@ -18,6 +19,7 @@
 pub mod adaptation;
 pub mod controller;
 pub mod estimators;
+pub mod friction_adaptation;
 pub mod inversion;
 pub mod laws;
 pub mod model;
@@ -28,6 +30,9 @@ pub use adaptation::{AdaptationConfig, FlowAdaptation};
 pub use controller::{
     ControlOutput, Controller, ControllerConfig, ControllerSettings, Measurement, TrueSignals,
 };
-pub use estimators::{EstimatorConfig, MotionEstimatorKind};
+pub use estimators::{EstimatorConfig, LawPosition, MotionEstimatorKind};
+pub use friction_adaptation::{
+    FrictionAdaptation, FrictionAdaptationConfig, FrictionEstimate, FrictionRegressor,
+};
 pub use laws::LawKind;
 pub use trajectory::{Reference, Trajectory, TrajectoryConfig, TrajectoryKind};
