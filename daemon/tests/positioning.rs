@@ -135,6 +135,39 @@ fn the_stick_slip_example_stick_slips_on_every_move() {
 }
 
 #[test]
+fn friction_adaptation_settles_the_moves_and_the_reference_regressor_ends_the_stick_slip() {
+    // move.toml: the compensation learnt while moving carries each move into the +-1 mm band
+    let mut file = parse(MOVE);
+    file.daemon.adaptation.friction.enabled = true;
+    let p = positioning(&file, "move-friction");
+    for m in &p.each {
+        assert!(m.settling_ms.is_some(), "{m:?}");
+        assert!(m.steady_state_error_mm < 1.0, "{m:?}");
+    }
+    // stick-slip.toml with exact states: the desired-velocity regressor (the default) leaves
+    // the creep's stick-slip (the Stribeck slope is not in the model) ...
+    let mut file = parse(STICK_SLIP);
+    let paper = positioning(&file, "stick-slip");
+    file.daemon.adaptation.friction.enabled = true;
+    let desired = positioning(&file, "stick-slip-desired");
+    assert!(desired.stick_slip.events >= 12, "{:?}", desired.stick_slip);
+    // ... the reference regressor's push through the stiction band (theta_c tanh(y_r'/v_eps),
+    // y_r' = -lambda y~ at a standstill) ends it and settles every move
+    file.daemon.adaptation.friction.regressor = pneumatics::FrictionRegressor::Reference;
+    file.daemon.adaptation.friction.velocity_scale_mps = 0.1;
+    let reference = positioning(&file, "stick-slip-reference");
+    assert!(
+        reference.stick_slip.events * 4 <= paper.stick_slip.events,
+        "{:?} vs {:?}",
+        reference.stick_slip,
+        paper.stick_slip
+    );
+    for m in &reference.each {
+        assert!(m.settling_ms.is_some(), "{m:?}");
+    }
+}
+
+#[test]
 fn write_outputs_draws_positioning_png_for_point_to_point_runs_only() {
     let dir = tempfile::tempdir().expect("tempdir");
     let mut file = parse(MOVE);
