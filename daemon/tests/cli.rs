@@ -205,6 +205,20 @@ fn check_config_accepts_the_example_and_lists_every_problem_by_key() {
         ),
         ("[limits]\nmax_speed_mps = 1e9\n", "limits.max_speed_mps"),
         ("[limits.gains]\nkp = [0.0, 1e12]\n", "limits.gains.kp"),
+        // beyond the paper: a friction compensation the cylinder cannot deliver (A (p_s -
+        // p_atm) = 251 N), an observer above Nyquist, an unknown regressor
+        (
+            "[adaptation.friction]\nenabled = true\nmax_coulomb_n = 400.0\n",
+            "adaptation.friction.max_coulomb_n",
+        ),
+        (
+            "[estimator]\npressure_observer_bandwidth_rad_s = 5000.0\n",
+            "estimator.pressure_observer_bandwidth_rad_s",
+        ),
+        (
+            "[adaptation.friction]\nregressor = \"measured\"\n",
+            "regressor",
+        ),
     ] {
         std::fs::write(&bad, text).unwrap();
         let out = pneumad(&["check-config", bad.to_str().unwrap()]);
