@@ -45,6 +45,21 @@ def q_hat_convergence(csv_path, tolerance):
     return settled_at, final
 
 
+def valve_total_variation(csv_path):
+    """(sum of |u_k - u_(k-1)| over the samples after 2 s, the seconds it covers), as
+    summary.json's u_total_variation; None where the log has no data."""
+    try:
+        with open(csv_path) as f:
+            rows = list(csv.DictReader(f))
+    except OSError:
+        return None
+    rows = [r for r in rows if "u" in r and float(r["t_s"]) >= 2.0]
+    if len(rows) < 2:
+        return None
+    total = sum(abs(float(b["u"]) - float(a["u"])) for a, b in zip(rows, rows[1:]))
+    return total, float(rows[-1]["t_s"]) - float(rows[0]["t_s"])
+
+
 def main():
     run = sys.argv[1]
     stats = load(os.path.join(run, "stats.json"))
@@ -72,6 +87,10 @@ def main():
     else:
         print(f"  tracking error after 2 s: max {te.get('max_after_2s', float('nan')):.2f} mm, "
               f"rms {te.get('rms', float('nan')):.2f} mm")
+    tv = valve_total_variation(os.path.join(run, "run.csv"))
+    if tv is not None:
+        print(f"  valve activity: u total variation after 2 s {tv[0]:.1f} over {tv[1]:.1f} s "
+              f"({tv[0] / max(tv[1], 1e-9):.2f} per s)")
     settle5, final = q_hat_convergence(os.path.join(run, "run.csv"), 0.05)
     settle1, _ = q_hat_convergence(os.path.join(run, "run.csv"), 0.01)
     if final is not None:

@@ -3,26 +3,134 @@
 //! (goal <= 1 us median). `step_prop_estimated_jittered_dt` feeds a different interval every
 //! step (1 ms +- up to 50 us, as the measured SYNC times of `bus.sample_time = "sync-sent"`
 //! do), so the observer and the filters re-discretize on every step.
+//!
+//! The parts beyond the paper (all off by default) are benched side by side with today's
+//! step, each id the baseline's plus a suffix:
+//! - `_friction`: `[adaptation.friction] enabled` alone (eqs. (P21)-(P22));
+//! - `_pressure_observer`: `[estimator] pressure_observer_bandwidth_rad_s = 50` alone (P17);
+//! - `_acceleration_filter`: `[estimator] acceleration_filter_bandwidth_rad_s = 100` alone (P18);
+//! - `_law_position`: `[estimator] law_position = "estimated"` alone (P19);
+//! - `_quiet`: the quiet valve, all of them together with `observer_bandwidth_rad_s = 70`
+//!   (as `apply_quiet_valve` in daemon/src/sim.rs sets them).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use pneumatics::{Controller, ControllerSettings, LawKind, Measurement, Trajectory, TrueSignals};
+use pneumatics::{
+    Controller, ControllerSettings, LawKind, LawPosition, Measurement, Trajectory, TrueSignals,
+};
+
+/// Which of the optional parts a bench switches on.
+#[derive(Clone, Copy)]
+enum Parts {
+    /// None: today's step.
+    Paper,
+    Friction,
+    PressureObserver,
+    AccelerationFilter,
+    LawPosition,
+    /// The quiet valve (daemon/src/sim.rs `apply_quiet_valve`), friction adaptation included.
+    Quiet,
+}
+
+// the quiet valve's bandwidths (daemon/src/sim.rs `QUIET_*_RAD_S`), rad/s
+const QUIET_PRESSURE_OBSERVER_RAD_S: f64 = 50.0;
+const QUIET_ACCELERATION_FILTER_RAD_S: f64 = 100.0;
+const QUIET_OBSERVER_RAD_S: f64 = 70.0;
+
+fn settings(law: LawKind, parts: Parts) -> ControllerSettings {
+    let mut settings = ControllerSettings::default();
+    settings.controller.law = law;
+    let estimator = &mut settings.estimator;
+    let friction = &mut settings.adaptation.friction;
+    match parts {
+        Parts::Paper => {}
+        Parts::Friction => friction.enabled = true,
+        Parts::PressureObserver => {
+            estimator.pressure_observer_bandwidth_rad_s = QUIET_PRESSURE_OBSERVER_RAD_S;
+        }
+        Parts::AccelerationFilter => {
+            estimator.acceleration_filter_bandwidth_rad_s = QUIET_ACCELERATION_FILTER_RAD_S;
+        }
+        Parts::LawPosition => estimator.law_position = LawPosition::Estimated,
+        Parts::Quiet => {
+            estimator.pressure_observer_bandwidth_rad_s = QUIET_PRESSURE_OBSERVER_RAD_S;
+            estimator.acceleration_filter_bandwidth_rad_s = QUIET_ACCELERATION_FILTER_RAD_S;
+            estimator.observer_bandwidth_rad_s = QUIET_OBSERVER_RAD_S;
+            estimator.law_position = LawPosition::Estimated;
+            friction.enabled = true;
+        }
+    }
+    settings
+}
 
 fn bench_step(c: &mut Criterion) {
+    use LawKind::{Proportional as Prop, VariableStructure as Vsc};
     let trajectory = Trajectory::paper_sine();
-    for (name, law, exact, jitter) in [
-        ("step_prop_exact", LawKind::Proportional, true, false),
-        ("step_vsc_exact", LawKind::VariableStructure, true, false),
-        ("step_prop_estimated", LawKind::Proportional, false, false),
+    // each new variant right after its baseline, so both are measured under the same load
+    for (name, law, exact, jitter, parts) in [
+        ("step_prop_exact", Prop, true, false, Parts::Paper),
+        (
+            "step_prop_exact_friction",
+            Prop,
+            true,
+            false,
+            Parts::Friction,
+        ),
+        ("step_vsc_exact", Vsc, true, false, Parts::Paper),
+        ("step_prop_estimated", Prop, false, false, Parts::Paper),
+        (
+            "step_prop_estimated_pressure_observer",
+            Prop,
+            false,
+            false,
+            Parts::PressureObserver,
+        ),
+        (
+            "step_prop_estimated_acceleration_filter",
+            Prop,
+            false,
+            false,
+            Parts::AccelerationFilter,
+        ),
+        (
+            "step_prop_estimated_law_position",
+            Prop,
+            false,
+            false,
+            Parts::LawPosition,
+        ),
+        (
+            "step_prop_estimated_friction",
+            Prop,
+            false,
+            false,
+            Parts::Friction,
+        ),
+        (
+            "step_prop_estimated_quiet",
+            Prop,
+            false,
+            false,
+            Parts::Quiet,
+        ),
         (
             "step_prop_estimated_jittered_dt",
-            LawKind::Proportional,
+            Prop,
             false,
             true,
+            Parts::Paper,
         ),
+        (
+            "step_prop_estimated_quiet_jittered_dt",
+            Prop,
+            false,
+            true,
+            Parts::Quiet,
+        ),
+        ("step_vsc_estimated", Vsc, false, false, Parts::Paper),
+        ("step_vsc_estimated_quiet", Vsc, false, false, Parts::Quiet),
     ] {
-        let mut settings = ControllerSettings::default();
-        settings.controller.law = law;
-        let mut controller = Controller::new(settings, 1e-3).expect("default settings are valid");
+        let mut controller =
+            Controller::new(settings(law, parts), 1e-3).expect("the bench settings are valid");
         let mut k: u64 = 0;
         c.bench_function(name, |b| {
             b.iter(|| {
