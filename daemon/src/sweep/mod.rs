@@ -25,6 +25,7 @@
 //! [[variant]]
 //! name = "prop"
 //! set = { "controller.law" = "proportional" }   # dotted keys of the simulation file
+//! # (or, after the variant's other keys, a [variant.set] table: controller.law = "...")
 //! # grids = ["mass-friction"]   # optional: only on these grids (default all)
 //!
 //! [[grid]]                 # one [grid], or several [[grid]]s (planes), each its own product
@@ -37,6 +38,7 @@
 //! y = "mass_kg"
 //! # metrics = ["max_error_mm", "u_total_variation", "q_hat_rel_err"]   # the default: all
 //! # variants = ["vsc"]     # the default: all
+//! # (the same pair again for other variants or metrics is fine; one file twice is not)
 //! ```
 //!
 //! The axes ([`axes::Axis`]; an axis a grid does not give keeps the base's value):
@@ -58,8 +60,9 @@
 //!
 //! Outputs in `--out`: `sweep.csv` (one row per grid point per variant, grid by grid in grid
 //! order: the axes in the order above, the first slowest; the variants in file order at each
-//! point; status `ok`, `over-threshold`, `fault:<name>`, `non-finite`, `invalid:<key>`),
-//! `sweep.md` (tables, heat maps and the derived "where it stops working"), one
+//! point; the figures, among them `q_all_within_5pct_ms`; status `ok`, `over-threshold`,
+//! `fault:<name>`, `non-finite`, `invalid:<key>`), `sweep.md` (tables, two variants side by
+//! side in each, heat maps and the derived "where it stops working"), one
 //! `heatmap-<metric>-<x>-<y>[-<variant>].png` per heat map, metric and variant (the variant's
 //! name when the file declares variants; each cell the worst case over the grid's other axes),
 //! and `sweep.toml` (the resolved file, base written out). The runs are spread over `--jobs`

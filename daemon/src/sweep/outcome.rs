@@ -103,6 +103,9 @@ pub struct Metrics {
     pub u_total_variation: f64,
     /// The largest of `q_hat_rel_err_final`.
     pub q_hat_rel_err: f64,
+    /// `q_all_within_5pct_ms`: from start until all four estimates stay within 5 %, ms
+    /// (`None`: one never does).
+    pub q_within_5pct_ms: Option<f64>,
     /// `saturated_fraction`.
     pub saturated_fraction: f64,
     /// `sample_faults`.
@@ -126,6 +129,7 @@ impl Metrics {
                     a.max(e)
                 }
             }),
+            q_within_5pct_ms: summary.q_all_within_5pct_ms,
             saturated_fraction: summary.saturated_fraction,
             sample_faults: summary.sample_faults,
             final_state: summary.final_state.clone(),

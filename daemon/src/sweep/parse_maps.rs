@@ -138,10 +138,21 @@ pub fn heatmaps(
                 ))
             }
         };
-        if let Some(j) = out.iter().position(|h| h.x == x && h.y == y) {
+        let drawn = heatmap_variants(&at, t.get("variants"), grid, grids, variants)?;
+        // the same axes again are fine for other variants or metrics (e.g. all three metrics
+        // for some variants, two for others), not for a file drawn twice
+        if let Some(j) = out.iter().position(|h| {
+            h.x == x
+                && h.y == y
+                && h.metrics.iter().any(|m| metrics.contains(m))
+                && h.variants.iter().any(|v| drawn.contains(v))
+        }) {
             return Err(bad(
                 at,
-                format!("repeats heatmap[{j}]'s axes (their files would have the same names)"),
+                format!(
+                    "repeats heatmap[{j}]'s axes for one of its variants and metrics (their \
+                     files would have the same names)"
+                ),
             ));
         }
         out.push(Heatmap {
@@ -149,8 +160,52 @@ pub fn heatmaps(
             x,
             y,
             metrics,
-            variants: heatmap_variants(&at, t.get("variants"), grid, grids, variants)?,
+            variants: drawn,
         });
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    const TWO_VARIANTS: &str = r#"
+base = "paper-vsc-under50"
+[[variant]]
+name = "a"
+[[variant]]
+name = "b"
+set = { "controller.law" = "proportional" }
+[grid]
+mass_kg = [1.5, 3.0]
+friction_scale = [1.0, 2.0]
+"#;
+
+    fn heatmaps(maps: &str) -> Result<usize, String> {
+        super::super::parse(&format!("{TWO_VARIANTS}{maps}"), Path::new("."), None)
+            .map(|spec| spec.heatmaps.len())
+            .map_err(|e| e.to_string())
+    }
+
+    #[test]
+    fn a_pair_of_axes_repeats_only_for_other_files() {
+        let map =
+            |extra: &str| format!("[[heatmap]]\nx = \"friction_scale\"\ny = \"mass_kg\"\n{extra}");
+        // all metrics for a, two for b: different files
+        let split = map("variants = [\"a\"]\n")
+            + &map("variants = [\"b\"]\nmetrics = [\"max_error_mm\", \"u_total_variation\"]\n");
+        assert_eq!(heatmaps(&split), Ok(2));
+        // one variant, the metrics split: different files
+        let by_metric = map("variants = [\"a\"]\nmetrics = [\"max_error_mm\"]\n")
+            + &map("variants = [\"a\"]\nmetrics = [\"q_hat_rel_err\"]\n");
+        assert_eq!(heatmaps(&by_metric), Ok(2));
+        // a's max_error_mm drawn twice: refused, naming the second
+        let twice = map("") + &map("variants = [\"a\"]\nmetrics = [\"max_error_mm\"]\n");
+        let err = heatmaps(&twice).unwrap_err();
+        assert!(
+            err.starts_with("heatmap[1]") && err.contains("heatmap[0]"),
+            "{err}"
+        );
+    }
 }

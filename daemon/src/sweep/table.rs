@@ -1,5 +1,5 @@
 //! The sweep's tables: `sweep.csv` (one row per run, grid order, every axis and figure and the
-//! status) and the body of `sweep.md` (what was swept, then per grid a table with the variants
+//! status) and the body of `sweep.md` (what was swept, then per grid tables with the variants
 //! side by side and its heat maps), plus the short number format both use.
 
 use std::fmt::Write as _;
@@ -29,13 +29,14 @@ pub fn csv_header() -> String {
     let axes = Axis::ALL.map(Axis::name).join(",");
     format!(
         "grid,point,variant,{axes},max_abs_err_mm_after_2s,rms_err_mm_after_2s,\
-         u_total_variation,q_hat_rel_err_max,saturated_fraction,sample_faults,final_state,\
+         u_total_variation,q_hat_rel_err_max,q_all_within_5pct_ms,saturated_fraction,sample_faults,final_state,\
          status,over_threshold"
     )
 }
 
 /// `sweep.csv`: one row per run in the points' order (floats in shortest round-trip form; the
-/// figures empty for a run that did not run).
+/// figures empty for a run that did not run, `q_all_within_5pct_ms` also when an estimate
+/// never settles within 5 %).
 pub fn csv(spec: &Spec, points: &[Point], outcomes: &[Outcome]) -> String {
     let mut out = csv_header();
     out.push('\n');
@@ -52,17 +53,18 @@ pub fn csv(spec: &Spec, points: &[Point], outcomes: &[Outcome]) -> String {
             Some(m) => {
                 let _ = write!(
                     out,
-                    ",{},{},{},{},{},{},{}",
+                    ",{},{},{},{},{},{},{},{}",
                     m.max_error_mm,
                     m.rms_error_mm,
                     m.u_total_variation,
                     m.q_hat_rel_err,
+                    m.q_within_5pct_ms.map_or(String::new(), |t| t.to_string()),
                     m.saturated_fraction,
                     m.sample_faults,
                     m.final_state
                 );
             }
-            None => out.push_str(",,,,,,,"),
+            None => out.push_str(",,,,,,,,"),
         }
         let _ = writeln!(out, ",{},{}", o.status.name(), o.status.over());
     }
@@ -143,8 +145,12 @@ pub fn others_at_base(spec: &Spec, grid: usize) -> String {
         .join(", ")
 }
 
-/// The markdown of one grid: its table (axes, then per variant max error, u total variation,
-/// Q_hat error, status) and its heat maps.
+/// Variants side by side in one table of `sweep.md` (more make more tables).
+pub const VARIANTS_PER_TABLE: usize = 2;
+
+/// The markdown of one grid: its tables (axes, then per variant max error, u total variation,
+/// Q_hat error, status; [`VARIANTS_PER_TABLE`] variants to a table, in file order) and its
+/// heat maps.
 fn grid_markdown(spec: &Spec, grid: usize, points: &[Point], outcomes: &[Outcome]) -> String {
     let g = &spec.grids[grid];
     let mut out = String::new();
@@ -156,39 +162,43 @@ fn grid_markdown(spec: &Spec, grid: usize, points: &[Point], outcomes: &[Outcome
         g.len() * spec.variants_on(grid).len(),
         others_at_base(spec, grid)
     );
-    let mut header: Vec<String> = g.axes.iter().map(|(a, _)| a.label().to_string()).collect();
-    for v in spec
-        .variants_on(grid)
-        .into_iter()
-        .map(|v| &spec.variants[v])
-    {
-        for col in ["max err [mm]", "u TV", "Q_hat err", "status"] {
-            header.push(format!("{}: {col}", v.name));
-        }
-    }
-    let _ = writeln!(out, "| {} |", header.join(" | "));
-    let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
-    let mut rows: Vec<Vec<String>> = vec![Vec::new(); g.len()];
-    for (p, o) in points.iter().zip(outcomes).filter(|(p, _)| p.grid == grid) {
-        let row = &mut rows[p.index_in_grid];
-        if row.is_empty() {
-            for (a, _) in &g.axes {
-                row.push(a.display_value(p.value(*a)));
+    // the variants side by side, at most VARIANTS_PER_TABLE to a table (the axes repeated)
+    let variants = spec.variants_on(grid);
+    for chunk in variants.chunks(VARIANTS_PER_TABLE) {
+        let mut header: Vec<String> = g.axes.iter().map(|(a, _)| a.label().to_string()).collect();
+        for v in chunk.iter().map(|&v| &spec.variants[v]) {
+            for col in ["max err [mm]", "u TV", "Q_hat err", "status"] {
+                header.push(format!("{}: {col}", v.name));
             }
         }
-        row.push(short(o.value(Metric::MaxError)));
-        row.push(short(o.value(Metric::UTotalVariation)));
-        row.push(short(o.value(Metric::QHatRelErr)));
-        row.push(if o.status.is_ok() {
-            o.status.describe()
-        } else {
-            format!("**{}**", o.status.describe())
-        });
+        let _ = writeln!(out, "| {} |", header.join(" | "));
+        let _ = writeln!(out, "|{}", "---|".repeat(header.len()));
+        let mut rows: Vec<Vec<String>> = vec![Vec::new(); g.len()];
+        for (p, o) in points
+            .iter()
+            .zip(outcomes)
+            .filter(|(p, _)| p.grid == grid && chunk.contains(&p.variant))
+        {
+            let row = &mut rows[p.index_in_grid];
+            if row.is_empty() {
+                for (a, _) in &g.axes {
+                    row.push(a.display_value(p.value(*a)));
+                }
+            }
+            row.push(short(o.value(Metric::MaxError)));
+            row.push(short(o.value(Metric::UTotalVariation)));
+            row.push(short(o.value(Metric::QHatRelErr)));
+            row.push(if o.status.is_ok() {
+                o.status.describe()
+            } else {
+                format!("**{}**", o.status.describe())
+            });
+        }
+        for row in rows {
+            let _ = writeln!(out, "| {} |", row.join(" | "));
+        }
+        out.push('\n');
     }
-    for row in rows {
-        let _ = writeln!(out, "| {} |", row.join(" | "));
-    }
-    out.push('\n');
     for h in spec.heatmaps.iter().filter(|h| h.grid == grid) {
         for v in h.variants.iter().map(|&v| &spec.variants[v]) {
             let variant = spec.declared_variants.then_some(v.name.as_str());
