@@ -239,7 +239,6 @@ const fn concat<const A: usize, const B: usize, const C: usize>(
 pub fn apply_quiet_valve(file: &mut SimulationFile) {
     let estimator = &mut file.daemon.estimator;
     estimator.pressure_observer_bandwidth_rad_s = QUIET_PRESSURE_OBSERVER_RAD_S;
-    estimator.acceleration_filter_bandwidth_rad_s = QUIET_ACCELERATION_FILTER_RAD_S;
     estimator.observer_bandwidth_rad_s = QUIET_OBSERVER_RAD_S;
     estimator.law_position = pneumatics::LawPosition::Estimated;
     file.daemon.adaptation.friction.enabled = true;
@@ -247,8 +246,6 @@ pub fn apply_quiet_valve(file: &mut SimulationFile) {
 
 /// `[estimator] pressure_observer_bandwidth_rad_s` of the quiet valve, rad/s.
 pub const QUIET_PRESSURE_OBSERVER_RAD_S: f64 = 50.0;
-/// `[estimator] acceleration_filter_bandwidth_rad_s` of the quiet valve, rad/s.
-pub const QUIET_ACCELERATION_FILTER_RAD_S: f64 = 100.0;
 /// `[estimator] observer_bandwidth_rad_s` of the quiet valve, rad/s (the default is 100).
 pub const QUIET_OBSERVER_RAD_S: f64 = 70.0;
 

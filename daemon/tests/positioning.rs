@@ -135,7 +135,7 @@ fn the_stick_slip_example_stick_slips_on_every_move() {
 }
 
 #[test]
-fn friction_adaptation_settles_the_moves_and_the_reference_regressor_ends_the_stick_slip() {
+fn friction_adaptation_settles_the_moves_and_the_reference_regressor_cuts_the_stick_slip() {
     // move.toml: the compensation learnt while moving carries each move into the +-1 mm band
     let mut file = parse(MOVE);
     file.daemon.adaptation.friction.enabled = true;
@@ -152,7 +152,7 @@ fn friction_adaptation_settles_the_moves_and_the_reference_regressor_ends_the_st
     let desired = positioning(&file, "stick-slip-desired");
     assert!(desired.stick_slip.events >= 12, "{:?}", desired.stick_slip);
     // ... the reference regressor's push through the stiction band (theta_c tanh(y_r'/v_eps),
-    // y_r' = -lambda y~ at a standstill) ends it and settles every move
+    // y_r' = -lambda y~ at a standstill) cuts it to a quarter or less and settles every move
     file.daemon.adaptation.friction.regressor = pneumatics::FrictionRegressor::Reference;
     file.daemon.adaptation.friction.velocity_scale_mps = 0.1;
     let reference = positioning(&file, "stick-slip-reference");

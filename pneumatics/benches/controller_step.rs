@@ -10,8 +10,8 @@
 //! - `_pressure_observer`: `[estimator] pressure_observer_bandwidth_rad_s = 50` alone (P17);
 //! - `_acceleration_filter`: `[estimator] acceleration_filter_bandwidth_rad_s = 100` alone (P18);
 //! - `_law_position`: `[estimator] law_position = "estimated"` alone (P19);
-//! - `_quiet`: the quiet valve, all of them together with `observer_bandwidth_rad_s = 70`
-//!   (as `apply_quiet_valve` in daemon/src/sim.rs sets them).
+//! - `_quiet`: the quiet valve, all of them but the acceleration filter, with
+//!   `observer_bandwidth_rad_s = 70` (as `apply_quiet_valve` in daemon/src/sim.rs sets them).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use pneumatics::{
@@ -31,7 +31,8 @@ enum Parts {
     Quiet,
 }
 
-// the quiet valve's bandwidths (daemon/src/sim.rs `QUIET_*_RAD_S`), rad/s
+// the quiet valve's bandwidths (daemon/src/sim.rs `QUIET_*_RAD_S`) and the acceleration
+// filter's (benched alone), rad/s
 const QUIET_PRESSURE_OBSERVER_RAD_S: f64 = 50.0;
 const QUIET_ACCELERATION_FILTER_RAD_S: f64 = 100.0;
 const QUIET_OBSERVER_RAD_S: f64 = 70.0;
@@ -53,7 +54,6 @@ fn settings(law: LawKind, parts: Parts) -> ControllerSettings {
         Parts::LawPosition => estimator.law_position = LawPosition::Estimated,
         Parts::Quiet => {
             estimator.pressure_observer_bandwidth_rad_s = QUIET_PRESSURE_OBSERVER_RAD_S;
-            estimator.acceleration_filter_bandwidth_rad_s = QUIET_ACCELERATION_FILTER_RAD_S;
             estimator.observer_bandwidth_rad_s = QUIET_OBSERVER_RAD_S;
             estimator.law_position = LawPosition::Estimated;
             friction.enabled = true;

@@ -59,9 +59,9 @@ pub struct FrictionAdaptationConfig {
     pub max_coulomb_n: f64,
     /// Upper projection bound of the viscous estimate, N s/m (lower bound 0). Default 200.
     pub max_viscous_n_s_per_m: f64,
-    /// Adaptation gain of the Coulomb estimate, N/m (theta_c' = -gain phi_c s). Default 2000.
+    /// Adaptation gain of the Coulomb estimate, N/m (theta_c' = -gain phi_c s). Default 250.
     pub coulomb_gain_n_per_m: f64,
-    /// Adaptation gain of the viscous estimate, N s/m^3 (theta_v' = -gain phi_v s). Default 500.
+    /// Adaptation gain of the viscous estimate, N s/m^3 (theta_v' = -gain phi_v s). Default 100.
     pub viscous_gain_n_s_per_m3: f64,
     /// Velocity scale v_eps of the Coulomb regressor tanh(v / v_eps), m/s. Default 0.03.
     pub velocity_scale_mps: f64,
@@ -82,8 +82,8 @@ impl Default for FrictionAdaptationConfig {
             initial_viscous_n_s_per_m: 0.0,
             max_coulomb_n: 60.0,
             max_viscous_n_s_per_m: 200.0,
-            coulomb_gain_n_per_m: 2000.0,
-            viscous_gain_n_s_per_m3: 500.0,
+            coulomb_gain_n_per_m: 250.0,
+            viscous_gain_n_s_per_m3: 100.0,
             velocity_scale_mps: 0.03,
             dead_zone_mps: 0.0,
             min_trajectory_speed_mps: 0.001,
@@ -284,10 +284,10 @@ mod tests {
         for _ in 0..100 {
             e = f.update(0.1, 0.1, -0.1, 1e-3, true);
         }
-        // theta_c' = -2000 tanh(0.1 / 0.03) (-0.1) N/s over 0.1 s; theta_v' = 500 * 0.01 N s/m/s
-        let expected = 20.0 * (0.1f64 / 0.03).tanh();
+        // theta_c' = -250 tanh(0.1 / 0.03) (-0.1) N/s over 0.1 s; theta_v' = 100 * 0.01 N s/m/s
+        let expected = 2.5 * (0.1f64 / 0.03).tanh();
         assert!((e.coulomb_n - expected).abs() < 1e-6, "{e:?}");
-        assert!((e.viscous_n_s_per_m - 0.5).abs() < 1e-9, "{e:?}");
+        assert!((e.viscous_n_s_per_m - 0.1).abs() < 1e-9, "{e:?}");
         assert!(e.force_n > 0.0, "pushes towards the target: {e:?}");
     }
 
