@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The "quiet valve, one part at a time" section of docs/envelope.md (scripts/envelope), from
 the sweep.csv of docs/envelope/quiet-valve.toml: per law, one row per variant of that file in
-its order (the parts added one at a time, then the whole quiet valve less one part), with the
+its order (the parts added one at a time, then the whole quiet valve less one part, then the
+quiet valve plus the acceleration filter it leaves out), with the
 u total variation at each noise of grid "noise", the max error and the time all four Q_hat
 take to stay within 5 % at the requirement's noise, whether the row meets the requirement
 there, and error and u TV at each mass of grid "mass". The requirement's reference is the law's
@@ -26,14 +27,13 @@ LAWS = [("vsc", "variable-structure law (eqs. 15-16)"), ("prop", "proportional l
 STEPS = {
     "0-paper": "the paper's estimation (none of the parts)",
     "1-pressure-observer": "+ pressure observer, 50 rad/s",
-    "2-acceleration-filter": "+ acceleration filter, 100 rad/s",
-    "3-law-position": "+ the laws on the observer's position",
-    "4-observer-70": "+ motion observer at 70 rad/s (from 100)",
-    "5-quiet": "+ friction adaptation = **the quiet valve**",
+    "2-law-position": "+ the laws on the observer's position",
+    "3-observer-70": "+ motion observer at 70 rad/s (from 100)",
+    "4-quiet": "+ friction adaptation = **the quiet valve**",
     "quiet-no-pressure-observer": "the quiet valve less the pressure observer",
-    "quiet-no-acceleration-filter": "the quiet valve less the acceleration filter",
     "quiet-no-law-position": "the quiet valve less the observer's position",
     "quiet-no-observer-70": "the quiet valve less the 70 rad/s (observer at 100)",
+    "quiet-acceleration-filter": "the quiet valve + acceleration filter, 100 rad/s (left out)",
 }
 
 
@@ -83,7 +83,9 @@ def main():
         "estimated paper scenario (`paper-{vsc,prop}-under50-estimated`, 10 s) at "
         + ", ".join(f"{n:g}x" for n in noises)
         + " the sensor noise, the parts added one at a time (each row keeps the ones above it), "
-        "then the whole quiet valve less one part. The requirement (issue 19), at "
+        "then the whole quiet valve less one part, and last the quiet valve plus the "
+        "acceleration filter (100 rad/s), the option left out of it. The requirement "
+        "(issue 19), at "
         f"{NOISE:g}x noise: u total variation after 2 s within {TV_FACTOR:g}x the exact-"
         f"measurement case's (here {short(exact_tv['vsc'])} for `paper-vsc-under50`, "
         f"{short(exact_tv['prop'])} for `paper-prop-under50`: at most "
