@@ -1,8 +1,9 @@
 //! The positioning figures of point-to-point runs (issue 19, item 4) on the two examples:
 //! `daemon/examples/move.toml` (0.2 <-> 0.6 m in 1 s) and `daemon/examples/stick-slip.toml`
 //! (0.50 <-> 0.52 m in 6 s), run through `pneuma_daemon::sim::run` with the default controller
-//! (no friction compensation) and the reference plant's LuGre friction; and `positioning.png`,
-//! which `write_outputs` draws for point-to-point runs only.
+//! (no friction compensation), then with friction adaptation and both of its regressors, on
+//! the reference plant's LuGre friction; and `positioning.png`, which `write_outputs` draws for
+//! point-to-point runs only.
 //!
 //! The bounds come from the physics, not from a run's output: at rest the mechanical law's
 //! restoring force is K_D lambda e (the rate terms vanish), and static friction holds the axis
@@ -68,7 +69,7 @@ fn check_stuck_short(p: &PositioningSummary, file: &SimulationFile, name: &str) 
             "{name}: stuck short of the target by more than the band, at most F_s/(K_D lambda) \
              = {holding:.2} mm: {m:?}"
         );
-        // well damped (K_D + sigma2 against M and K_D lambda) with friction against the
+        // well damped (K_D + M lambda + sigma2 against M and K_D lambda) with friction against the
         // motion: it comes to rest before the target, not past it
         assert!(
             m.overshoot_mm.is_finite() && (0.0..band_mm).contains(&m.overshoot_mm),
@@ -123,7 +124,7 @@ fn the_stick_slip_example_stick_slips_on_every_move() {
     assert_eq!(whole_moves(&file), 4);
     check_stuck_short(&p, &file, "stick-slip");
     // The reference creeps at up to 7.3 mm/s, where the Stribeck curve falls faster with speed
-    // (up to 430 N s/m) than the loop damps (K_D + sigma2 = 128 N s/m): stick-slip. A cycle
+    // (up to 430 N s/m) than the loop damps (K_D + M lambda + sigma2 = 203 N s/m): stick-slip. A cycle
     // sticks while K_D lambda (y_d - y) builds back the newtons the slip shed (a few, of
     // F_s - F_c = 5 N) as the reference creeps on: at 5000 N/m x 3-7 mm/s, 15-35 N/s, a
     // fraction of a second; the middle half of the move (3 s) has the reference above 3 mm/s:

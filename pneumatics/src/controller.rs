@@ -3,14 +3,20 @@
 //! command and everything worth logging). No allocation, no I/O, no clock.
 //!
 //! Order of one step at sampling instant k (command `u_{k-1}` was applied since k-1):
+//! 0. the optional chamber pressure observer (eq. (P17)) replaces the measured pressures for
+//!    everything below but the flow estimator;
 //! 1. motion and flow estimators take the new samples (always run, so a switch of measurement
-//!    source is seamless);
+//!    source is seamless); the motion observer's input has the friction compensation F_hat
+//!    taken out;
 //! 2. velocity and acceleration: the plant's true ones when the measurement carries them
 //!    ("exact" mode, docs/model.md#estimators), else the estimates ("estimated" mode);
 //! 3. adaptation (eqs. (19)-(20)) over the interval k-1..k: exact mode uses the regressors
 //!    `f(p_k, u_{k-1})` and the true flows, estimated mode the filtered pair of the
 //!    [`FlowEstimator`];
-//! 4. mechanical law (eqs. (12)-(13)) -> desired pressure difference and its rate;
+//! 4. mechanical law (eqs. (12)-(13)) on the laws' position (measured, or the observer's,
+//!    eq. (P19)) with the optionally filtered acceleration (eq. (P18)), plus the friction
+//!    compensation and its adaptation (eqs. (P20)-(P22)) -> desired pressure difference and
+//!    its rate;
 //! 5. pneumatic law (eq. (14) or eqs. (15)-(16)), blended over `law_blend_s` after a switch;
 //! 6. inversion of eq. (6) with Q_hat (eq. (18)) -> `u_k`, saturation reported.
 //!
@@ -89,7 +95,8 @@ pub struct ControlOutput {
     pub u_hat_achieved_pa_per_s: f64,
     /// Mechanical law outputs (errors, s, g_d, p_Delta_d and its rate).
     pub mechanical: MechanicalOutput,
-    /// Measured pressure difference p_Delta = p1 - p2, Pa.
+    /// Pressure difference p_Delta = p1 - p2, Pa (measured; the pressure observer's when P17 is
+    /// on).
     pub p_delta_pa: f64,
     /// p~_Delta = p_Delta - p_Delta_d, Pa (eq. (8)).
     pub p_delta_error_pa: f64,
@@ -146,8 +153,8 @@ pub struct Controller {
     /// eq. (P17): the optional chamber pressure observer.
     #[serde(default)]
     pressures: Option<PressureObserver>,
-    /// Position and velocity the laws used at the previous step (the pressure observer's
-    /// prediction over the interval since); `None` before the first step.
+    /// The measured position and the velocity the laws used at the previous step (the
+    /// pressure observer's prediction over the interval since); `None` before the first step.
     #[serde(default)]
     previous_motion: Option<(f64, f64)>,
     /// eq. (P18): the optional low-pass on the acceleration of the rate term.

@@ -3,7 +3,8 @@
 //! `F_hat = theta_c phi_c + theta_v phi_v` adapted by the Slotine-Li law with projection.
 //!
 //! The regressor is `phi = [tanh(v / v_eps), v]` (eq. (P20)), evaluated not on the measured
-//! velocity but on a velocity the controller knows without noise ([`FrictionRegressor`]):
+//! velocity but on one free of the velocity estimate's noise ([`FrictionRegressor`]; y_r' carries
+//! lambda times the position noise):
 //! the trajectory's `y_d'` (the default, a desired-compensation law: pure feedforward) or
 //! Slotine and Li's reference velocity `y_r' = y_d' - lambda y~` of eq. (13), which at a
 //! standstill short of the target still points towards it and pushes through the stiction
@@ -12,7 +13,9 @@
 //! The mechanical law becomes `g_d = M y_r'' - K_D s + F_hat` (eq. (P21), eq. (12) plus the
 //! compensation) and the estimates follow (eq. (P22))
 //! `theta' = -Gamma phi s`, projected onto `[0, theta_max]`, frozen while `|s| <= s_0`, while
-//! the trajectory stands still and while the valve saturates.
+//! the trajectory stands still, while the valve saturates and while the flow adaptation is off
+//! (`[adaptation] enabled = false` or the operator's `adaptation off`; `adaptation reset`
+//! resets theta too).
 //! With `V = M s^2 / 2 + theta~^T Gamma^-1 theta~ / 2` (plus the pneumatic part of eq. (21)),
 //! `M s' = -K_D s + phi^T theta~ + A p~_Delta - (F - phi^T theta)` gives
 //! `V' = -K_D s^2 + s A p~_Delta - s (F - phi^T theta)`: the adaptation cancels the cross term
@@ -54,8 +57,8 @@ pub struct FrictionAdaptationConfig {
     pub initial_coulomb_n: f64,
     /// Initial viscous estimate theta_v(0), N s/m. Default 0.
     pub initial_viscous_n_s_per_m: f64,
-    /// Upper projection bound of the Coulomb estimate, N (lower bound 0). It must stay below
-    /// the largest force the cylinder can make, A (p_s - p_atm). Default 60.
+    /// Upper projection bound of the Coulomb estimate, N (lower bound 0). When enabled it must
+    /// stay below the largest force the cylinder can make, A (p_s - p_atm). Default 60.
     pub max_coulomb_n: f64,
     /// Upper projection bound of the viscous estimate, N s/m (lower bound 0). Default 200.
     pub max_viscous_n_s_per_m: f64,
@@ -101,10 +104,11 @@ impl FrictionAdaptationConfig {
         require_positive("coulomb_gain_n_per_m", self.coulomb_gain_n_per_m)?;
         require_positive("viscous_gain_n_s_per_m3", self.viscous_gain_n_s_per_m3)?;
         require_positive("velocity_scale_mps", self.velocity_scale_mps)?;
-        // a compensation the cylinder cannot deliver would saturate the pressure loop
+        // a compensation the cylinder cannot deliver would saturate the pressure loop (checked
+        // only when the compensation acts: a low-supply cylinder without it stays valid)
         let max_force_n =
             cylinder.area_m2 * (cylinder.supply_pressure_pa - cylinder.atm_pressure_pa);
-        if self.max_coulomb_n >= max_force_n {
+        if self.enabled && self.max_coulomb_n >= max_force_n {
             return Err(InvalidParam::new(
                 "max_coulomb_n",
                 format!(
@@ -189,7 +193,8 @@ impl FrictionAdaptation {
         ];
     }
 
-    /// The regressor phi = [tanh(y_r' / v_eps), y_r'] at reference velocity `y_r'` (eq. (P20)).
+    /// The regressor phi = [tanh(v / v_eps), v] at the regressor velocity `v` (y_d' or y_r',
+    /// [`FrictionRegressor`]; eq. (P20)).
     #[inline]
     pub fn regressor(&self, reference_velocity_mps: f64) -> [f64; 2] {
         // eq. (P20)
@@ -199,7 +204,8 @@ impl FrictionAdaptation {
         ]
     }
 
-    /// The compensation F_hat = theta . phi at `y_r'`, without adapting (eq. (P21)).
+    /// The compensation F_hat = theta . phi at the regressor velocity, without adapting
+    /// (eq. (P21)).
     #[inline]
     pub fn estimate(&self, reference_velocity_mps: f64) -> FrictionEstimate {
         if !self.config.enabled {
@@ -278,7 +284,8 @@ mod tests {
 
     #[test]
     fn lagging_behind_the_coulomb_estimate_grows_in_the_direction_of_motion() {
-        // 2 mm behind a trajectory at 0.1 m/s: y~ = -2 mm, s = -0.1 (at rest), y_r' = 0.1
+        // inputs s = -0.1 m/s and v = 0.1 m/s (e.g. at rest on a 0.1 m/s trajectory with y~ = 0,
+        // the desired regressor)
         let mut f = FrictionAdaptation::new(on());
         let mut e = FrictionEstimate::default();
         for _ in 0..100 {
@@ -323,6 +330,9 @@ mod tests {
         let e = cfg.validate(&c).unwrap_err();
         assert_eq!(e.field, "max_coulomb_n");
         assert!(e.reason.contains("largest force"), "{e}");
+        // off, the bound is not checked against the cylinder (a low supply stays valid)
+        cfg.enabled = false;
+        assert!(cfg.validate(&c).is_ok());
         let mut cfg = on();
         cfg.initial_coulomb_n = 70.0;
         assert_eq!(cfg.validate(&c).unwrap_err().field, "initial_coulomb_n");

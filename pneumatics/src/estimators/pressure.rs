@@ -1,6 +1,7 @@
-//! The chamber pressure observer (eq. (P17) in the README table): the pressures the laws and
-//! the inversion see in estimated mode, when `[estimator] pressure_observer_bandwidth_rad_s` is
-//! set.
+//! The chamber pressure observer (eq. (P17) in the README table): the pressures the laws, the
+//! motion observer, h_hat and the inversion see when `[estimator]
+//! pressure_observer_bandwidth_rad_s` is set (in both measurement modes; the flow estimator
+//! keeps the measured ones).
 //!
 //! The measured pressures carry sensor noise (and 16-bit quantization) that the cascade laws
 //! pass to the valve almost unattenuated: the pressure loop's feedback gain is K_p (or k/Phi)
@@ -11,7 +12,7 @@
 //! applied and the adapted flow maxima Q_hat (eq. (18)), and corrects the prediction with the
 //! measurement at its bandwidth w:
 //!
-//! `p_hat_k^- = p_hat_{k-1} + dt p_dot(p_hat_{k-1}, y, y', Q_hat f(p_hat_{k-1}, u_{k-1}))`,
+//! `p_hat_k^- = p_hat_{k-1} + dt p_dot(p_hat_{k-1}, y_{k-1}, y'_{k-1}, Q_hat f(p_hat_{k-1}, u_{k-1}))`,
 //! `p_hat_k = p_hat_k^- + (1 - e^{-w dt}) (p_k - p_hat_k^-)`.
 //!
 //! What the command does to the pressures is in the prediction, so the loop sees it without
