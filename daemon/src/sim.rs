@@ -195,10 +195,10 @@ pub const PAPER_SCENARIOS: [&str; 12] = [
 /// valve `-noise2x-quiet`), plant friction doubled (`-friction2x`, and adapted
 /// `-friction2x-adaptive`), the nominal plant with friction adaptation (`-friction`) and
 /// the plant's mass doubled (`-mass2x`).
-pub const SCENARIOS: [&str; 24] = concat(PAPER_SCENARIOS, BEYOND_PAPER_SCENARIOS);
+pub const SCENARIOS: [&str; 28] = concat(PAPER_SCENARIOS, BEYOND_PAPER_SCENARIOS);
 
 /// The variations beyond the paper, in listing order.
-pub const BEYOND_PAPER_SCENARIOS: [&str; 12] = [
+pub const BEYOND_PAPER_SCENARIOS: [&str; 16] = [
     "paper-prop-under50-noise2x",
     "paper-vsc-under50-noise2x",
     "paper-prop-under50-noise2x-quiet",
@@ -211,6 +211,10 @@ pub const BEYOND_PAPER_SCENARIOS: [&str; 12] = [
     "paper-vsc-under50-friction2x-adaptive",
     "paper-prop-under50-mass2x",
     "paper-vsc-under50-mass2x",
+    "paper-prop-under50-mass6x",
+    "paper-vsc-under50-mass6x",
+    "paper-prop-under50-mass6x-adaptive",
+    "paper-vsc-under50-mass6x-adaptive",
 ];
 
 /// `a` then `b`, in a constant.
@@ -262,7 +266,9 @@ pub const QUIET_OBSERVER_RAD_S: f64 = 70.0;
 /// - `-friction2x`: exact, the plant's Coulomb, static and viscous friction doubled (20 N,
 ///   30 N, 56 N s/m) and unknown to the controller; `-friction2x-adaptive`: with friction
 ///   adaptation;
-/// - `-mass2x`: exact, the plant's moving mass 3 kg while the controller assumes 1.5 kg.
+/// - `-mass2x`: exact, the plant's moving mass 3 kg while the controller assumes 1.5 kg;
+///   `-mass6x`: the same with 9 kg; `-mass6x-adaptive`: with friction and mass adaptation
+///   (`[adaptation.friction]`, `[adaptation.mass]`).
 pub fn scenario(name: &str) -> Option<SimulationFile> {
     if !SCENARIOS.contains(&name) {
         return None;
@@ -318,6 +324,12 @@ pub fn scenario(name: &str) -> Option<SimulationFile> {
             file.daemon.adaptation.friction.enabled = true;
         }
         Some("mass2x") => file.plant.cylinder.mass_kg *= 2.0,
+        Some("mass6x") => file.plant.cylinder.mass_kg *= 6.0,
+        Some("mass6x-adaptive") => {
+            file.plant.cylinder.mass_kg *= 6.0;
+            file.daemon.adaptation.friction.enabled = true;
+            file.daemon.adaptation.mass.enabled = true;
+        }
         Some(_) => return None,
     }
     Some(file)

@@ -219,6 +219,11 @@ fn check_config_accepts_the_example_and_lists_every_problem_by_key() {
             "[adaptation.friction]\nregressor = \"measured\"\n",
             "regressor",
         ),
+        // a mass estimate that could never reach the configured load (1.5 kg)
+        (
+            "[adaptation.mass]\nenabled = true\nmax_kg = 1.0\n",
+            "adaptation.mass.max_kg",
+        ),
     ] {
         std::fs::write(&bad, text).unwrap();
         let out = pneumad(&["check-config", bad.to_str().unwrap()]);

@@ -214,7 +214,19 @@ fn beyond_the_paper(summaries: &[(String, Value)]) {
             heavy <= 1.1 * paper_err,
             "{name}: max error {heavy} mm vs nominal {paper_err} mm"
         );
+        // mass 6x and unknown: the error grows; friction and mass adaptation take it under
+        // 5 mm (the nominal goal)
+        let name = format!("paper-{law}-under50-mass6x");
+        let heavy = num(get(&name), "max_abs_err_mm_after_2s");
+        assert!(
+            heavy > 1.05 * paper_err,
+            "{name}: max error {heavy} mm vs nominal {paper_err} mm"
+        );
+        let name = format!("paper-{law}-under50-mass6x-adaptive");
+        let adapted = num(get(&name), "max_abs_err_mm_after_2s");
+        assert!(adapted <= 5.0, "{name}: max error {adapted} mm");
         for name in [
+            format!("paper-{law}-under50-mass6x-adaptive"),
             format!("paper-{law}-under50-friction"),
             format!("paper-{law}-under50-friction2x-adaptive"),
         ] {

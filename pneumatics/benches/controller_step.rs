@@ -7,6 +7,7 @@
 //! The parts beyond the paper (all off by default) are benched side by side with today's
 //! step, each id the baseline's plus a suffix:
 //! - `_friction`: `[adaptation.friction] enabled` alone (eqs. (P21)-(P22));
+//! - `_adaptive`: `[adaptation.friction]` and `[adaptation.mass]` enabled (P21-P23);
 //! - `_pressure_observer`: `[estimator] pressure_observer_bandwidth_rad_s = 50` alone (P17);
 //! - `_acceleration_filter`: `[estimator] acceleration_filter_bandwidth_rad_s = 100` alone (P18);
 //! - `_law_position`: `[estimator] law_position = "estimated"` alone (P19);
@@ -24,6 +25,8 @@ enum Parts {
     /// None: today's step.
     Paper,
     Friction,
+    /// Friction and mass adaptation.
+    Adaptive,
     PressureObserver,
     AccelerationFilter,
     LawPosition,
@@ -45,6 +48,10 @@ fn settings(law: LawKind, parts: Parts) -> ControllerSettings {
     match parts {
         Parts::Paper => {}
         Parts::Friction => friction.enabled = true,
+        Parts::Adaptive => {
+            friction.enabled = true;
+            settings.adaptation.mass.enabled = true;
+        }
         Parts::PressureObserver => {
             estimator.pressure_observer_bandwidth_rad_s = QUIET_PRESSURE_OBSERVER_RAD_S;
         }
@@ -74,6 +81,13 @@ fn bench_step(c: &mut Criterion) {
             true,
             false,
             Parts::Friction,
+        ),
+        (
+            "step_prop_exact_adaptive",
+            Prop,
+            true,
+            false,
+            Parts::Adaptive,
         ),
         ("step_vsc_exact", Vsc, true, false, Parts::Paper),
         ("step_prop_estimated", Prop, false, false, Parts::Paper),

@@ -50,6 +50,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::friction_adaptation::FrictionAdaptationConfig;
+use crate::mass_adaptation::MassAdaptationConfig;
 use crate::model::{FlowMaxima, InvalidParam, FLOW_NAMES, REFERENCE_FLOW_MAXIMA};
 use crate::model::{Q1_EXH, Q1_FILL, Q2_EXH, Q2_FILL};
 
@@ -73,6 +74,9 @@ pub struct AdaptationConfig {
     /// Friction compensation and its adaptation (`[adaptation.friction]`, not in the paper;
     /// [`crate::friction_adaptation`]). Off by default.
     pub friction: FrictionAdaptationConfig,
+    /// The moving mass's adaptation (`[adaptation.mass]`, not in the paper;
+    /// [`crate::mass_adaptation`]). Off by default.
+    pub mass: MassAdaptationConfig,
 }
 
 impl Default for AdaptationConfig {
@@ -85,6 +89,7 @@ impl Default for AdaptationConfig {
             max_q_hat_kgps: [0.1; 4],
             forgetting_rate_per_s: 0.0,
             friction: FrictionAdaptationConfig::default(),
+            mass: MassAdaptationConfig::default(),
         }
     }
 }

@@ -41,6 +41,7 @@ use crate::inversion::invert_u_hat;
 use crate::laws::{
     mechanical_law, proportional_law, variable_structure_law, LawKind, MechanicalOutput,
 };
+use crate::mass_adaptation::MassAdaptation;
 use crate::model::{FlowMaxima, InvalidParam};
 use crate::trajectory::Reference;
 
@@ -160,6 +161,9 @@ pub struct Controller {
     /// eq. (P18): the optional low-pass on the acceleration of the rate term.
     #[serde(default)]
     acceleration: SignalFilter<1>,
+    /// eq. (P23): the optional moving-mass estimate.
+    #[serde(default)]
+    mass: MassAdaptation,
 }
 
 impl Controller {
@@ -187,6 +191,7 @@ impl Controller {
             }),
             previous_motion: None,
             acceleration: SignalFilter::new(settings.estimator.acceleration_filter_bandwidth_rad_s),
+            mass: MassAdaptation::new(settings.adaptation.mass, settings.cylinder.mass_kg),
             previous_command: 0.0,
         })
     }
@@ -243,10 +248,17 @@ impl Controller {
         &self.friction
     }
 
-    /// Resets Q_hat and P, and the friction estimate, to their initial values.
+    /// The mass the laws use, kg: the estimate M_hat when `[adaptation.mass]` is on, else
+    /// `[cylinder] mass_kg`.
+    pub fn mass_kg(&self) -> f64 {
+        self.mass.mass_kg(self.settings.cylinder.mass_kg)
+    }
+
+    /// Resets Q_hat and P, and the friction and mass estimates, to their initial values.
     pub fn reset_adaptation(&mut self) {
         self.adaptation.reset();
         self.friction.reset();
+        self.mass.reset();
     }
 
     /// The command sent last (u_{k-1}).
@@ -297,6 +309,8 @@ impl Controller {
             cylinder.supply_pressure_pa = m.supply_pressure_pa;
         }
         let gains = &settings.controller;
+        // eq. (P23): the mass the laws and the observer use (the configured one when off)
+        let mass_kg = self.mass.mass_kg(cylinder.mass_kg);
         let y = m.position_m;
         let (p1_raw, p2_raw) = (m.pressure_1_pa, m.pressure_2_pa);
         // eq. (P17): the pressures the laws see (the measured ones when the observer is off)
@@ -323,8 +337,7 @@ impl Controller {
         // eq. (4): the pressure part A p_Delta / M of y'' = (A p_Delta - F) / M (the observer
         // learns -F/M; with friction compensation on, the known part F_hat is taken out first
         // and the observer learns only the rest)
-        let pressure_accel =
-            (cylinder.area_m2 * p_delta_pa - self.previous_friction_n) / cylinder.mass_kg;
+        let pressure_accel = (cylinder.area_m2 * p_delta_pa - self.previous_friction_n) / mass_kg;
         let motion_estimate = self.motion.update(y, pressure_accel, dt_s);
         // (the flow estimator filters flows and regressors itself, eq. (P14): raw pressures)
         let flow_estimate = self
@@ -368,7 +381,7 @@ impl Controller {
             y_law,
             velocity_mps,
             acceleration_mps2,
-            cylinder.mass_kg,
+            mass_kg,
             cylinder.area_m2,
             gains.k_d_n_s_per_m,
             gains.lambda_per_s,
@@ -384,12 +397,24 @@ impl Controller {
                         - gains.lambda_per_s * mechanical.velocity_error_mps,
                 ),
             };
+        let adapt_mechanics = self.adaptation.config().enabled && !self.previous_saturated;
         let friction = self.friction.update(
             regressor_velocity_mps,
             reference.velocity_mps,
             mechanical.sliding_mps,
             dt_s,
-            self.adaptation.config().enabled && !self.previous_saturated,
+            adapt_mechanics,
+        );
+        // eq. (P23), held like the friction estimate (at a standstill y_d'' = 0 holds it)
+        self.mass.update(
+            self.law.to,
+            [
+                reference.acceleration_mps2,
+                reference.acceleration_mps2 - gains.lambda_per_s * mechanical.velocity_error_mps,
+            ],
+            mechanical.sliding_mps,
+            dt_s,
+            adapt_mechanics,
         );
         if self.friction.is_enabled() {
             let rate = self

@@ -3,7 +3,7 @@
 //! adaptation applied to a pneumatic servodrive": the model (eqs. (1)-(7), (17)), trajectories,
 //! the cascade laws (eqs. (12)-(16)), the diffeomorphism (inversion of eq. (6)), the adaptation
 //! of the valve's maximum mass flow rates (eqs. (18)-(20)), and beyond the paper the estimators
-//! a real rig needs and an adaptive friction compensation.
+//! a real rig needs, an adaptive friction compensation and an adapted moving mass.
 //! Equation numbers are the paper's; `P1`, `P2`, ... are the project's own additions.
 //!
 //! `pneumatics/README.md` maps every equation to the function and file that implement it
@@ -22,6 +22,7 @@ pub mod estimators;
 pub mod friction_adaptation;
 pub mod inversion;
 pub mod laws;
+pub mod mass_adaptation;
 pub mod model;
 mod serde_array;
 pub mod trajectory;
@@ -35,4 +36,5 @@ pub use friction_adaptation::{
     FrictionAdaptation, FrictionAdaptationConfig, FrictionEstimate, FrictionRegressor,
 };
 pub use laws::LawKind;
+pub use mass_adaptation::{MassAdaptation, MassAdaptationConfig, MassRegressor};
 pub use trajectory::{Reference, Trajectory, TrajectoryConfig, TrajectoryKind};

@@ -101,6 +101,10 @@ impl ControllerSettings {
             .friction
             .validate(&self.cylinder)
             .map_err(prefix("adaptation.friction"))?;
+        self.adaptation
+            .mass
+            .validate(&self.cylinder)
+            .map_err(prefix("adaptation.mass"))?;
         self.estimator
             .validate(period_s)
             .map_err(prefix("estimator"))?;
