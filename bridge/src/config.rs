@@ -11,6 +11,7 @@ use shm_schema::AxisName;
 use crate::error::BridgeError;
 use crate::foxglove::LiveOptions;
 use crate::metrics::{LatencyBounds, DEFAULT_LATENCY_BOUNDS_US};
+use crate::remote::{RemoteOptions, ZenohConfig};
 
 /// Default metrics address: loopback only (a scraper elsewhere goes through a proxy or an
 /// explicit `--listen`), port 9464 (the port commonly used by exporters of this kind).
@@ -33,6 +34,8 @@ pub struct BridgeConfig {
     pub shm: ShmConfig,
     /// The Foxglove live view.
     pub foxglove: FoxgloveConfig,
+    /// The zenoh side (`[zenoh]`, docs/remote.md). Off by default.
+    pub zenoh: ZenohConfig,
 }
 
 /// Default Foxglove WebSocket address: loopback, Foxglove's usual port.
@@ -136,6 +139,7 @@ impl Default for BridgeConfig {
             rates: RatesConfig::default(),
             shm: ShmConfig::default(),
             foxglove: FoxgloveConfig::default(),
+            zenoh: ZenohConfig::default(),
         }
     }
 }
@@ -185,6 +189,8 @@ pub struct Settings {
     pub state_buffer: usize,
     /// The Foxglove live view (`None`: disabled).
     pub foxglove: Option<LiveOptions>,
+    /// The zenoh side, `None` when off.
+    pub remote: Option<RemoteOptions>,
 }
 
 fn period(field: &'static str, hz: f64, max_hz: f64) -> Result<Duration, BridgeError> {
@@ -250,6 +256,7 @@ impl BridgeConfig {
             diagnostics_period,
             state_buffer: self.shm.state_buffer,
             foxglove: self.foxglove.options(&self.rates)?,
+            remote: self.zenoh.options(&self.axis)?,
         })
     }
 }

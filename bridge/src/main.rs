@@ -13,6 +13,7 @@ use clap::Parser;
 use pneuma_bridge::config::{BridgeConfig, Settings};
 use pneuma_bridge::foxglove::{self, LiveCounts, LiveError, LiveOptions};
 use pneuma_bridge::http::MetricsServer;
+use pneuma_bridge::remote::{self, RemoteCounts, RemoteError, RemoteOptions};
 use pneuma_bridge::store::MetricsStore;
 use pneuma_bridge::{subscribe, BridgeError};
 use pneuma_cli::{ExitKind, Failure};
@@ -22,7 +23,7 @@ use shm_schema::ShmError;
 #[command(
     name = "pneuma-bridge",
     version,
-    about = "Serves an axis's shared-memory streams outward: Prometheus /metrics and a Foxglove WebSocket live view with the gains, law and adaptation as parameters",
+    about = "Serves an axis's shared-memory streams outward: Prometheus /metrics, a Foxglove WebSocket live view with the gains, law and adaptation as parameters, and zenoh (docs/remote.md)",
     after_help = "Exit codes: 0 stopped by SIGINT/SIGTERM, 1 runtime failure, 2 bad arguments or config, 3 no daemon within --wait."
 )]
 struct Cli {
@@ -48,6 +49,13 @@ struct Cli {
     /// No Foxglove live view; overrides `foxglove.enabled`.
     #[arg(long)]
     no_foxglove: bool,
+    /// Publish the axis on zenoh, listening on this endpoint (e.g. tcp/0.0.0.0:7447); sets
+    /// `zenoh.enabled` and replaces `zenoh.listen` (docs/remote.md).
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh_listen: Option<String>,
+    /// The site of the zenoh keys pneuma/<site>/<axis>/...; overrides `zenoh.site`.
+    #[arg(long)]
+    site: Option<String>,
 }
 
 /// The failure of `error` with `context`: bad input (2), unavailable (3) or runtime (1), as
@@ -66,6 +74,41 @@ fn failure(context: &'static str) -> impl Fn(BridgeError) -> Failure {
 }
 
 type LiveThread = std::thread::JoinHandle<Result<Option<LiveCounts>, LiveError>>;
+type RemoteThread = std::thread::JoinHandle<Result<Option<RemoteCounts>, RemoteError>>;
+
+/// The zenoh side on its own thread.
+fn spawn_remote(
+    settings: &Settings,
+    options: RemoteOptions,
+    stop: &Arc<AtomicBool>,
+) -> Result<RemoteThread, Failure> {
+    let axis = settings.axis.clone();
+    let wait = settings.wait_for_daemon;
+    let stop = Arc::clone(stop);
+    std::thread::Builder::new()
+        .name("bridge-zenoh".to_owned())
+        .spawn(move || {
+            let result = remote::serve(&axis, &options, wait, &stop);
+            if result.is_err() {
+                stop.store(true, Ordering::Relaxed);
+            }
+            result
+        })
+        .map_err(|error| Failure::runtime(anyhow::Error::from(error).context("the zenoh side")))
+}
+
+/// The failure of the zenoh side: no daemon within the wait is unavailable (3), a session that
+/// cannot open (an endpoint that cannot be bound) a runtime failure.
+fn remote_failure(error: RemoteError) -> Failure {
+    let kind = match &error {
+        RemoteError::GaveUp { .. }
+        | RemoteError::Shm(ShmError::DaemonNotRunning { .. } | ShmError::Timeout { .. }) => {
+            ExitKind::Unavailable
+        }
+        _ => ExitKind::Failure,
+    };
+    Failure::new(kind, anyhow::Error::from(error).context("the zenoh side"))
+}
 
 /// The Foxglove live view on its own thread (it prints its URL once listening).
 fn spawn_live_view(
@@ -130,6 +173,13 @@ fn run(cli: Cli) -> Result<(), Failure> {
     if cli.no_foxglove {
         config.foxglove.enabled = false;
     }
+    if let Some(endpoint) = cli.zenoh_listen {
+        config.zenoh.enabled = true;
+        config.zenoh.listen = vec![endpoint];
+    }
+    if let Some(site) = cli.site {
+        config.zenoh.site = site;
+    }
     let settings = config.validate().map_err(failure("the config"))?;
     let stop = Arc::new(AtomicBool::new(false));
     for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -153,11 +203,31 @@ fn run(cli: Cli) -> Result<(), Failure> {
         .clone()
         .map(|options| spawn_live_view(&settings, options, &stop))
         .transpose()?;
+    let zenoh = settings
+        .remote
+        .clone()
+        .map(|options| spawn_remote(&settings, options, &stop))
+        .transpose()?;
     let followed = subscribe::run(&settings, &stop, |update| store.apply(&update));
-    // the live view stops with the loop, whatever ended it
+    // the live view and the zenoh side stop with the loop, whatever ended it
     stop.store(true, Ordering::Relaxed);
     let live = live.map(|thread| thread.join());
+    let zenoh = zenoh.map(|thread| thread.join());
     followed.map_err(failure("following the daemon"))?;
+    match zenoh {
+        Some(Ok(Ok(Some(counts)))) => println!(
+            "zenoh: state received {} published {}, diagnostics published {}, events published {}, publish errors {}, queries answered {}",
+            counts.state_received,
+            counts.published.state,
+            counts.published.diagnostics,
+            counts.published.events,
+            counts.publish_errors,
+            counts.queries
+        ),
+        Some(Ok(Err(error))) => return Err(remote_failure(error)),
+        Some(Err(_)) => return Err(Failure::runtime(anyhow::anyhow!("the zenoh side panicked"))),
+        Some(Ok(Ok(None))) | None => {}
+    }
     match live {
         Some(Ok(Ok(Some(counts)))) => println!(
             "foxglove: state received {} sent {}, diagnostics sent {}, events sent {}, parameter writes {}",

@@ -6,6 +6,8 @@
 //!   chunks, rotation by size or time), counting gaps in the cycle numbers ([`gaps`]).
 //! - [`export`]: the state channel of an MCAP file as CSV.
 //! - [`plot`]: the state channel as a PNG of stacked time plots.
+//! - [`remote`]: the axis over zenoh (docs/remote.md): the wire layout the bridge publishes, and
+//!   `record --remote`, the same recording from another machine.
 //!
 //! The logger never holds the daemon back: the daemon's publisher discards (and counts) when
 //! the logger's buffer is full instead of waiting, and the logger sees that as a gap.
@@ -15,6 +17,7 @@ pub mod gaps;
 pub mod mcap_sink;
 pub mod plot;
 pub mod record;
+pub mod remote;
 pub mod schemas;
 
 /// MCAP topic of the state channel of `axis`.
@@ -50,7 +53,7 @@ pub fn shm_failure(error: anyhow::Error) -> pneuma_cli::Failure {
     let unavailable = matches!(
         error.downcast_ref::<shm_schema::ShmError>(),
         Some(shm_schema::ShmError::DaemonNotRunning { .. } | shm_schema::ShmError::Timeout { .. })
-    );
+    ) || remote::is_unavailable(&error);
     if unavailable {
         pneuma_cli::Failure::unavailable(error)
     } else {

@@ -12,6 +12,9 @@ use pneuma_logger::export::export_csv;
 use pneuma_logger::mcap_sink::{ChunkCompression, SinkOptions};
 use pneuma_logger::plot::plot_file;
 use pneuma_logger::record::{record, RecordOptions};
+use pneuma_logger::remote::record::{record_remote, RemoteRecordOptions};
+use pneuma_logger::remote::session::{read_password, Auth, Mode, SessionOptions};
+use pneuma_logger::remote::wire::Keys;
 use shm_schema::AxisName;
 
 #[derive(Debug, Parser)]
@@ -54,6 +57,20 @@ enum Action {
         /// Also write the summary as JSON to this file.
         #[arg(long)]
         summary_json: Option<PathBuf>,
+        /// Record from a bridge's zenoh keys instead of shared memory: connect (client mode)
+        /// to this zenoh endpoint, e.g. tcp/192.0.2.10:7447 (docs/remote.md). Without --wait,
+        /// waits for the first state message until stopped.
+        #[arg(long, value_name = "ENDPOINT")]
+        remote: Option<String>,
+        /// The axis's site in the zenoh keys pneuma/<site>/<axis>/... (with --remote).
+        #[arg(long, default_value = pneuma_logger::remote::wire::DEFAULT_SITE, requires = "remote", value_parser = site_name)]
+        site: String,
+        /// zenoh user to authenticate as (with --remote; needs --password-file).
+        #[arg(long, requires_all = ["remote", "password_file"])]
+        user: Option<String>,
+        /// File whose first line is the password of --user.
+        #[arg(long, requires = "user")]
+        password_file: Option<PathBuf>,
     },
     /// Export the state channel of a recording to CSV.
     Export {
@@ -89,6 +106,12 @@ fn positive_number(text: &str) -> Result<f64, String> {
     }
 }
 
+fn site_name(text: &str) -> Result<String, String> {
+    Keys::new(text, "axis0")
+        .map(|_| text.to_owned())
+        .map_err(|error| error.to_string())
+}
+
 fn positive_seconds(text: &str) -> Result<f64, String> {
     positive_number(text).map_err(|error| format!("{error} (seconds)"))
 }
@@ -104,22 +127,62 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             compression,
             wait,
             summary_json,
+            remote,
+            site,
+            user,
+            password_file,
         } => {
             let stop = Arc::new(AtomicBool::new(false));
             for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
                 signal_hook::flag::register(signal, stop.clone())
                     .context("installing the signal handlers")?;
             }
+            let sink = SinkOptions {
+                compression,
+                rotate_bytes: rotate_size_mb.map(|mb| (mb * 1024.0 * 1024.0) as u64),
+                rotate_after: rotate_time.map(Duration::from_secs_f64),
+                ..SinkOptions::default()
+            };
+            if let Some(endpoint) = remote {
+                let password = match &password_file {
+                    Some(path) => Some(
+                        read_password(path)
+                            .with_context(|| format!("reading {}", path.display()))?,
+                    ),
+                    None => None,
+                };
+                let options = RemoteRecordOptions {
+                    session: SessionOptions {
+                        mode: Mode::Client,
+                        listen: vec![],
+                        connect: vec![endpoint],
+                        auth: Auth {
+                            user,
+                            password,
+                            dictionary_file: None,
+                        },
+                        access_control: None,
+                    },
+                    keys: Keys::new(&site, axis.as_str())?,
+                    axis: axis.to_string(),
+                    out,
+                    duration: duration.map(Duration::from_secs_f64),
+                    sink,
+                    wait: wait.map(Duration::from_secs_f64),
+                };
+                let summary = record_remote(&options, &stop)?;
+                println!("{}", summary.to_text());
+                if let Some(path) = summary_json {
+                    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)
+                        .with_context(|| format!("writing {}", path.display()))?;
+                }
+                return Ok(());
+            }
             let options = RecordOptions {
                 axis,
                 out,
                 duration: duration.map(Duration::from_secs_f64),
-                sink: SinkOptions {
-                    compression,
-                    rotate_bytes: rotate_size_mb.map(|mb| (mb * 1024.0 * 1024.0) as u64),
-                    rotate_after: rotate_time.map(Duration::from_secs_f64),
-                    ..SinkOptions::default()
-                },
+                sink,
                 state_buffer: 4096,
                 poll_interval: Duration::from_millis(1),
                 wait_for_daemon: wait.map(Duration::from_secs_f64),

@@ -38,21 +38,22 @@ pub enum CommandKind {
 }
 
 impl CommandKind {
+    /// Every kind, in code order.
+    pub const ALL: [Self; 9] = [
+        Self::Arm,
+        Self::Disarm,
+        Self::Reset,
+        Self::SetLaw,
+        Self::TrajectorySine,
+        Self::TrajectoryMove,
+        Self::SetGain,
+        Self::Adaptation,
+        Self::SetGains,
+    ];
+
     /// The kind with wire code `code`, if any.
     pub fn from_code(code: u32) -> Option<Self> {
-        [
-            Self::Arm,
-            Self::Disarm,
-            Self::Reset,
-            Self::SetLaw,
-            Self::TrajectorySine,
-            Self::TrajectoryMove,
-            Self::SetGain,
-            Self::Adaptation,
-            Self::SetGains,
-        ]
-        .into_iter()
-        .find(|kind| *kind as u32 == code)
+        Self::ALL.into_iter().find(|kind| *kind as u32 == code)
     }
 
     /// Short name, e.g. `arm`, `set_gain`.

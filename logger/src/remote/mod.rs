@@ -1,0 +1,16 @@
+//! The axis over zenoh, the client side (docs/remote.md): the wire layout the bridge publishes
+//! ([`wire`]), opening a session ([`session`]) and `record --remote` ([`record`]).
+
+pub mod record;
+pub mod session;
+pub mod wire;
+
+/// Whether `error` means the remote axis is unavailable (exit 3): nothing arrived, or no
+/// session could be opened to the endpoint.
+pub fn is_unavailable(error: &anyhow::Error) -> bool {
+    error.downcast_ref::<record::NoMessages>().is_some()
+        || matches!(
+            error.downcast_ref::<session::SessionError>(),
+            Some(session::SessionError::Open(_))
+        )
+}

@@ -1,0 +1,159 @@
+#!/usr/bin/env bash
+# The axis on zenoh between two hosts on one machine (docs/remote.md): the rig side (plant
+# emulator, pneumad armed, pneuma-bridge with [zenoh] on and user/password authentication) in
+# this network namespace, the remote side in a namespace of its own joined by a veth pair,
+# reaching the bridge only through 10.77.<n>.1:7447.
+# The remote side checks, with clients nobody here wrote where the issue names them:
+#  1. PyPI eclipse-zenoh (scripts/lib/zenoh_remote_check.py subscribe): fetches the JSON
+#     Schemas by query, decodes every state message against them, seq without a gap; the
+#     status and config queries against theirs;
+#  2. a client without credentials and one with a wrong password get no session or reply;
+#  3. pneuma-logger record --remote writes an MCAP that python mcap reads: every decimated
+#     sample in order (the bridge's seq as the MCAP sequence, gaps counted: zero here), the
+#     summary agreeing;
+#  4. the daemon exits 0 after its armed run (the bridge never held it back).
+# Needs root (network namespaces); SKIPPED without.
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+. scripts/lib/stack.sh
+stack_require pneumad pneuma-plant pneuma-bridge pneuma-logger
+python3 -c 'import zenoh, mcap' || { echo "eclipse-zenoh or mcap missing (scripts/install-deps)"; exit 1; }
+if [ "$(id -u)" != 0 ] || ! ip netns add "pnz-probe-$$" 2>/dev/null; then
+  echo "49-zenoh-remote: SKIPPED (network namespaces need root)"
+  exit 0
+fi
+ip netns del "pnz-probe-$$"
+
+run=$(mktemp -d)
+axis="zen$$"
+site="lab"
+ns="pnz-$$"
+n=$(( $$ % 200 + 20 ))
+host_if="pnzh$$"; remote_if="pnzr$$"
+host_ip="10.77.$n.1"; remote_ip="10.77.$n.2"
+endpoint="tcp/$host_ip:7447"
+cleanup() {
+  local code=$?
+  trap - EXIT
+  [ "${#STACK_PIDS[@]}" -eq 0 ] || stack_stop INT "${STACK_PIDS[@]}"
+  ip link del "$host_if" 2>/dev/null || true
+  ip netns del "$ns" 2>/dev/null || true
+  rm -rf "$run"
+  exit "$code"
+}
+trap cleanup EXIT
+trap 'exit 130' INT
+trap 'exit 143' TERM
+
+# the two hosts
+ip netns add "$ns"
+ip link add "$host_if" type veth peer name "$remote_if"
+ip link set "$remote_if" netns "$ns"
+ip addr add "$host_ip/30" dev "$host_if"; ip link set "$host_if" up
+ip netns exec "$ns" ip addr add "$remote_ip/30" dev "$remote_if"
+ip netns exec "$ns" ip link set "$remote_if" up
+ip netns exec "$ns" ip link set lo up
+remote() { ip netns exec "$ns" "$@"; }
+
+# the bridge's zenoh config: listens on the veth address only, asks for a user and password
+printf 'viewer:%s\noperator:%s\n' "view-$$" "op-$$" > "$run/users"
+printf 'view-%s\n' "$$" > "$run/viewer.password"
+printf 'wrong\n' > "$run/wrong.password"
+cat > "$run/bridge.toml" <<EOF
+axis = "$axis"
+wait_s = 30.0
+[metrics]
+listen = "127.0.0.1:0"
+[foxglove]
+enabled = false
+[zenoh]
+enabled = true
+site = "$site"
+listen = ["$endpoint"]
+state_hz = 50.0
+[zenoh.auth]
+dictionary_file = "$run/users"
+[zenoh.commands]
+enabled = true
+[zenoh.commands.allow]
+set_law = ["operator"]
+EOF
+
+stack_bus auto
+stack_check_config "$run/pneumad.toml" "$axis"
+stack_spawn "$run/bridge.log" "$run/bridge.log" "$STACK_BIN/pneuma-bridge" --config "$run/bridge.toml"
+bridge_pid=$STACK_PID
+stack_plant --timeout 90 "$run/plant.log" "$run/plant.log" --clock realtime --seed 1 --rpdo-deadline-periods 20
+plant_pid=$STACK_PID
+stack_daemon --timeout 90 "$run/pneumad.log" "$run/pneumad.log" --arm --duration 20 \
+  --stats-json "$run/stats.json"
+daemon_pid=$STACK_PID
+show_logs() { for f in bridge pneumad plant logger; do [ -f "$run/$f.log" ] && { echo "--- $f.log"; tail -n 20 "$run/$f.log"; }; done; return 0; }
+fail() { echo "49-zenoh-remote: FAIL: $*"; show_logs; exit 1; }
+
+# the bridge opens its zenoh side once it has found the daemon
+for _ in $(seq 150); do
+  grep -q "zenoh side up" "$run/bridge.log" && break
+  sleep 0.2
+done
+grep -q "zenoh side up" "$run/bridge.log" || fail "the bridge's zenoh side did not come up"
+# 3. the remote logger, 8 s from its first sample, beside the Python client
+remote "$STACK_BIN/pneuma-logger" record --remote "$endpoint" --site "$site" --axis "$axis" \
+  --user viewer --password-file "$run/viewer.password" --out "$run/remote.mcap" --duration 8 \
+  --wait 40 --summary-json "$run/remote-summary.json" > "$run/logger.log" 2>&1 &
+logger_pid=$!
+STACK_PIDS+=("$logger_pid")
+sleep 1
+# 1. the independent subscriber
+remote python3 scripts/lib/zenoh_remote_check.py subscribe "$endpoint" "$site" "$axis" 4 viewer "view-$$" \
+  || fail "the eclipse-zenoh subscriber"
+# 2. no credentials, wrong credentials
+remote python3 scripts/lib/zenoh_remote_check.py refused "$endpoint" "$site" "$axis" "" "" \
+  || fail "a client without credentials got through"
+remote python3 scripts/lib/zenoh_remote_check.py refused "$endpoint" "$site" "$axis" viewer wrong \
+  || fail "a client with a wrong password got through"
+
+# 5. remote commands: the operator's law switch applied and answered, the viewer's denied by
+# zenoh's access control, a remote arm refused (nobody is listed for it)
+check=scripts/lib/zenoh_remote_check.py
+remote python3 "$check" command "$endpoint" "$site" "$axis" viewer "view-$$" set_law '{"SetLaw":"Proportional"}' denied \
+  || fail "the viewer's law switch"
+remote python3 "$check" command "$endpoint" "$site" "$axis" operator "op-$$" arm '"Arm"' refused \
+  || fail "a remote arm"
+remote python3 "$check" command "$endpoint" "$site" "$axis" operator "op-$$" set_law '{"SetLaw":"Proportional"}' accepted \
+  || fail "the operator's law switch"
+sleep 0.5
+law=$(remote python3 "$check" law "$endpoint" "$site" "$axis" operator "op-$$")
+[ "$law" = 1 ] || fail "after the remote law switch the state says law $law, not 1 (proportional)"
+echo "remote law switch: the state now says law 1 (proportional)"
+
+logger_status=0; wait "$logger_pid" || logger_status=$?
+[ "$logger_status" -eq 0 ] || fail "pneuma-logger record --remote exited with $logger_status"
+cat "$run/logger.log" | grep "recorded" || true
+python3 scripts/lib/zenoh_remote_check.py mcap "$run/remote.mcap" "$axis" 200 || fail "the remote MCAP"
+python3 - "$run/remote-summary.json" <<'EOF' || fail "the remote logger's summary"
+import json, sys
+s = json.load(open(sys.argv[1]))
+state = s["state"]
+assert state["messages"] >= 200, state
+assert state["gaps"]["gaps"] == 0 and state["gaps"]["missing_cycles"] == 0, state
+assert state["undecodable"] == 0, state
+assert s["diagnostics"]["messages"] >= 4, s["diagnostics"]
+print(f"remote logger summary: {state['messages']} state messages, 0 gaps, {s['diagnostics']['messages']} diagnostics, {s['events']['messages']} events")
+EOF
+
+# 4. the daemon's armed run ends normally
+daemon_status=0; wait "$daemon_pid" || daemon_status=$?
+[ "$daemon_status" -eq 0 ] || fail "pneumad exited with $daemon_status"
+python3 - "$run/stats.json" <<'EOF' || fail "the daemon's run"
+import json, sys
+s = json.load(open(sys.argv[1]))
+print("daemon: " + ", ".join(f"{k} {s[k]}" for k in ("cycles", "overruns", "missed_samples") if k in s))
+EOF
+stack_stop INT "$plant_pid"
+kill -INT "$bridge_pid"
+bridge_status=0; wait "$bridge_pid" || bridge_status=$?
+STACK_PIDS=()
+[ "$bridge_status" -eq 0 ] || fail "pneuma-bridge exited with $bridge_status on SIGINT"
+grep "^zenoh:" "$run/bridge.log" || true
+echo "49-zenoh-remote: ok"
