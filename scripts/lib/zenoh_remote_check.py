@@ -14,6 +14,10 @@ scripts/checks/49-zenoh-remote.sh (docs/remote.md).
       EXPECT `accepted` (the daemon's reply, accepted), `rejected` (the daemon's reply, not
       accepted), `refused` (the bridge's refusal, an error reply) or `denied` (zenoh's access
       control: no reply at all).
+  zenoh_remote_check.py flood ENDPOINT SITE AXIS USER PASSWORD N
+      N `status` queries at once, then collects the replies; prints how many were answered
+      (the bridge answers 16 a millisecond at most and drops the oldest of 64 queued: a flood
+      loses queries, never the daemon's loop).
   zenoh_remote_check.py mcap FILE AXIS MIN_MESSAGES
       the remote logger's MCAP (python mcap): the state channel on the local log's topic and
       schema, at least MIN_MESSAGES messages, the MCAP sequence (the bridge's seq) strictly
@@ -206,6 +210,18 @@ def law_now(endpoint, site, axis, user, password):
     return status["state"]["law"]
 
 
+def flood(endpoint, site, axis, user, password, count):
+    import zenoh
+
+    key = f"pneuma/{site}/{axis}/status"
+    start = time.monotonic()
+    with zenoh.open(client_config(endpoint, user, password)) as session:
+        pending = [session.get(key, timeout=2.0) for _ in range(int(count))]
+        answered = sum(1 for handler in pending if any(r.ok is not None for r in handler))
+    print(f"query flood: {count} status queries at once, {answered} answered in {time.monotonic() - start:.2f} s")
+    return 0
+
+
 def mcap_check(path, axis, min_messages):
     from mcap.reader import make_reader
 
@@ -245,6 +261,8 @@ def main(argv):
     if len(argv) >= 2 and argv[1] == "law" and len(argv) == 7:
         print(law_now(*argv[2:7]))
         return 0
+    if len(argv) >= 2 and argv[1] == "flood" and len(argv) == 8:
+        return flood(*argv[2:8])
     if len(argv) >= 2 and argv[1] == "mcap" and len(argv) == 5:
         return mcap_check(argv[2], argv[3], int(argv[4]))
     print(__doc__)
