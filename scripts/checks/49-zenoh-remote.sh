@@ -12,7 +12,8 @@
 #     sample in order (the bridge's seq as the MCAP sequence, gaps counted: zero here), the
 #     summary agreeing;
 #  4. remote commands: an allowed user's law switch applied and answered, another user's denied
-#     by zenoh's access control, a remote arm refused (nobody is listed for it);
+#     by zenoh's access control, a remote arm refused (nobody is listed for it); the same with
+#     pneuma-supervisor --remote (status, law, arm) and its exit codes;
 #  5. the link cut for 12 s (longer than zenoh's 10 s lease: the session drops) and restored
 #     mid-recording, then a flood of 2000 queries: the remote logger resumes by itself and
 #     reports the gap (one gap of about 12 s of messages), the bridge keeps publishing;
@@ -22,7 +23,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 . scripts/lib/stack.sh
-stack_require pneumad pneuma-plant pneuma-bridge pneuma-logger
+stack_require pneumad pneuma-plant pneuma-bridge pneuma-logger pneuma-supervisor
 python3 -c 'import zenoh, mcap' || { echo "eclipse-zenoh or mcap missing (scripts/install-deps)"; exit 1; }
 if [ "$(id -u)" != 0 ] || ! ip netns add "pnz-probe-$$" 2>/dev/null; then
   echo "49-zenoh-remote: SKIPPED (network namespaces need root)"
@@ -132,6 +133,18 @@ sleep 0.5
 law=$(remote python3 "$check" law "$endpoint" "$site" "$axis" operator "op-$$")
 [ "$law" = 1 ] || fail "after the remote law switch the state says law $law, not 1 (proportional)"
 echo "remote law switch: the state now says law 1 (proportional)"
+# the same through pneuma-supervisor --remote: status read-only for the viewer, the operator's
+# law switch back to vsc accepted (exit 0), its arm refused by the bridge (exit 1)
+printf 'op-%s\n' "$$" > "$run/operator.password"
+supervisor() { remote "$STACK_BIN/pneuma-supervisor" --remote "$endpoint" --site "$site" --axis "$axis" "$@"; }
+supervisor --user viewer --password-file "$run/viewer.password" status | head -3 \
+  || fail "pneuma-supervisor --remote status"
+supervisor --user operator --password-file "$run/operator.password" law vsc \
+  || fail "pneuma-supervisor --remote law vsc (operator)"
+sup_status=0; supervisor --user operator --password-file "$run/operator.password" arm || sup_status=$?
+[ "$sup_status" -eq 1 ] || fail "pneuma-supervisor --remote arm exited $sup_status, not 1 (refused)"
+sup_status=0; supervisor --user viewer --password-file "$run/viewer.password" --timeout 1 law prop || sup_status=$?
+[ "$sup_status" -eq 3 ] || fail "the viewer's pneuma-supervisor --remote law prop exited $sup_status, not 3 (no answer: denied)"
 
 logger_status=0; wait "$logger_pid" || logger_status=$?
 [ "$logger_status" -eq 0 ] || fail "pneuma-logger record --remote exited with $logger_status"

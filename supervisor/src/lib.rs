@@ -3,6 +3,8 @@
 //! - [`commands`]: the one-shot commands' argument parsing and exit codes.
 //! - [`status`]: the `status` report (text or JSON) from the latest state, diagnostics and
 //!   events.
+//! - [`remote`]: `--remote ENDPOINT`, `status` and the commands through a bridge's zenoh keys
+//!   on another machine (docs/remote.md).
 //! - [`tui`]: the `watch` terminal UI; [`tui::App`] is the pure model (history, what to draw),
 //!   [`tui::run`] the shell (terminal, keys, shared memory).
 //!
@@ -11,6 +13,7 @@
 //! supervisor as that user through a sudo rule, see README.md beside this crate.
 
 pub mod commands;
+pub mod remote;
 pub mod status;
 pub mod tui;
 

@@ -1,6 +1,7 @@
 //! pneuma-supervisor: operator TUI (`watch`, the default) and one-shot commands over shm.
 //! Exit codes: 0 accepted/ok, 1 rejected, 2 bad arguments, 3 no daemon or no answer.
 
+use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -8,6 +9,7 @@ use std::time::{Duration, Instant};
 
 use clap::{Parser, Subcommand, ValueEnum};
 use pneuma_supervisor::commands::{describe_response, parse_gain_assignment};
+use pneuma_supervisor::remote::{self, RemoteError, RemoteTarget};
 use pneuma_supervisor::status::StatusReport;
 use pneuma_supervisor::{tui, EXIT_NO_DAEMON, EXIT_OK, EXIT_REJECTED, EXIT_USAGE};
 use shm_schema::{AdaptationMode, AxisName, ClientNode, Command, ControlLaw, GainSet, ShmError};
@@ -27,6 +29,21 @@ struct Cli {
     /// How long to wait for the daemon's answer [s].
     #[arg(long, global = true, default_value_t = 2.0, value_parser = positive_seconds)]
     timeout: f64,
+    /// Talk to a remote axis through its bridge's zenoh keys instead of shared memory: the
+    /// zenoh endpoint of the bridge (or of a router), e.g. tcp/192.0.2.10:7447 (docs/remote.md).
+    /// Read-only unless the bridge's [zenoh.commands] allows this user the command.
+    /// `status` and the commands; not `watch`.
+    #[arg(long, global = true, value_name = "ENDPOINT")]
+    remote: Option<String>,
+    /// The site of the remote axis's keys pneuma/<site>/<axis>/... (with --remote).
+    #[arg(long, global = true, default_value = pneuma_logger::remote::wire::DEFAULT_SITE)]
+    site: String,
+    /// zenoh user to authenticate as (with --remote; needs --password-file).
+    #[arg(long, global = true, requires = "password_file")]
+    user: Option<String>,
+    /// File whose first line is the password of --user.
+    #[arg(long, global = true, requires = "user")]
+    password_file: Option<PathBuf>,
     #[command(subcommand)]
     action: Option<Action>,
 }
@@ -262,10 +279,110 @@ fn send(axis: &AxisName, timeout: Duration, commands: &[Command]) -> ExitCode {
     ExitCode::from(if all_accepted { EXIT_OK } else { EXIT_REJECTED })
 }
 
+fn remote_fail(error: &RemoteError) -> ExitCode {
+    eprintln!("pneuma-supervisor: {error}");
+    ExitCode::from(match error {
+        RemoteError::Refused(_) => EXIT_REJECTED,
+        RemoteError::Password { .. } => EXIT_USAGE,
+        _ => EXIT_NO_DAEMON,
+    })
+}
+
+/// `status` or the commands of `action` against the remote axis of `target`.
+fn run_remote(target: &RemoteTarget, action: &Action, timeout: Duration) -> ExitCode {
+    match action {
+        Action::Watch => {
+            eprintln!("pneuma-supervisor: watch --remote is not built yet; use status --remote");
+            ExitCode::from(EXIT_USAGE)
+        }
+        Action::Status { json } => match remote::status(target, timeout) {
+            Ok(status) if *json => match serde_json::to_string_pretty(&status) {
+                Ok(text) => {
+                    println!("{text}");
+                    ExitCode::from(EXIT_OK)
+                }
+                Err(error) => {
+                    eprintln!("pneuma-supervisor: cannot encode the status: {error}");
+                    ExitCode::FAILURE
+                }
+            },
+            Ok(status) => {
+                println!(
+                    "remote axis {}/{} (daemon {})",
+                    status.site,
+                    status.axis,
+                    if status.daemon_connected {
+                        "attached"
+                    } else {
+                        "not attached"
+                    }
+                );
+                if let Some(state) = &status.state {
+                    print!(
+                        "{}",
+                        StatusReport::new(&status.axis, state, None, &[]).to_text()
+                    );
+                }
+                ExitCode::from(EXIT_OK)
+            }
+            Err(error) => remote_fail(&error),
+        },
+        action => match remote::send(target, &commands_of(action), timeout) {
+            Ok(outcomes) => {
+                let mut code = EXIT_OK;
+                for (command, outcome) in outcomes {
+                    match outcome {
+                        Ok(reply) => {
+                            println!(
+                                "{}: {} ({}; state {})",
+                                command.kind().name(),
+                                if reply.accepted {
+                                    "accepted"
+                                } else {
+                                    "rejected"
+                                },
+                                reply.text,
+                                reply.machine_state
+                            );
+                            if !reply.accepted {
+                                code = code.max(EXIT_REJECTED);
+                            }
+                        }
+                        Err(error) => {
+                            println!("{}: {error}", command.kind().name());
+                            code = code.max(match error {
+                                RemoteError::Refused(_) => EXIT_REJECTED,
+                                _ => EXIT_NO_DAEMON,
+                            });
+                        }
+                    }
+                }
+                ExitCode::from(code)
+            }
+            Err(error) => remote_fail(&error),
+        },
+    }
+}
+
 fn main() -> ExitCode {
     pneuma_cli::init_logging("warn");
     let cli = Cli::parse();
     let timeout = Duration::from_secs_f64(cli.timeout);
+    if let Some(endpoint) = cli.remote.clone() {
+        let keys = match pneuma_logger::remote::wire::Keys::new(&cli.site, cli.axis.as_str()) {
+            Ok(keys) => keys,
+            Err(error) => {
+                eprintln!("pneuma-supervisor: --site/--axis: {error}");
+                return ExitCode::from(EXIT_USAGE);
+            }
+        };
+        let target = RemoteTarget {
+            endpoint,
+            keys,
+            user: cli.user.clone().zip(cli.password_file.clone()),
+        };
+        return run_remote(&target, &cli.action.unwrap_or(Action::Watch), timeout);
+    }
     match cli.action.unwrap_or(Action::Watch) {
         Action::Watch => {
             let stop = Arc::new(AtomicBool::new(false));
