@@ -405,7 +405,8 @@ impl Controller {
             dt_s,
             adapt_mechanics,
         );
-        // eq. (P23), held like the friction estimate (at a standstill y_d'' = 0 holds it)
+        // eq. (P23), held like the friction estimate (at a standstill the default regressor
+        // y_d'' = 0 holds it)
         self.mass.update(
             self.law.to,
             [

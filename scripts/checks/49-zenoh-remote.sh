@@ -7,16 +7,19 @@
 #  1. PyPI eclipse-zenoh (scripts/lib/zenoh_remote_check.py subscribe): fetches the JSON
 #     Schemas by query, decodes every state message against them, seq without a gap; the
 #     status and config queries against theirs;
-#  2. a client without credentials and one with a wrong password get no session or reply;
+#  2. a client without credentials and one with a wrong password get no session;
 #  3. pneuma-logger record --remote writes an MCAP that python mcap reads: every decimated
 #     sample in order (the bridge's seq as the MCAP sequence, gaps counted: zero here), the
 #     summary agreeing;
 #  4. remote commands: an allowed user's law switch applied and answered, another user's denied
 #     by zenoh's access control, a remote arm refused (nobody is listed for it); the same with
-#     pneuma-supervisor --remote (status, law, arm) and its exit codes;
+#     pneuma-supervisor --remote (status, law, arm) and its exit codes; the viewer's law
+#     switches on the exact key and on wildcard keys have no effect; a forged publication and
+#     a forged status answer by the viewer reach no other client (remote nodes are read-only);
 #  5. the link cut for 12 s (longer than zenoh's 10 s lease: the session drops) and restored
 #     mid-recording, then a flood of 2000 queries: the remote logger resumes by itself and
-#     reports the gap (one gap of about 12 s of messages), the bridge keeps publishing;
+#     reports the gap (one gap of about 12 s of messages), the bridge keeps answering and
+#     publishing through the flood;
 #  6. the daemon stays Running to the end of its armed run and exits 0 (its overruns and
 #     missed samples are printed: measured, not judged, on a shared host).
 # Needs root (network namespaces); SKIPPED without.
@@ -114,7 +117,7 @@ sleep 1
 # 1. the independent subscriber
 remote python3 scripts/lib/zenoh_remote_check.py subscribe "$endpoint" "$site" "$axis" 4 viewer "view-$$" \
   || fail "the eclipse-zenoh subscriber"
-# 2. no credentials, wrong credentials
+# 2. no credentials, wrong credentials: no session at all
 remote python3 scripts/lib/zenoh_remote_check.py refused "$endpoint" "$site" "$axis" "" "" \
   || fail "a client without credentials got through"
 remote python3 scripts/lib/zenoh_remote_check.py refused "$endpoint" "$site" "$axis" viewer wrong \
@@ -133,6 +136,22 @@ sleep 0.5
 law=$(remote python3 "$check" law "$endpoint" "$site" "$axis" operator "op-$$")
 [ "$law" = 1 ] || fail "after the remote law switch the state says law $law, not 1 (proportional)"
 echo "remote law switch: the state now says law 1 (proportional)"
+# the viewer tries to switch back, on the exact key and on wildcard keys: no effect
+remote python3 "$check" command "$endpoint" "$site" "$axis" viewer "view-$$" set_law '{"SetLaw":"VariableStructure"}' denied \
+  || fail "the viewer's second law switch"
+for wild in "pneuma/$site/*/command/set_law" "pneuma/**/command/set_law" "pneuma/$site/$axis/command/*"; do
+  out=$(remote python3 "$check" command "$endpoint" "$site" "$axis" viewer "view-$$" "$wild" '{"SetLaw":"VariableStructure"}' refused 2>&1) \
+    || out=$(remote python3 "$check" command "$endpoint" "$site" "$axis" viewer "view-$$" "$wild" '{"SetLaw":"VariableStructure"}' denied 2>&1) \
+    || fail "the viewer's wildcard law switch on $wild: $out"
+  echo "$out" | head -1
+done
+sleep 0.5
+law=$(remote python3 "$check" law "$endpoint" "$site" "$axis" operator "op-$$")
+[ "$law" = 1 ] || fail "the viewer's denied law switches changed the law to $law"
+echo "the viewer's law switches had no effect: law still 1"
+# remote nodes are read-only: the viewer's forged state and status reach nobody
+remote python3 "$check" forge "$endpoint" "$site" "$axis" viewer "view-$$" operator "op-$$" \
+  || fail "a forged publication or reply"
 # the same through pneuma-supervisor --remote: status read-only for the viewer, the operator's
 # law switch back to vsc accepted (exit 0), its arm refused by the bridge (exit 1)
 printf 'op-%s\n' "$$" > "$run/operator.password"
@@ -145,6 +164,10 @@ sup_status=0; supervisor --user operator --password-file "$run/operator.password
 [ "$sup_status" -eq 1 ] || fail "pneuma-supervisor --remote arm exited $sup_status, not 1 (refused)"
 sup_status=0; supervisor --user viewer --password-file "$run/viewer.password" --timeout 1 law prop || sup_status=$?
 [ "$sup_status" -eq 3 ] || fail "the viewer's pneuma-supervisor --remote law prop exited $sup_status, not 3 (no answer: denied)"
+sleep 0.5
+law=$(remote python3 "$check" law "$endpoint" "$site" "$axis" operator "op-$$")
+[ "$law" = 2 ] || fail "after the operator's law vsc and the viewer's denied law prop the law is $law, not 2"
+echo "pneuma-supervisor --remote: the operator's law vsc applied, the viewer's law prop not: law 2"
 
 logger_status=0; wait "$logger_pid" || logger_status=$?
 [ "$logger_status" -eq 0 ] || fail "pneuma-logger record --remote exited with $logger_status"
@@ -183,7 +206,7 @@ import json, sys
 s = json.load(open(sys.argv[1]))["state"]
 gaps = s["gaps"]
 # one gap of about 12 s at 50 Hz (the session dropped after the 10 s lease), then it resumed
-assert gaps["gaps"] >= 1 and gaps["missing_cycles"] >= 300, s
+assert gaps["gaps"] == 1 and gaps["missing_cycles"] >= 300, s
 assert gaps["restarts"] == 0, s
 assert s["messages"] >= 400, s
 print(f"across the cut: {s['messages']} state messages, {gaps['gaps']} gap(s), {gaps['missing_cycles']} missing, resumed to seq {gaps['last_cycle']}")

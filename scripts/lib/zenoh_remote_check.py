@@ -14,10 +14,14 @@ scripts/checks/49-zenoh-remote.sh (docs/remote.md).
       EXPECT `accepted` (the daemon's reply, accepted), `rejected` (the daemon's reply, not
       accepted), `refused` (the bridge's refusal, an error reply) or `denied` (zenoh's access
       control: no reply at all).
+  zenoh_remote_check.py forge ENDPOINT SITE AXIS USER PASSWORD READER READER_PASSWORD
+      USER publishes forged state messages and answers `status` itself; READER must get
+      neither (the bridge's access control: remote nodes are read-only).
   zenoh_remote_check.py flood ENDPOINT SITE AXIS USER PASSWORD N
       N `status` queries at once, then collects the replies; prints how many were answered
-      (the bridge answers 16 a millisecond at most and drops the oldest of 64 queued: a flood
-      loses queries, never the daemon's loop).
+      (the bridge answers 16 per loop tick at most and drops the oldest of 64 queued: a flood
+      loses queries, never the daemon's loop); fails when none was answered or the bridge
+      stopped publishing meanwhile.
   zenoh_remote_check.py mcap FILE AXIS MIN_MESSAGES
       the remote logger's MCAP (python mcap): the state channel on the local log's topic and
       schema, at least MIN_MESSAGES messages, the MCAP sequence (the bridge's seq) strictly
@@ -170,20 +174,19 @@ def refused(endpoint, site, axis, user, password):
     try:
         with zenoh.open(client_config(endpoint, user, password)) as session:
             replies = list(session.get(f"pneuma/{site}/{axis}/status", timeout=3.0))
-            if any(r.ok is not None for r in replies):
-                print(f"FAIL: user {user!r} got a status reply")
-                return 1
+            got = any(r.ok is not None for r in replies)
     except zenoh.ZError as error:
-        print(f"refused as expected (user {user or '(none)'!r}): {str(error).splitlines()[0][:120]}")
+        print(f"refused at connect as expected (user {user or '(none)'!r}): {str(error).splitlines()[0][:120]}")
         return 0
-    print(f"refused as expected (user {user or '(none)'!r}): a session, but no reply")
-    return 0
+    print(f"FAIL: user {user!r} got a session ({'and a status reply' if got else 'no reply'})")
+    return 1
 
 
 def command(endpoint, site, axis, user, password, kind, payload, expect):
     import zenoh
 
-    key = f"pneuma/{site}/{axis}/command/{kind}"
+    # KIND may be a whole key expression (a wildcard one, to check the bridge refuses it)
+    key = kind if kind.startswith("pneuma/") else f"pneuma/{site}/{axis}/command/{kind}"
     with zenoh.open(client_config(endpoint, user, password)) as session:
         replies = list(session.get(key, payload=payload, attachment=user, timeout=3.0))
     oks = [json.loads(r.ok.payload.to_string()) for r in replies if r.ok is not None]
@@ -216,9 +219,47 @@ def flood(endpoint, site, axis, user, password, count):
     key = f"pneuma/{site}/{axis}/status"
     start = time.monotonic()
     with zenoh.open(client_config(endpoint, user, password)) as session:
+        before, _ = get_one(session, key)
         pending = [session.get(key, timeout=2.0) for _ in range(int(count))]
         answered = sum(1 for handler in pending if any(r.ok is not None for r in handler))
-    print(f"query flood: {count} status queries at once, {answered} answered in {time.monotonic() - start:.2f} s")
+        elapsed = time.monotonic() - start
+        time.sleep(1.0)
+        after, _ = get_one(session, key)
+    published = after["published"]["state"] - before["published"]["state"]
+    print(f"query flood: {count} status queries at once, {answered} answered in {elapsed:.2f} s; "
+          f"{published} state messages published meanwhile")
+    if answered == 0 or published < 20:
+        print("FAIL: the bridge stopped answering or publishing under the flood")
+        return 1
+    return 0
+
+
+def forge(endpoint, site, axis, user, password, reader_user, reader_password):
+    """USER publishes a forged state message and declares a queryable on `status`; a second
+    client (READER) must see neither: the bridge's access control makes remote nodes read-only."""
+    import zenoh
+
+    state_key = f"pneuma/{site}/{axis}/state"
+    seen = []
+    with zenoh.open(client_config(endpoint, reader_user, reader_password)) as reader, \
+            zenoh.open(client_config(endpoint, user, password)) as forger:
+        reader.declare_subscriber(state_key, lambda s: seen.append(json.loads(s.payload.to_string())))
+        forger.declare_queryable(f"pneuma/{site}/{axis}/status",
+                                 lambda q: q.reply(q.key_expr, json.dumps({"forged": True})))
+        time.sleep(0.5)
+        for _ in range(20):
+            forger.put(state_key, json.dumps({"seq": 0, "forged": True, "y": 999.0}))
+            time.sleep(0.02)
+        time.sleep(0.5)
+        replies = list(reader.get(f"pneuma/{site}/{axis}/status", timeout=2.0))
+    forged_states = sum(1 for m in seen if m.get("forged"))
+    forged_replies = sum(1 for r in replies if r.ok is not None and "forged" in r.ok.payload.to_string())
+    real = len(seen) - forged_states
+    print(f"forgery by {user}: {forged_states} forged state messages and {forged_replies} forged "
+          f"status replies reached {reader_user} ({real} real state messages did)")
+    if forged_states or forged_replies or real == 0:
+        print("FAIL: a remote node could publish on the axis's keys or answer its queries")
+        return 1
     return 0
 
 
@@ -261,6 +302,8 @@ def main(argv):
     if len(argv) >= 2 and argv[1] == "law" and len(argv) == 7:
         print(law_now(*argv[2:7]))
         return 0
+    if len(argv) >= 2 and argv[1] == "forge" and len(argv) == 9:
+        return forge(*argv[2:9])
     if len(argv) >= 2 and argv[1] == "flood" and len(argv) == 8:
         return flood(*argv[2:8])
     if len(argv) >= 2 and argv[1] == "mcap" and len(argv) == 5:

@@ -323,7 +323,12 @@ fn run_remote(target: &RemoteTarget, action: &Action, timeout: Duration) -> Exit
                         StatusReport::new(&status.axis, state, None, &[]).to_text()
                     );
                 }
-                ExitCode::from(EXIT_OK)
+                // as locally: no daemon is exit 3 (the bridge answers, the daemon is gone)
+                ExitCode::from(if status.daemon_connected && status.state.is_some() {
+                    EXIT_OK
+                } else {
+                    EXIT_NO_DAEMON
+                })
             }
             Err(error) => remote_fail(&error),
         },

@@ -1,6 +1,5 @@
 //! `--remote ENDPOINT`: `status` and the one-shot commands against an axis on another machine,
-//! through its bridge's zenoh keys (docs/remote.md). `status` asks the `status` and `config`
-//! queries; a command is a query on `command/<kind>` with the command's JSON, answered with the
+//! through its bridge's zenoh keys (docs/remote.md). `status` asks the `status` query; a command is a query on `command/<kind>` with the command's JSON, answered with the
 //! daemon's reply when the bridge's `[zenoh.commands]` allows it for this user (read-only
 //! otherwise: the bridge refuses, or zenoh's access control drops the query).
 
@@ -49,6 +48,9 @@ pub enum RemoteError {
     /// The bridge refused (commands off, kind not allowed, bad payload).
     #[error("refused by the bridge: {0}")]
     Refused(String),
+    /// The bridge is there but its daemon did not answer (a local client's "no daemon").
+    #[error("the remote daemon did not answer: {0}")]
+    DaemonUnavailable(String),
     /// A reply that does not decode.
     #[error("undecodable reply on {key}: {reason}")]
     Undecodable {
@@ -121,16 +123,21 @@ fn ask(
         match reply.result() {
             Ok(sample) => return Ok(sample.payload().to_bytes().into_owned()),
             Err(error) => {
-                let text = error.payload().try_to_string().map_or_else(
-                    |_| "(binary)".to_owned(),
-                    |s| {
-                        serde_json::from_str::<serde_json::Value>(&s)
-                            .ok()
-                            .and_then(|v| v["refused"].as_str().map(str::to_owned))
-                            .unwrap_or_else(|| s.into_owned())
-                    },
-                );
-                return Err(RemoteError::Refused(text));
+                let value = error
+                    .payload()
+                    .try_to_string()
+                    .ok()
+                    .and_then(|s| serde_json::from_str::<serde_json::Value>(&s).ok())
+                    .unwrap_or_default();
+                let text = value["refused"]
+                    .as_str()
+                    .unwrap_or("(no reason)")
+                    .to_owned();
+                return Err(if value["code"] == "daemon_unavailable" {
+                    RemoteError::DaemonUnavailable(text)
+                } else {
+                    RemoteError::Refused(text)
+                });
             }
         }
     }

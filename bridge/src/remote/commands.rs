@@ -18,9 +18,10 @@
 //!   kind);
 //! - when commands are off, every command query is answered with a refusal.
 //!
-//! Every remote command is logged (journald via `tracing`) with its origin (the user it claims
-//! in the query's attachment, the querier's zenoh id); the daemon logs it as an event
-//! (`command_accepted` / `command_rejected`), as for any client.
+//! Every remote command is logged (journald via `tracing`) with its origin as the sender claims
+//! it (the query's attachment); the daemon logs it as an event (`command_accepted` /
+//! `command_rejected`), as for any client. The same access control makes every remote node
+//! read-only on the rest ([`access_control`]).
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -63,7 +64,7 @@ pub struct CommandPolicy {
     pub timeout: Duration,
     /// Per kind (its [`CommandKind::name`]), the users allowed (kinds not listed: nobody).
     pub allow: BTreeMap<&'static str, Vec<String>>,
-    /// Every user of the dictionary.
+    /// Every user of the dictionary (empty without one).
     pub users: Vec<String>,
 }
 
@@ -90,12 +91,13 @@ pub fn dictionary_users(path: &Path) -> Result<Vec<String>, BridgeError> {
 }
 
 impl CommandsConfig {
-    /// Checks the section against the dictionary (`None`: no authentication) and the
-    /// endpoints the bridge connects to.
+    /// Checks the section against the dictionary (`None`: no authentication), whether the
+    /// bridge connects out, and whether it is a peer (not a client or router).
     pub fn policy(
         &self,
         dictionary: Option<&Path>,
         connects_out: bool,
+        peer: bool,
     ) -> Result<CommandPolicy, BridgeError> {
         if !(1..=10_000).contains(&self.timeout_ms) {
             return Err(invalid(
@@ -114,28 +116,32 @@ impl CommandsConfig {
             };
             allow.insert(kind.name(), users.clone());
         }
+        let users = match dictionary {
+            Some(path) => dictionary_users(path)?,
+            None => vec![],
+        };
         if !self.enabled {
             return Ok(CommandPolicy {
                 enabled: false,
                 timeout: Duration::from_millis(self.timeout_ms),
                 allow,
-                users: vec![],
+                users,
             });
         }
-        let Some(dictionary) = dictionary else {
+        let Some(_) = dictionary else {
             return Err(invalid(
                 "zenoh.commands.enabled",
                 "remote commands need authentication: set zenoh.auth.dictionary_file",
             ));
         };
-        if connects_out {
+        if connects_out || !peer {
             return Err(invalid(
                 "zenoh.commands.enabled",
-                "remote commands need direct connections to the bridge (zenoh.connect empty): \
-                 through a router the bridge's access control sees the router, not the sender",
+                "remote commands need direct connections to the bridge (zenoh.mode = \"peer\", \
+                 zenoh.connect empty): through a router the bridge's access control would see \
+                 the router, not the sender",
             ));
         }
-        let users = dictionary_users(dictionary)?;
         for (kind, allowed) in &allow {
             if let Some(unknown) = allowed.iter().find(|u| !users.contains(u)) {
                 return Err(invalid(
@@ -169,37 +175,56 @@ impl CommandPolicy {
     }
 }
 
-/// zenoh's `access_control` config (JSON) enforcing `policy` on the command keys under
-/// `prefix`: default allow; per user of the dictionary, a deny of ingress queries on every
-/// `command/<kind>` that others may send and this user may not (a kind nobody may send, such
-/// as `arm` by default, reaches the bridge and is refused with its reason). Users outside the
-/// dictionary cannot connect at all.
-pub fn access_control(policy: &CommandPolicy, prefix: &str) -> Value {
-    let rules: Vec<Value> = CommandKind::ALL
-        .iter()
-        .map(|kind| {
-            json!({
-                "id": format!("deny-{}", kind.name()),
-                "messages": ["query"],
-                "flows": ["ingress"],
-                "permission": "deny",
-                "key_exprs": [format!("{prefix}/command/{}", kind.name())],
-            })
-        })
-        .collect();
+/// zenoh's `access_control` config (JSON) for the bridge's session: read-only for every node
+/// that connects in, and `policy` on the command keys.
+///
+/// One subject per user of the dictionary (`policy.users`; without a dictionary one subject for
+/// every TCP link), each with one policy, so no second subject's default can allow what the
+/// first denies (zenoh takes the first subject that allows). Each policy denies at ingress:
+/// - `put`, `delete`, `declare_queryable` and `reply` on `**`: a remote node cannot publish on
+///   the axis's keys (a forged state or event) nor answer a query (a forged command reply);
+/// - `query` on `pneuma/**/command/<kind>` for every kind that others may send and this user
+///   may not (a kind nobody may send, `arm` by default, reaches the bridge and is refused with
+///   its reason; a query whose key is not exactly one command key is refused by the bridge).
+pub fn access_control(policy: &CommandPolicy) -> Value {
+    let mut rules = vec![json!({
+        "id": "read-only",
+        "messages": ["put", "delete", "declare_queryable", "reply"],
+        "flows": ["ingress"],
+        "permission": "deny",
+        "key_exprs": ["**"],
+    })];
+    for kind in CommandKind::ALL {
+        rules.push(json!({
+            "id": format!("deny-{}", kind.name()),
+            "messages": ["query"],
+            "flows": ["ingress"],
+            "permission": "deny",
+            "key_exprs": [format!("pneuma/**/command/{}", kind.name())],
+        }));
+    }
     let mut subjects = Vec::new();
     let mut policies = Vec::new();
-    for (index, user) in policy.users.iter().enumerate() {
-        // a kind nobody may send is refused by the bridge with a reason (`Refusal::NotAllowed`);
-        // a kind others may send is denied to this user by zenoh before it reaches the bridge
-        let denied: Vec<String> = CommandKind::ALL
-            .iter()
-            .filter(|kind| policy.anybody(**kind) && !policy.allows(**kind, user))
-            .map(|kind| format!("deny-{}", kind.name()))
+    if policy.users.is_empty() {
+        subjects.push(json!({"id": "every-link", "link_protocols": ["tcp"]}));
+        let denied: Vec<String> = std::iter::once("read-only".to_owned())
+            .chain(
+                CommandKind::ALL
+                    .iter()
+                    .map(|kind| format!("deny-{}", kind.name())),
+            )
             .collect();
-        if denied.is_empty() {
-            continue;
-        }
+        policies.push(json!({"id": "every-link", "rules": denied, "subjects": ["every-link"]}));
+    }
+    for (index, user) in policy.users.iter().enumerate() {
+        let denied: Vec<String> = std::iter::once("read-only".to_owned())
+            .chain(
+                CommandKind::ALL
+                    .iter()
+                    .filter(|kind| policy.anybody(**kind) && !policy.allows(**kind, user))
+                    .map(|kind| format!("deny-{}", kind.name())),
+            )
+            .collect();
         let subject = format!("user-{index}");
         subjects.push(json!({"id": subject, "usernames": [user]}));
         policies
@@ -236,6 +261,11 @@ pub enum Refusal {
     /// Not a command key.
     #[error("unknown command kind {0:?}")]
     UnknownKind(String),
+    /// A key expression with wildcards (or another axis's key) instead of one command key.
+    #[error(
+        "{0:?} is not one command key: send each command on pneuma/<site>/<axis>/command/<kind>"
+    )]
+    NotExact(String),
     /// Nobody is allowed this kind (for `arm` the default).
     #[error("{0} is not allowed remotely on this axis (no user listed in [zenoh.commands.allow])")]
     NotAllowed(&'static str),
@@ -252,11 +282,37 @@ pub enum Refusal {
     Daemon(String),
 }
 
-/// Checks a command query of key kind `kind_name` with `payload` against `policy`.
-pub fn decode(policy: &CommandPolicy, kind_name: &str, payload: &[u8]) -> Result<Command, Refusal> {
+impl Refusal {
+    /// The refusal's code in the error reply: `daemon_unavailable` (the daemon did not answer:
+    /// a local client would exit 3) or `refused` (the bridge's policy).
+    pub fn code(&self) -> &'static str {
+        match self {
+            Refusal::Daemon(_) => "daemon_unavailable",
+            _ => "refused",
+        }
+    }
+}
+
+/// Checks a command query on `key` with `payload` against `policy`; `prefix` is the axis's
+/// `pneuma/<site>/<axis>`. The key must be exactly `<prefix>/command/<kind>`: a wildcard query
+/// (`pneuma/*/axis0/command/set_law`) would otherwise pass an access-control rule written for
+/// the exact key.
+pub fn decode(
+    policy: &CommandPolicy,
+    prefix: &str,
+    key: &str,
+    payload: &[u8],
+) -> Result<Command, Refusal> {
     if !policy.enabled {
         return Err(Refusal::Off);
     }
+    let Some(kind_name) = key
+        .strip_prefix(prefix)
+        .and_then(|rest| rest.strip_prefix("/command/"))
+        .filter(|kind| !kind.contains(['/', '*', '$']))
+    else {
+        return Err(Refusal::NotExact(key.to_owned()));
+    };
     let Some(kind) = CommandKind::ALL.into_iter().find(|k| k.name() == kind_name) else {
         return Err(Refusal::UnknownKind(kind_name.to_owned()));
     };
@@ -315,10 +371,15 @@ mod tests {
         }
     }
 
+    const P: &str = "pneuma/lab/axis0";
+
     #[test]
     fn off_by_default_refuses_every_command() {
-        let policy = CommandsConfig::default().policy(None, false).unwrap();
-        assert_eq!(decode(&policy, "disarm", b"\"Disarm\""), Err(Refusal::Off));
+        let policy = CommandsConfig::default().policy(None, false, true).unwrap();
+        assert_eq!(
+            decode(&policy, P, &format!("{P}/command/disarm"), b"\"Disarm\""),
+            Err(Refusal::Off)
+        );
     }
 
     #[test]
@@ -329,22 +390,30 @@ mod tests {
             Err(BridgeError::Invalid { field, .. }) => field,
             other => panic!("{other:?}"),
         };
-        assert_eq!(field(config.policy(None, false)), "zenoh.commands.enabled");
         assert_eq!(
-            field(config.policy(Some(file.path()), true)),
+            field(config.policy(None, false, true)),
+            "zenoh.commands.enabled"
+        );
+        assert_eq!(
+            field(config.policy(Some(file.path()), true, true)),
+            "zenoh.commands.enabled"
+        );
+        // a router or client bridge: refused too
+        assert_eq!(
+            field(config.policy(Some(file.path()), false, false)),
             "zenoh.commands.enabled"
         );
         let unknown = enabled(&[("disarm", &["mallory"])]);
         assert_eq!(
-            field(unknown.policy(Some(file.path()), false)),
+            field(unknown.policy(Some(file.path()), false, true)),
             "zenoh.commands.allow"
         );
         let bad_kind = enabled(&[("launch", &["operator"])]);
         assert_eq!(
-            field(bad_kind.policy(Some(file.path()), false)),
+            field(bad_kind.policy(Some(file.path()), false, true)),
             "zenoh.commands.allow"
         );
-        let policy = config.policy(Some(file.path()), false).unwrap();
+        let policy = config.policy(Some(file.path()), false, true).unwrap();
         assert_eq!(policy.users, vec!["operator", "viewer"]);
         assert!(policy.allows(CommandKind::Disarm, "operator"));
         assert!(!policy.allows(CommandKind::Disarm, "viewer"));
@@ -354,52 +423,80 @@ mod tests {
     fn arm_is_refused_unless_listed_and_payloads_must_match_the_key() {
         let file = dictionary();
         let policy = enabled(&[("set_law", &["operator"])])
-            .policy(Some(file.path()), false)
+            .policy(Some(file.path()), false, true)
             .unwrap();
+        let key = |kind: &str| format!("{P}/command/{kind}");
         assert_eq!(
-            decode(&policy, "arm", b"\"Arm\""),
+            decode(&policy, P, &key("arm"), b"\"Arm\""),
             Err(Refusal::NotAllowed("arm"))
         );
         assert!(matches!(
-            decode(&policy, "set_law", b"\"Arm\""),
+            decode(&policy, P, &key("set_law"), b"\"Arm\""),
             Err(Refusal::BadPayload { .. })
         ));
         assert!(matches!(
-            decode(&policy, "set_law", b"{not json"),
+            decode(&policy, P, &key("set_law"), b"{not json"),
             Err(Refusal::BadPayload { .. })
         ));
+        let law = br#"{"SetLaw": "Proportional"}"#;
         assert_eq!(
-            decode(&policy, "set_law", br#"{"SetLaw": "Proportional"}"#),
+            decode(&policy, P, &key("set_law"), law),
             Ok(Command::SetLaw(shm_schema::ControlLaw::Proportional))
         );
         assert!(matches!(
-            decode(&policy, "launch", b"\"Arm\""),
+            decode(&policy, P, &key("launch"), b"\"Arm\""),
             Err(Refusal::UnknownKind(_))
         ));
+        // wildcards and other axes' keys are not a command key
+        for wild in [
+            "pneuma/lab/*/command/set_law",
+            "pneuma/**/command/set_law",
+            "pneuma/lab/axis0/command/*",
+            "pneuma/lab/axis0/command/set_law/x",
+            "pneuma/lab/axis1/command/set_law",
+        ] {
+            assert!(
+                matches!(decode(&policy, P, wild, law), Err(Refusal::NotExact(_))),
+                "{wild}"
+            );
+        }
     }
 
     #[test]
     fn access_control_denies_each_user_the_kinds_not_listed() {
         let file = dictionary();
         let policy = enabled(&[("set_law", &["operator"])])
-            .policy(Some(file.path()), false)
+            .policy(Some(file.path()), false, true)
             .unwrap();
-        let acl = access_control(&policy, "pneuma/lab/axis0");
+        let acl = access_control(&policy);
         assert_eq!(acl["default_permission"], "allow");
         assert_eq!(
             acl["rules"].as_array().unwrap().len(),
-            CommandKind::ALL.len()
+            CommandKind::ALL.len() + 1
         );
-        // the operator may send everything somebody may send: no policy; the viewer is denied
-        // set_law; kinds nobody may send (arm) are left to the bridge's refusal
+        // one subject and one policy per user, each read-only; the operator may send everything
+        // somebody may send, the viewer is denied set_law; kinds nobody may send (arm) are left
+        // to the bridge's refusal
         let policies = acl["policies"].as_array().unwrap();
-        assert_eq!(policies.len(), 1);
-        assert_eq!(acl["subjects"][0]["usernames"], json!(["viewer"]));
-        assert_eq!(policies[0]["rules"], json!(["deny-set_law"]));
-        // the config zenoh is given parses
-        let mut config = zenoh::Config::default();
-        config
-            .insert_json5("access_control", &acl.to_string())
-            .unwrap();
+        assert_eq!(policies.len(), 2);
+        assert_eq!(acl["subjects"][0]["usernames"], json!(["operator"]));
+        assert_eq!(policies[0]["rules"], json!(["read-only"]));
+        assert_eq!(acl["subjects"][1]["usernames"], json!(["viewer"]));
+        assert_eq!(policies[1]["rules"], json!(["read-only", "deny-set_law"]));
+        // without a dictionary: one subject for every TCP link, read-only, every command denied
+        let open = CommandsConfig::default().policy(None, false, true).unwrap();
+        let acl_open = access_control(&open);
+        assert_eq!(acl_open["subjects"][0]["link_protocols"], json!(["tcp"]));
+        assert_eq!(
+            acl_open["policies"][0]["rules"].as_array().unwrap().len(),
+            CommandKind::ALL.len() + 1
+        );
+        // the configs zenoh is given parse
+        for acl in [acl, acl_open] {
+            let mut config = zenoh::Config::default();
+            config
+                .insert_json5("access_control", &acl.to_string())
+                .unwrap();
+        }
     }
 }

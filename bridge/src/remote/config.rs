@@ -165,9 +165,11 @@ impl ZenohConfig {
                 ))
             }
         };
-        let commands = self
-            .commands
-            .policy(dictionary_file.as_deref(), !self.connect.is_empty())?;
+        let commands = self.commands.policy(
+            dictionary_file.as_deref(),
+            !self.connect.is_empty(),
+            self.mode == Mode::Peer,
+        )?;
         if dictionary_file.is_none() && self.listen.iter().any(|e| !is_loopback(e)) {
             // read-only state, but beyond the machine to anyone who connects: said loudly
             tracing::warn!(
@@ -186,9 +188,8 @@ impl ZenohConfig {
                     password,
                     dictionary_file,
                 },
-                access_control: commands
-                    .enabled
-                    .then(|| access_control(&commands, keys.prefix())),
+                // always: read-only for every remote node, commands as the policy says
+                access_control: Some(access_control(&commands)),
             },
             keys,
             site: self.site.clone(),

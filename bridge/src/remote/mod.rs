@@ -292,6 +292,7 @@ impl RemoteLink {
     fn command(&mut self, query: &Query) {
         let key = query.key_expr().clone();
         let kind = key.as_str().rsplit('/').next().unwrap_or("").to_owned();
+        let prefix = self.options.keys.prefix().to_owned();
         // the origin the sender claims (its attachment), beside what zenoh enforced: only a user
         // allowed this kind reaches here (access control at ingress, docs/remote.md#commands)
         let origin = query
@@ -302,10 +303,11 @@ impl RemoteLink {
             .payload()
             .map(|p| p.to_bytes().into_owned())
             .unwrap_or_default();
-        let outcome = commands::decode(&self.options.commands, &kind, &payload).and_then(|c| {
-            commands::apply(&mut self.shm.commands, &c, self.options.commands.timeout)
-                .map(|reply| (c, reply))
-        });
+        let outcome = commands::decode(&self.options.commands, &prefix, key.as_str(), &payload)
+            .and_then(|c| {
+                commands::apply(&mut self.shm.commands, &c, self.options.commands.timeout)
+                    .map(|reply| (c, reply))
+            });
         match outcome {
             Ok((command, reply)) => {
                 if reply.accepted {
@@ -331,7 +333,9 @@ impl RemoteLink {
             Err(refusal) => {
                 self.counts.commands_refused += 1;
                 tracing::warn!(kind, origin, %refusal, "remote command refused");
-                let text = serde_json::json!({"refused": refusal.to_string()}).to_string();
+                let text =
+                    serde_json::json!({"refused": refusal.to_string(), "code": refusal.code()})
+                        .to_string();
                 let _ = query.reply_err(text).wait();
             }
         }

@@ -1,7 +1,7 @@
 //! Opening a zenoh session the way every pneuma tool does (docs/remote.md): the mode, the
-//! endpoints to listen on and to connect to, multicast scouting off (the endpoints are said,
-//! not discovered: a rig's network is not a place for surprises), and zenoh's user/password
-//! authentication.
+//! endpoints to listen on and to connect to, multicast and gossip scouting off (the endpoints
+//! are said, not discovered: a rig's network is not a place for surprises), and zenoh's
+//! user/password authentication.
 
 use std::path::PathBuf;
 
@@ -96,6 +96,9 @@ impl SessionOptions {
         };
         set("mode", json_string(self.mode.as_str()))?;
         set("scouting/multicast/enabled", "false".to_owned())?;
+        // no gossip either: a node connected in would otherwise tell this one where its other
+        // peers are, and this one would connect to them (links it opens carry no user name)
+        set("scouting/gossip/enabled", "false".to_owned())?;
         if !self.listen.is_empty() {
             set("listen/endpoints", json_strings(&self.listen))?;
         }
