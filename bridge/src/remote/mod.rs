@@ -42,6 +42,9 @@ pub const QUERY_RING: usize = 64;
 pub const QUERIES_PER_TICK: usize = 16;
 /// State samples the link's subscriber buffers (1 s at 1 kHz).
 pub const STATE_BUFFER: usize = 1024;
+/// `status` says the daemon is attached while a state sample arrived within this long (the
+/// same 1 s after which the metrics side detaches).
+pub const DAEMON_STALE_AFTER: Duration = Duration::from_secs(1);
 
 /// Errors of the zenoh side.
 #[derive(Debug, thiserror::Error)]
@@ -243,7 +246,7 @@ impl RemoteLink {
             axis: self.axis.clone(),
             daemon_connected: self
                 .latest_state_at
-                .is_some_and(|at| at.elapsed() < crate::subscribe::DAEMON_GONE_AFTER),
+                .is_some_and(|at| at.elapsed() < DAEMON_STALE_AFTER),
             state_received: self.counts.state_received,
             published: self.counts.published,
             state_rate_hz: self.options.state_rate_hz,
