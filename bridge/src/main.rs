@@ -76,25 +76,37 @@ fn failure(context: &'static str) -> impl Fn(BridgeError) -> Failure {
 type LiveThread = std::thread::JoinHandle<Result<Option<LiveCounts>, LiveError>>;
 type RemoteThread = std::thread::JoinHandle<Result<Option<RemoteCounts>, RemoteError>>;
 
+/// Runs one side of the bridge (the live view, the zenoh side) on a thread `name` of its own;
+/// when it fails, the whole process stops (exit code from its error).
+fn spawn_side<T: Send + 'static, E: Send + 'static>(
+    name: &str,
+    what: &'static str,
+    stop: &Arc<AtomicBool>,
+    run: impl FnOnce(&AtomicBool) -> Result<T, E> + Send + 'static,
+) -> Result<std::thread::JoinHandle<Result<T, E>>, Failure> {
+    let stop = Arc::clone(stop);
+    std::thread::Builder::new()
+        .name(name.to_owned())
+        .spawn(move || {
+            let result = run(&stop);
+            if result.is_err() {
+                stop.store(true, Ordering::Relaxed);
+            }
+            result
+        })
+        .map_err(|error| Failure::runtime(anyhow::Error::from(error).context(what)))
+}
+
 /// The zenoh side on its own thread.
 fn spawn_remote(
     settings: &Settings,
     options: RemoteOptions,
     stop: &Arc<AtomicBool>,
 ) -> Result<RemoteThread, Failure> {
-    let axis = settings.axis.clone();
-    let wait = settings.wait_for_daemon;
-    let stop = Arc::clone(stop);
-    std::thread::Builder::new()
-        .name("bridge-zenoh".to_owned())
-        .spawn(move || {
-            let result = remote::serve(&axis, &options, wait, &stop);
-            if result.is_err() {
-                stop.store(true, Ordering::Relaxed);
-            }
-            result
-        })
-        .map_err(|error| Failure::runtime(anyhow::Error::from(error).context("the zenoh side")))
+    let (axis, wait) = (settings.axis.clone(), settings.wait_for_daemon);
+    spawn_side("bridge-zenoh", "the zenoh side", stop, move |stop| {
+        remote::serve(&axis, &options, wait, stop)
+    })
 }
 
 /// The failure of the zenoh side: no daemon within the wait is unavailable (3), a session that
@@ -116,22 +128,12 @@ fn spawn_live_view(
     options: LiveOptions,
     stop: &Arc<AtomicBool>,
 ) -> Result<LiveThread, Failure> {
-    let axis = settings.axis.clone();
-    let wait = settings.wait_for_daemon;
-    let stop = Arc::clone(stop);
-    std::thread::Builder::new()
-        .name("bridge-foxglove".to_owned())
-        .spawn(move || {
-            let result = foxglove::serve(&axis, &options, wait, &stop, |port| {
-                println!("Foxglove: ws://{}:{port} (axis {axis})", options.host);
-            });
-            if result.is_err() {
-                // one view failing stops the process (exit code from its error)
-                stop.store(true, Ordering::Relaxed);
-            }
-            result
+    let (axis, wait) = (settings.axis.clone(), settings.wait_for_daemon);
+    spawn_side("bridge-foxglove", "the live view", stop, move |stop| {
+        foxglove::serve(&axis, &options, wait, stop, |port| {
+            println!("Foxglove: ws://{}:{port} (axis {axis})", options.host);
         })
-        .map_err(|error| Failure::runtime(anyhow::Error::from(error).context("the live view")))
+    })
 }
 
 /// The failure of the live view: no daemon within the wait is unavailable (3).

@@ -101,6 +101,15 @@ daemon_pid=$STACK_PID
 show_logs() { for f in bridge pneumad plant logger; do [ -f "$run/$f.log" ] && { echo "--- $f.log"; tail -n 20 "$run/$f.log"; }; done; return 0; }
 fail() { echo "49-zenoh-remote: FAIL: $*"; show_logs; exit 1; }
 
+# remote_record NAME SECONDS: pneuma-logger record --remote as the viewer, in the background
+# ($logger_pid), into $run/NAME.mcap with its summary in $run/NAME-summary.json
+remote_record() {
+  remote "$STACK_BIN/pneuma-logger" record --remote "$endpoint" --site "$site" --axis "$axis" \
+    --user viewer --password-file "$run/viewer.password" --out "$run/$1.mcap" --duration "$2" \
+    --wait 40 --summary-json "$run/$1-summary.json" > "$run/logger.log" 2>&1 &
+  logger_pid=$!
+  STACK_PIDS+=("$logger_pid")
+}
 # the bridge opens its zenoh side once it has found the daemon
 for _ in $(seq 150); do
   grep -q "zenoh side up" "$run/bridge.log" && break
@@ -108,11 +117,7 @@ for _ in $(seq 150); do
 done
 grep -q "zenoh side up" "$run/bridge.log" || fail "the bridge's zenoh side did not come up"
 # 3. the remote logger, 8 s from its first sample, beside the Python client
-remote "$STACK_BIN/pneuma-logger" record --remote "$endpoint" --site "$site" --axis "$axis" \
-  --user viewer --password-file "$run/viewer.password" --out "$run/remote.mcap" --duration 8 \
-  --wait 40 --summary-json "$run/remote-summary.json" > "$run/logger.log" 2>&1 &
-logger_pid=$!
-STACK_PIDS+=("$logger_pid")
+remote_record remote 8
 sleep 1
 # 1. the independent subscriber
 remote python3 scripts/lib/zenoh_remote_check.py subscribe "$endpoint" "$site" "$axis" 4 viewer "view-$$" \
@@ -185,11 +190,7 @@ print(f"remote logger summary: {state['messages']} state messages, 0 gaps, {s['d
 EOF
 
 # 5. the link cut and restored while a second remote recording runs, then a query flood
-remote "$STACK_BIN/pneuma-logger" record --remote "$endpoint" --site "$site" --axis "$axis" \
-  --user viewer --password-file "$run/viewer.password" --out "$run/cut.mcap" --duration 26 \
-  --wait 40 --summary-json "$run/cut-summary.json" > "$run/logger.log" 2>&1 &
-logger_pid=$!
-STACK_PIDS+=("$logger_pid")
+remote_record cut 26
 sleep 5
 ip link set "$host_if" down
 echo "link cut at $(date +%T)"
