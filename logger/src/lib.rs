@@ -46,15 +46,17 @@ pub fn keyframes_topic(axis: &str) -> String {
 }
 
 /// The failure of a tool on an axis's shared memory (logged first): no daemon on the axis
-/// (within `--wait`) or no answer is unavailable (exit 3), as for every pneuma binary; the rest
-/// a runtime failure.
+/// (within `--wait`) or no answer is unavailable (exit 3), as for every pneuma binary; a
+/// `--remote` endpoint or name zenoh refuses is bad input (exit 2); the rest a runtime failure.
 pub fn shm_failure(error: anyhow::Error) -> pneuma_cli::Failure {
     tracing::error!("{error:#}");
     let unavailable = matches!(
         error.downcast_ref::<shm_schema::ShmError>(),
         Some(shm_schema::ShmError::DaemonNotRunning { .. } | shm_schema::ShmError::Timeout { .. })
     ) || remote::is_unavailable(&error);
-    if unavailable {
+    if remote::is_bad_input(&error) {
+        pneuma_cli::Failure::bad_input(error)
+    } else if unavailable {
         pneuma_cli::Failure::unavailable(error)
     } else {
         pneuma_cli::Failure::runtime(error)

@@ -22,6 +22,10 @@ scripts/checks/49-zenoh-remote.sh (docs/remote.md).
       (the bridge answers 16 per loop tick at most and drops the oldest of 64 queued: a flood
       loses queries, never the daemon's loop); fails when none was answered or the bridge
       stopped publishing meanwhile.
+  zenoh_remote_check.py router ENDPOINT DICTIONARY_FILE
+      a zenoh router (PyPI eclipse-zenoh in router mode: a site's router, docs/remote.md#topology)
+      listening on ENDPOINT, asking every node for a user and password of DICTIONARY_FILE;
+      prints "router up" and runs until SIGTERM or SIGINT.
   zenoh_remote_check.py mcap FILE AXIS MIN_MESSAGES
       the remote logger's MCAP (python mcap): the state channel on the local log's topic and
       schema, at least MIN_MESSAGES messages, the MCAP sequence (the bridge's seq) strictly
@@ -292,6 +296,28 @@ def mcap_check(path, axis, min_messages):
     return 0
 
 
+def router(endpoint, dictionary_file):
+    import signal
+    import zenoh
+
+    conf = {
+        "mode": "router",
+        "listen": {"endpoints": [endpoint]},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"auth": {"usrpwd": {"dictionary_file": dictionary_file}}},
+    }
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
+    signal.signal(signal.SIGINT, lambda *_: stop.append(1))
+    session = zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
+    print(f"router up on {endpoint} (zid {session.zid()})", flush=True)
+    while not stop:
+        time.sleep(0.05)
+    session.close()
+    print("router stopped", flush=True)
+    return 0
+
+
 def main(argv):
     if len(argv) >= 2 and argv[1] == "subscribe" and len(argv) == 8:
         return subscribe(argv[2], argv[3], argv[4], float(argv[5]), argv[6], argv[7])
@@ -306,6 +332,8 @@ def main(argv):
         return forge(*argv[2:9])
     if len(argv) >= 2 and argv[1] == "flood" and len(argv) == 8:
         return flood(*argv[2:8])
+    if len(argv) >= 2 and argv[1] == "router" and len(argv) == 4:
+        return router(argv[2], argv[3])
     if len(argv) >= 2 and argv[1] == "mcap" and len(argv) == 5:
         return mcap_check(argv[2], argv[3], int(argv[4]))
     print(__doc__)

@@ -1,4 +1,5 @@
-//! pneuma-supervisor: operator TUI (`watch`, the default) and one-shot commands over shm.
+//! pneuma-supervisor: operator TUI (`watch`, the default) and one-shot commands over shm, or
+//! through a bridge's zenoh keys with `--remote`.
 //! Exit codes: 0 accepted/ok, 1 rejected, 2 bad arguments, 3 no daemon or no answer.
 
 use std::path::PathBuf;
@@ -32,7 +33,7 @@ struct Cli {
     /// Talk to a remote axis through its bridge's zenoh keys instead of shared memory: the
     /// zenoh endpoint of the bridge (or of a router), e.g. tcp/192.0.2.10:7447 (docs/remote.md).
     /// Read-only unless the bridge's [zenoh.commands] allows this user the command.
-    /// `status` and the commands; not `watch`.
+    /// `watch`, `status` and the commands.
     #[arg(long, global = true, value_name = "ENDPOINT")]
     remote: Option<String>,
     /// The site of the remote axis's keys pneuma/<site>/<axis>/... (with --remote).
@@ -283,7 +284,7 @@ fn remote_fail(error: &RemoteError) -> ExitCode {
     eprintln!("pneuma-supervisor: {error}");
     ExitCode::from(match error {
         RemoteError::Refused(_) => EXIT_REJECTED,
-        RemoteError::Password { .. } => EXIT_USAGE,
+        RemoteError::Password { .. } | RemoteError::BadConfig(_) => EXIT_USAGE,
         _ => EXIT_NO_DAEMON,
     })
 }
@@ -291,10 +292,14 @@ fn remote_fail(error: &RemoteError) -> ExitCode {
 /// `status` or the commands of `action` against the remote axis of `target`.
 fn run_remote(target: &RemoteTarget, action: &Action, timeout: Duration) -> ExitCode {
     match action {
-        Action::Watch => {
-            eprintln!("pneuma-supervisor: watch --remote is not built yet; use status --remote");
-            ExitCode::from(EXIT_USAGE)
-        }
+        Action::Watch => match remote::RemoteFeed::open(target) {
+            Ok(mut feed) => {
+                let label = format!("{} (remote, {})", target.keys.prefix(), target.endpoint);
+                let app = tui::App::new(&label).with_waiting(tui::WAITING_REMOTE);
+                watch(app, &mut feed, timeout)
+            }
+            Err(error) => remote_fail(&error),
+        },
         Action::Status { json } => match remote::status(target, timeout) {
             Ok(status) if *json => match serde_json::to_string_pretty(&status) {
                 Ok(text) => {
@@ -336,36 +341,35 @@ fn run_remote(target: &RemoteTarget, action: &Action, timeout: Duration) -> Exit
             Ok(outcomes) => {
                 let mut code = EXIT_OK;
                 for (command, outcome) in outcomes {
-                    match outcome {
-                        Ok(reply) => {
-                            println!(
-                                "{}: {} ({}; state {})",
-                                command.kind().name(),
-                                if reply.accepted {
-                                    "accepted"
-                                } else {
-                                    "rejected"
-                                },
-                                reply.text,
-                                reply.machine_state
-                            );
-                            if !reply.accepted {
-                                code = code.max(EXIT_REJECTED);
-                            }
-                        }
-                        Err(error) => {
-                            println!("{}: {error}", command.kind().name());
-                            code = code.max(match error {
-                                RemoteError::Refused(_) => EXIT_REJECTED,
-                                _ => EXIT_NO_DAEMON,
-                            });
-                        }
-                    }
+                    println!("{}", remote::describe(&command, &outcome));
+                    code = code.max(match outcome {
+                        Ok(reply) if reply.accepted => EXIT_OK,
+                        Ok(_) | Err(RemoteError::Refused(_)) => EXIT_REJECTED,
+                        Err(_) => EXIT_NO_DAEMON,
+                    });
                 }
                 ExitCode::from(code)
             }
             Err(error) => remote_fail(&error),
         },
+    }
+}
+
+/// The UI of `app` on `feed` until the operator quits, SIGTERM or SIGHUP.
+fn watch(app: tui::App, feed: &mut dyn tui::Feed, timeout: Duration) -> ExitCode {
+    let stop = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP] {
+        if let Err(error) = signal_hook::flag::register(signal, stop.clone()) {
+            eprintln!("pneuma-supervisor: cannot install signal handler: {error}");
+            return ExitCode::from(EXIT_USAGE);
+        }
+    }
+    match tui::run(app, feed, stop, timeout) {
+        Ok(()) => ExitCode::from(EXIT_OK),
+        Err(error) => {
+            eprintln!("pneuma-supervisor: {error:#}");
+            ExitCode::FAILURE
+        }
     }
 }
 
@@ -389,22 +393,13 @@ fn main() -> ExitCode {
         return run_remote(&target, &cli.action.unwrap_or(Action::Watch), timeout);
     }
     match cli.action.unwrap_or(Action::Watch) {
-        Action::Watch => {
-            let stop = Arc::new(AtomicBool::new(false));
-            for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGHUP] {
-                if let Err(error) = signal_hook::flag::register(signal, stop.clone()) {
-                    eprintln!("pneuma-supervisor: cannot install signal handler: {error}");
-                    return ExitCode::from(EXIT_USAGE);
-                }
+        Action::Watch => match tui::LocalFeed::new(&cli.axis) {
+            Ok(mut feed) => watch(tui::App::new(cli.axis.as_str()), &mut feed, timeout),
+            Err(error) => {
+                eprintln!("pneuma-supervisor: {error:#}");
+                ExitCode::from(EXIT_NO_DAEMON)
             }
-            match tui::run(&cli.axis, stop, timeout) {
-                Ok(()) => ExitCode::from(EXIT_OK),
-                Err(error) => {
-                    eprintln!("pneuma-supervisor: {error:#}");
-                    ExitCode::FAILURE
-                }
-            }
-        }
+        },
         Action::Status { json } => status(&cli.axis, timeout, json),
         action => send(&cli.axis, timeout, &commands_of(&action)),
     }

@@ -1,16 +1,24 @@
-//! `--remote ENDPOINT`: `status` and the one-shot commands against an axis on another machine,
-//! through its bridge's zenoh keys (docs/remote.md). `status` asks the `status` query; a command is a query on `command/<kind>` with the command's JSON, answered with the
+//! `--remote ENDPOINT`: `watch`, `status` and the one-shot commands against an axis on another
+//! machine, through its bridge's zenoh keys (docs/remote.md). `status` asks the `status`
+//! query; a command is a query on `command/<kind>` with the command's JSON, answered with the
 //! daemon's reply when the bridge's `[zenoh.commands]` allows it for this user (read-only
-//! otherwise: the bridge refuses, or zenoh's access control drops the query).
+//! otherwise: the bridge refuses, or zenoh's access control drops the query); `watch` is the
+//! UI on a [`RemoteFeed`].
 
 use std::path::PathBuf;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
-use pneuma_logger::remote::session::{read_password, Auth, Mode, SessionOptions};
-use pneuma_logger::remote::wire::{Keys, Status};
+use pneuma_logger::gaps::{GapCounter, Observation};
+use pneuma_logger::remote::session::{read_password, Auth, Mode, SessionError, SessionOptions};
+use pneuma_logger::remote::wire::{Envelope, Keys, Status};
 use serde::Deserialize;
-use shm_schema::Command;
+use shm_schema::{Command, Diagnostics, EventRecord, StateSample};
+use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use zenoh::pubsub::Subscriber;
+use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
+
+use crate::tui::{App, Feed};
 
 /// Where the remote axis is and who we are.
 #[derive(Debug, Clone)]
@@ -29,6 +37,9 @@ pub enum RemoteError {
     /// No session (endpoint unreachable, credentials refused).
     #[error("{0}")]
     Session(String),
+    /// An endpoint, site or user zenoh's config refuses (a usage error: exit 2).
+    #[error("--remote: {0}")]
+    BadConfig(String),
     /// The password file.
     #[error("reading {path}: {source}")]
     Password {
@@ -96,7 +107,10 @@ impl RemoteTarget {
             access_control: None,
         }
         .open()
-        .map_err(|e| RemoteError::Session(e.to_string()))
+        .map_err(|e| match e {
+            SessionError::Config { .. } => RemoteError::BadConfig(e.to_string()),
+            SessionError::Open(_) => RemoteError::Session(e.to_string()),
+        })
     }
 }
 
@@ -166,6 +180,24 @@ pub fn status(target: &RemoteTarget, timeout: Duration) -> Result<Status, Remote
 /// One command's outcome: the daemon's reply, or why there is none.
 pub type Outcome = (Command, Result<RemoteReply, RemoteError>);
 
+/// Sends one command on `session` as `user`: the daemon's reply (through the bridge), the
+/// bridge's refusal, or no answer.
+fn send_one(
+    session: &Session,
+    keys: &Keys,
+    user: Option<&str>,
+    command: &Command,
+    timeout: Duration,
+) -> Result<RemoteReply, RemoteError> {
+    let key = keys.command(command.kind().name());
+    let payload = serde_json::to_vec(command).map_err(|e| RemoteError::Undecodable {
+        key: key.clone(),
+        reason: e.to_string(),
+    })?;
+    ask(session, &key, Some(payload), user, timeout)
+        .and_then(|bytes| decode::<RemoteReply>(&key, &bytes))
+}
+
 /// Sends `commands` one after the other; each is answered by the daemon (through the bridge),
 /// refused by the bridge, or not answered.
 pub fn send(
@@ -175,17 +207,142 @@ pub fn send(
 ) -> Result<Vec<Outcome>, RemoteError> {
     let session = target.open()?;
     let user = target.user.as_ref().map(|(u, _)| u.as_str());
-    let mut outcomes = Vec::new();
-    for command in commands {
-        let key = target.keys.command(command.kind().name());
-        let payload = serde_json::to_vec(command).map_err(|e| RemoteError::Undecodable {
-            key: key.clone(),
-            reason: e.to_string(),
-        })?;
-        let outcome = ask(&session, &key, Some(payload), user, timeout)
-            .and_then(|bytes| decode::<RemoteReply>(&key, &bytes));
-        outcomes.push((*command, outcome));
-    }
+    let outcomes = commands
+        .iter()
+        .map(|command| {
+            (
+                *command,
+                send_one(&session, &target.keys, user, command, timeout),
+            )
+        })
+        .collect();
     let _ = session.close().wait();
     Ok(outcomes)
+}
+
+/// One line of the answer to a remote command, as the CLI and the UI print it.
+pub fn describe(command: &Command, outcome: &Result<RemoteReply, RemoteError>) -> String {
+    match outcome {
+        Ok(reply) => format!(
+            "{}: {} ({}; state {})",
+            command.kind().name(),
+            if reply.accepted { "accepted" } else { "rejected" },
+            reply.text,
+            reply.machine_state
+        ),
+        Err(error) => format!("{}: {error}", command.kind().name()),
+    }
+}
+
+/// A state silence longer than this shows the UI's waiting screen.
+const SILENT_AFTER: Duration = Duration::from_secs(1);
+/// Messages a subscription of the UI queues between two frames (25 Hz frames, 50 Hz state).
+const UI_QUEUE: usize = 1024;
+
+/// `watch --remote`: the UI's [`Feed`] from a bridge's zenoh keys. It subscribes to `state`,
+/// `diagnostics` and `events` once; zenoh reconnects a dropped client session by itself, and
+/// the UI shows the waiting screen while no state arrives, and each gap in the bridge's `seq`
+/// on its status line. Keys send their commands as [`send`] does (read-only unless allowed).
+pub struct RemoteFeed {
+    session: Session,
+    keys: Keys,
+    user: Option<String>,
+    state: Subscriber<FifoChannelHandler<Sample>>,
+    diagnostics: Subscriber<FifoChannelHandler<Sample>>,
+    events: Subscriber<FifoChannelHandler<Sample>>,
+    state_gaps: GapCounter,
+    last_state_at: Option<Instant>,
+}
+
+fn subscribe(
+    session: &Session,
+    key: String,
+) -> Result<Subscriber<FifoChannelHandler<Sample>>, RemoteError> {
+    session
+        .declare_subscriber(key.clone())
+        .with(FifoChannel::new(UI_QUEUE))
+        .wait()
+        .map_err(|e| RemoteError::Session(format!("cannot subscribe to {key}: {e}")))
+}
+
+impl RemoteFeed {
+    /// Opens the session and the three subscriptions.
+    pub fn open(target: &RemoteTarget) -> Result<Self, RemoteError> {
+        let session = target.open()?;
+        Ok(Self {
+            state: subscribe(&session, target.keys.state())?,
+            diagnostics: subscribe(&session, target.keys.diagnostics())?,
+            events: subscribe(&session, target.keys.events())?,
+            session,
+            keys: target.keys.clone(),
+            user: target.user.as_ref().map(|(u, _)| u.clone()),
+            state_gaps: GapCounter::default(),
+            last_state_at: None,
+        })
+    }
+}
+
+/// The message of an envelope, or `None` when it does not decode.
+fn open_envelope<T: serde::de::DeserializeOwned>(sample: &Sample) -> Option<Envelope<T>> {
+    serde_json::from_slice(&sample.payload().to_bytes()).ok()
+}
+
+impl Feed for RemoteFeed {
+    fn pump(&mut self, app: &mut App) {
+        // what to say on the status line after the attach change below (it would hide it)
+        let mut news = None;
+        while let Ok(Some(sample)) = self.state.try_recv() {
+            let Some(envelope) = open_envelope::<StateSample>(&sample) else {
+                news = Some(format!("undecodable message on {}", sample.key_expr()));
+                continue;
+            };
+            match self.state_gaps.observe(envelope.seq) {
+                Observation::Gap { missing } => {
+                    news = Some(format!(
+                        "gap: {missing} state messages lost on the way (seq {})",
+                        envelope.seq
+                    ))
+                }
+                Observation::Restart => news = Some("the bridge restarted".to_owned()),
+                Observation::InOrder => {}
+            }
+            app.on_state(envelope.message);
+            self.last_state_at = Some(Instant::now());
+        }
+        while let Ok(Some(sample)) = self.diagnostics.try_recv() {
+            if let Some(envelope) = open_envelope::<Diagnostics>(&sample) {
+                app.on_diagnostics(envelope.message);
+            }
+        }
+        while let Ok(Some(sample)) = self.events.try_recv() {
+            if let Some(envelope) = open_envelope::<EventRecord>(&sample) {
+                app.on_event(&envelope.message);
+            }
+        }
+        let receiving = self
+            .last_state_at
+            .is_some_and(|at| at.elapsed() <= SILENT_AFTER);
+        if receiving != app.is_attached() {
+            app.set_attached(receiving);
+            app.set_message(if receiving {
+                "receiving from the bridge"
+            } else {
+                "no state from the bridge for 1 s"
+            });
+        }
+        if let Some(news) = news {
+            app.set_message(news);
+        }
+    }
+
+    fn send(&mut self, command: &Command, timeout: Duration) -> String {
+        let outcome = send_one(
+            &self.session,
+            &self.keys,
+            self.user.as_deref(),
+            command,
+            timeout,
+        );
+        describe(command, &outcome)
+    }
 }

@@ -2,15 +2,16 @@
 //!
 //! [`App`] is the pure model: it takes samples, diagnostics and events, keeps the last
 //! [`WINDOW_S`] seconds at about 100 Hz for the charts, and draws a frame. [`run`] is the shell:
-//! terminal setup, keys, attaching to (and detaching from) the daemon. The daemon never notices
-//! the UI: subscriptions do not slow its publisher, and detaching only removes a subscriber.
+//! terminal setup, keys, and a [`Feed`]: the daemon's shared memory ([`LocalFeed`]) or a
+//! bridge's zenoh keys (`crate::remote::RemoteFeed`, `--remote`). The daemon never notices the
+//! UI: subscriptions do not slow its publisher, and detaching only removes a subscriber.
 
 mod keys;
 mod render;
 mod shell;
 
 pub use keys::{key_action, KeyAction};
-pub use shell::run;
+pub use shell::{run, Feed, LocalFeed};
 
 use std::collections::VecDeque;
 
@@ -49,7 +50,20 @@ pub struct App {
     attached: bool,
     message: String,
     samples_seen: u64,
+    /// What the waiting screen says: its headline (before the axis) and the line below.
+    waiting: (&'static str, &'static str),
 }
+
+/// The waiting screen of a local UI.
+pub const WAITING_LOCAL: (&str, &str) = (
+    "daemon not running on axis",
+    "waiting for it to start... (q quits)",
+);
+/// The waiting screen of a remote UI (`--remote`).
+pub const WAITING_REMOTE: (&str, &str) = (
+    "no state from the bridge for",
+    "daemon stopped, bridge gone or link down: waiting... (q quits)",
+);
 
 impl App {
     /// A model for `axis`, not attached yet.
@@ -63,7 +77,14 @@ impl App {
             attached: false,
             message: String::new(),
             samples_seen: 0,
+            waiting: WAITING_LOCAL,
         }
+    }
+
+    /// What the waiting screen says ([`WAITING_LOCAL`], [`WAITING_REMOTE`]).
+    pub fn with_waiting(mut self, waiting: (&'static str, &'static str)) -> Self {
+        self.waiting = waiting;
+        self
     }
 
     /// Takes one state sample.

@@ -14,3 +14,13 @@ pub fn is_unavailable(error: &anyhow::Error) -> bool {
             Some(session::SessionError::Open(_))
         )
 }
+
+/// Whether `error` is a usage error of the remote options (exit 2): an endpoint, site or axis
+/// name that zenoh's config or the key layout refuses.
+pub fn is_bad_input(error: &anyhow::Error) -> bool {
+    error.downcast_ref::<wire::BadName>().is_some()
+        || matches!(
+            error.downcast_ref::<session::SessionError>(),
+            Some(session::SessionError::Config { .. })
+        )
+}

@@ -47,7 +47,8 @@ pub struct Auth {
 pub struct SessionOptions {
     /// Peer, client or router.
     pub mode: Mode,
-    /// Endpoints to listen on (`tcp/0.0.0.0:7447`); empty: zenoh's default for the mode.
+    /// Endpoints to listen on (`tcp/0.0.0.0:7447`); empty: none (not zenoh's default for a
+    /// peer, every interface).
     pub listen: Vec<String>,
     /// Endpoints to connect to (`tcp/192.0.2.1:7447`).
     pub connect: Vec<String>,
@@ -99,9 +100,8 @@ impl SessionOptions {
         // no gossip either: a node connected in would otherwise tell this one where its other
         // peers are, and this one would connect to them (links it opens carry no user name)
         set("scouting/gossip/enabled", "false".to_owned())?;
-        if !self.listen.is_empty() {
-            set("listen/endpoints", json_strings(&self.listen))?;
-        }
+        // always, also when empty: zenoh's default for a peer listens on every interface
+        set("listen/endpoints", json_strings(&self.listen))?;
         if !self.connect.is_empty() {
             set("connect/endpoints", json_strings(&self.connect))?;
         }

@@ -39,12 +39,12 @@ impl App {
             let waiting = Paragraph::new(vec![
                 Line::from(""),
                 Line::from(Span::styled(
-                    format!("daemon not running on axis {}", self.axis),
+                    format!("{} {}", self.waiting.0, self.axis),
                     Style::default()
                         .fg(Color::Yellow)
                         .add_modifier(Modifier::BOLD),
                 )),
-                Line::from("waiting for it to start... (q quits)"),
+                Line::from(self.waiting.1),
             ])
             .block(Block::default().borders(Borders::ALL).title(" pneumad "));
             frame.render_widget(waiting, rows[1]);

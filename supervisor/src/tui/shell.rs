@@ -1,5 +1,6 @@
-//! The shell around the model: terminal setup, the event loop, keys to commands, and attaching
-//! to (and detaching from) the daemon.
+//! The shell around the model: terminal setup, the event loop, keys to commands, and the
+//! [`Feed`] the model's data comes from: [`LocalFeed`] attaches to (and detaches from) the
+//! daemon's shared memory.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -8,8 +9,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use ratatui::crossterm::event::{self, Event, KeyEventKind};
 use shm_schema::{
-    AxisName, ClientNode, CommandClient, DiagnosticsSubscriber, EventSubscriber, ShmError,
-    StateSubscriber,
+    AxisName, ClientNode, Command, CommandClient, DiagnosticsSubscriber, EventSubscriber,
+    ShmError, StateSubscriber,
 };
 
 use super::{key_action, App, KeyAction};
@@ -95,44 +96,88 @@ fn terminal_input(timeout: Duration) -> TerminalInput {
     }
 }
 
-/// Runs the UI on `axis` until the operator quits or `stop` is set (SIGTERM).
+/// Where the UI's data comes from and where its keys' commands go.
+pub trait Feed {
+    /// Attaches if it is not (and may retry), then moves what arrived into the model
+    /// (`App::set_attached`, `App::on_state`, ...).
+    fn pump(&mut self, app: &mut App);
+    /// Sends one command and returns the status line's text (the answer or why there is none).
+    fn send(&mut self, command: &Command, timeout: Duration) -> String;
+}
+
+/// The daemon's shared memory on this machine.
+pub struct LocalFeed {
+    client: ClientNode,
+    attachment: Option<Attachment>,
+    next_attach_try: Instant,
+}
+
+impl LocalFeed {
+    /// A feed of `axis` (its iceoryx2 node; attaching happens in [`Feed::pump`]).
+    pub fn new(axis: &AxisName) -> anyhow::Result<Self> {
+        Ok(Self {
+            client: ClientNode::new(axis, "supervisor")
+                .context("creating the supervisor's iceoryx2 node")?,
+            attachment: None,
+            next_attach_try: Instant::now(),
+        })
+    }
+}
+
+impl Feed for LocalFeed {
+    fn pump(&mut self, app: &mut App) {
+        if self.attachment.is_none() && Instant::now() >= self.next_attach_try {
+            match attach(&self.client) {
+                Ok(new) => {
+                    self.attachment = Some(new);
+                    app.set_attached(true);
+                    app.set_message("attached");
+                }
+                Err(ShmError::DaemonNotRunning { .. }) => {}
+                Err(error) => app.set_message(format!("cannot attach: {error}")),
+            }
+            self.next_attach_try = Instant::now() + Duration::from_millis(500);
+        }
+        if let Some(current) = self.attachment.as_mut() {
+            let alive = drain(current, app).unwrap_or_else(|error| {
+                app.set_message(format!("receive failed: {error}"));
+                false
+            });
+            if !alive {
+                self.attachment = None;
+                app.set_attached(false);
+                app.set_message("daemon gone");
+            }
+        }
+    }
+
+    fn send(&mut self, command: &Command, timeout: Duration) -> String {
+        match self.attachment.as_mut() {
+            Some(current) => match current.commands.send(command, timeout) {
+                Ok(response) => format!(
+                    "{}: {}",
+                    command.kind().name(),
+                    describe_response(&response)
+                ),
+                Err(error) => format!("{}: {error}", command.kind().name()),
+            },
+            None => "daemon not running: command not sent".to_owned(),
+        }
+    }
+}
+
+/// Runs the UI of `app` on `feed` until the operator quits or `stop` is set (SIGTERM).
 pub fn run(
-    axis: &AxisName,
+    mut app: App,
+    feed: &mut dyn Feed,
     stop: Arc<AtomicBool>,
     command_timeout: Duration,
 ) -> anyhow::Result<()> {
-    let client =
-        ClientNode::new(axis, "supervisor").context("creating the supervisor's iceoryx2 node")?;
     let mut terminal =
         ratatui::try_init().context("setting up the terminal (watch needs a TTY)")?;
     let result = (|| -> anyhow::Result<()> {
-        let mut app = App::new(axis.as_str());
-        let mut attachment: Option<Attachment> = None;
-        let mut next_attach_try = Instant::now();
         while !stop.load(Ordering::Relaxed) {
-            if attachment.is_none() && Instant::now() >= next_attach_try {
-                match attach(&client) {
-                    Ok(new) => {
-                        attachment = Some(new);
-                        app.set_attached(true);
-                        app.set_message("attached");
-                    }
-                    Err(ShmError::DaemonNotRunning { .. }) => {}
-                    Err(error) => app.set_message(format!("cannot attach: {error}")),
-                }
-                next_attach_try = Instant::now() + Duration::from_millis(500);
-            }
-            if let Some(current) = attachment.as_mut() {
-                let alive = drain(current, &mut app).unwrap_or_else(|error| {
-                    app.set_message(format!("receive failed: {error}"));
-                    false
-                });
-                if !alive {
-                    attachment = None;
-                    app.set_attached(false);
-                    app.set_message("daemon gone");
-                }
-            }
+            feed.pump(&mut app);
             terminal.draw(|frame| app.draw(frame)).context("drawing")?;
             match terminal_input(Duration::from_millis(40)) {
                 TerminalInput::HungUp => break,
@@ -146,20 +191,12 @@ pub fn run(
                     }
                     match key_action(key.code, key.modifiers, app.current_law()) {
                         KeyAction::Quit => break,
-                        KeyAction::Send(command) => match attachment.as_mut() {
-                            Some(current) => {
-                                match current.commands.send(&command, command_timeout) {
-                                    Ok(response) => app.set_message(format!(
-                                        "{}: {}",
-                                        command.kind().name(),
-                                        describe_response(&response)
-                                    )),
-                                    Err(error) => app
-                                        .set_message(format!("{}: {error}", command.kind().name())),
-                                }
-                            }
-                            None => app.set_message("daemon not running: command not sent"),
-                        },
+                        KeyAction::Send(command) => {
+                            app.set_message(format!("{}: sent...", command.kind().name()));
+                            terminal.draw(|frame| app.draw(frame)).context("drawing")?;
+                            let answer = feed.send(&command, command_timeout);
+                            app.set_message(answer);
+                        }
                         KeyAction::Ignore => {}
                     }
                 }
