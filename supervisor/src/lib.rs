@@ -3,10 +3,10 @@
 //! - [`commands`]: the one-shot commands' argument parsing and exit codes.
 //! - [`status`]: the `status` report (text or JSON) from the latest state, diagnostics and
 //!   events.
-//! - [`remote`]: `--remote ENDPOINT`, `status` and the commands through a bridge's zenoh keys
-//!   on another machine (docs/remote.md).
+//! - [`remote`]: `--remote ENDPOINT`, `watch`, `status` and the commands through a bridge's
+//!   zenoh keys on another machine (docs/remote.md).
 //! - [`tui`]: the `watch` terminal UI; [`tui::App`] is the pure model (history, what to draw),
-//!   [`tui::run`] the shell (terminal, keys, shared memory).
+//!   [`tui::run`] the shell (terminal, keys) on a [`tui::Feed`]: shared memory or zenoh.
 //!
 //! Access control: the shared-memory files are the daemon user's, mode 0600 (iceoryx2's
 //! default); only processes of that user can attach. Operators in the `pneuma` group run the

@@ -226,7 +226,11 @@ pub fn describe(command: &Command, outcome: &Result<RemoteReply, RemoteError>) -
         Ok(reply) => format!(
             "{}: {} ({}; state {})",
             command.kind().name(),
-            if reply.accepted { "accepted" } else { "rejected" },
+            if reply.accepted {
+                "accepted"
+            } else {
+                "rejected"
+            },
             reply.text,
             reply.machine_state
         ),

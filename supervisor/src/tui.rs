@@ -151,6 +151,11 @@ impl App {
         self.message = message.into();
     }
 
+    /// The status line.
+    pub fn message(&self) -> &str {
+        &self.message
+    }
+
     /// The control law of the latest sample.
     pub fn current_law(&self) -> Option<ControlLaw> {
         self.latest.and_then(|s| s.law())

@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use ratatui::crossterm::event::{self, Event, KeyEventKind};
 use shm_schema::{
-    AxisName, ClientNode, Command, CommandClient, DiagnosticsSubscriber, EventSubscriber,
-    ShmError, StateSubscriber,
+    AxisName, ClientNode, Command, CommandClient, DiagnosticsSubscriber, EventSubscriber, ShmError,
+    StateSubscriber,
 };
 
 use super::{key_action, App, KeyAction};
