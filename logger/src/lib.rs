@@ -6,8 +6,9 @@
 //!   chunks, rotation by size or time), counting gaps in the cycle numbers ([`gaps`]).
 //! - [`export`]: the state channel of an MCAP file as CSV.
 //! - [`plot`]: the state channel as a PNG of stacked time plots.
-//! - [`remote`]: the axis over zenoh (docs/remote.md): the wire layout the bridge publishes, and
-//!   `record --remote`, the same recording from another machine.
+//! - [`remote`] (feature `remote`, on by default): the axis over zenoh (docs/remote.md): the
+//!   wire layout the bridge publishes, and `record --remote`, the same recording from another
+//!   machine.
 //!
 //! The logger never holds the daemon back: the daemon's publisher discards (and counts) when
 //! the logger's buffer is full instead of waiting, and the logger sees that as a gap.
@@ -17,6 +18,7 @@ pub mod gaps;
 pub mod mcap_sink;
 pub mod plot;
 pub mod record;
+#[cfg(feature = "remote")]
 pub mod remote;
 pub mod schemas;
 
@@ -53,12 +55,25 @@ pub fn shm_failure(error: anyhow::Error) -> pneuma_cli::Failure {
     let unavailable = matches!(
         error.downcast_ref::<shm_schema::ShmError>(),
         Some(shm_schema::ShmError::DaemonNotRunning { .. } | shm_schema::ShmError::Timeout { .. })
-    ) || remote::is_unavailable(&error);
-    if remote::is_bad_input(&error) {
+    ) || remote_is_unavailable(&error);
+    if remote_is_bad_input(&error) {
         pneuma_cli::Failure::bad_input(error)
     } else if unavailable {
         pneuma_cli::Failure::unavailable(error)
     } else {
         pneuma_cli::Failure::runtime(error)
     }
+}
+
+#[cfg(feature = "remote")]
+use remote::{is_bad_input as remote_is_bad_input, is_unavailable as remote_is_unavailable};
+
+#[cfg(not(feature = "remote"))]
+fn remote_is_unavailable(_: &anyhow::Error) -> bool {
+    false
+}
+
+#[cfg(not(feature = "remote"))]
+fn remote_is_bad_input(_: &anyhow::Error) -> bool {
+    false
 }

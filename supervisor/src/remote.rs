@@ -13,7 +13,7 @@ use pneuma_logger::remote::session::{read_password, Auth, Mode, SessionError, Se
 use pneuma_logger::remote::wire::{Envelope, Keys, Status};
 use serde::Deserialize;
 use shm_schema::{Command, Diagnostics, EventRecord, StateSample};
-use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use zenoh::handlers::{RingChannel, RingChannelHandler};
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
@@ -240,7 +240,8 @@ pub fn describe(command: &Command, outcome: &Result<RemoteReply, RemoteError>) -
 
 /// A state silence longer than this shows the UI's waiting screen.
 const SILENT_AFTER: Duration = Duration::from_secs(1);
-/// Messages a subscription of the UI queues between two frames (25 Hz frames, 50 Hz state).
+/// Messages a subscription of the UI queues between two frames (25 Hz frames, 50 Hz state);
+/// when full the oldest goes (a gap on the status line), never zenoh's receive task waiting.
 const UI_QUEUE: usize = 1024;
 
 /// `watch --remote`: the UI's [`Feed`] from a bridge's zenoh keys. It subscribes to `state`,
@@ -251,9 +252,9 @@ pub struct RemoteFeed {
     session: Session,
     keys: Keys,
     user: Option<String>,
-    state: Subscriber<FifoChannelHandler<Sample>>,
-    diagnostics: Subscriber<FifoChannelHandler<Sample>>,
-    events: Subscriber<FifoChannelHandler<Sample>>,
+    state: Subscriber<RingChannelHandler<Sample>>,
+    diagnostics: Subscriber<RingChannelHandler<Sample>>,
+    events: Subscriber<RingChannelHandler<Sample>>,
     state_gaps: GapCounter,
     last_state_at: Option<Instant>,
 }
@@ -261,10 +262,10 @@ pub struct RemoteFeed {
 fn subscribe(
     session: &Session,
     key: String,
-) -> Result<Subscriber<FifoChannelHandler<Sample>>, RemoteError> {
+) -> Result<Subscriber<RingChannelHandler<Sample>>, RemoteError> {
     session
         .declare_subscriber(key.clone())
-        .with(FifoChannel::new(UI_QUEUE))
+        .with(RingChannel::new(UI_QUEUE))
         .wait()
         .map_err(|e| RemoteError::Session(format!("cannot subscribe to {key}: {e}")))
 }

@@ -101,13 +101,15 @@ pub enum LiveError {
     Json(#[from] serde_json::Error),
 }
 
-/// Passes a message when at least `interval_ns` of daemon time (its CLOCK_MONOTONIC stamp) has
-/// passed since the last one passed: decimation by the daemon's clock, not by when the bridge
-/// happens to poll.
+/// Passes one message per `interval_ns` of daemon time (its CLOCK_MONOTONIC stamp): decimation
+/// by the daemon's clock, not by when the bridge happens to poll. The passes keep to a grid of
+/// one interval, and a message up to an eighth of an interval early for its slot passes: a
+/// source at the decimated rate itself (the daemon's ~1 Hz diagnostics at `diagnostics_hz = 1`)
+/// passes whole despite its jitter, and the rate over time never exceeds one per interval.
 #[derive(Debug, Clone, Copy)]
 pub struct Decimator {
     interval_ns: u64,
-    last_ns: Option<u64>,
+    next_due_ns: Option<u64>,
 }
 
 impl Decimator {
@@ -115,19 +117,31 @@ impl Decimator {
     pub fn new(rate_hz: f64) -> Self {
         Self {
             interval_ns: (1e9 / rate_hz).round() as u64,
-            last_ns: None,
+            next_due_ns: None,
         }
     }
 
     /// Whether the message stamped `stamp_ns` passes.
     pub fn pass(&mut self, stamp_ns: u64) -> bool {
-        match self.last_ns {
-            Some(last) if stamp_ns >= last && stamp_ns - last < self.interval_ns => false,
-            _ => {
-                self.last_ns = Some(stamp_ns);
-                true
+        let interval = self.interval_ns;
+        let slack = interval / 8;
+        let next_due = match self.next_due_ns {
+            None => stamp_ns + interval,
+            Some(due) => {
+                // a stamp before the last slot: a restarted daemon, its clock behind
+                let went_back = stamp_ns + interval + slack < due;
+                if !went_back && stamp_ns + slack < due {
+                    return false;
+                }
+                if went_back || stamp_ns >= due + interval {
+                    stamp_ns + interval // off the grid (a silence): a new grid from here
+                } else {
+                    due + interval
+                }
             }
-        }
+        };
+        self.next_due_ns = Some(next_due);
+        true
     }
 }
 
@@ -390,6 +404,25 @@ mod tests {
         // a restarted daemon (clock behind) passes at once
         assert!(gate.pass(5));
         assert!(!gate.pass(6));
+    }
+
+    #[test]
+    fn a_source_at_the_decimated_rate_passes_whole_despite_jitter() {
+        let mut gate = Decimator::new(1.0);
+        // the daemon's diagnostics about once a second, up to 3 ms early or late
+        let jitter_ms = [0i64, -3, 2, -1, 3, -3, -2, 1, 0, -3];
+        let stamps: Vec<u64> = (0..10i64)
+            .map(|k| ((5_000 + 1_000 * k + jitter_ms[k as usize]) * 1_000_000) as u64)
+            .collect();
+        assert!(stamps.iter().all(|&t| gate.pass(t)));
+        // and twice as fast a source still gets one a second
+        let mut gate = Decimator::new(1.0);
+        let passed = (0..20u64).filter(|k| gate.pass(k * 500_000_000)).count();
+        assert_eq!(passed, 10);
+        // after a silence, a new grid from the first message
+        assert!(gate.pass(60_000_000_000));
+        assert!(!gate.pass(60_500_000_000));
+        assert!(gate.pass(61_000_000_000));
     }
 
     #[test]

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use serde::Serialize;
 use shm_schema::{Diagnostics, EventRecord, StateSample};
-use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use zenoh::handlers::{RingChannel, RingChannelHandler};
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::Sample;
 use zenoh::Wait;
@@ -24,6 +24,8 @@ use crate::remote::session::SessionOptions;
 use crate::remote::wire::{Envelope, Keys};
 
 /// Messages a subscription queues between two drains (the writer drains every millisecond).
+/// When the writer falls behind (a slow disk) the oldest queued message is dropped, so zenoh's
+/// receive task never waits for the writer; a drop shows as a gap in the bridge's `seq`.
 pub const QUEUE: usize = 16_384;
 
 /// What to record and from where.
@@ -101,7 +103,7 @@ impl RemoteRecordSummary {
             .map(|f| f.path.display().to_string())
             .collect();
         format!(
-            "recorded {} from {}: {} state messages ({} gaps, {} missing, {} bridge restarts), {} diagnostics ({} gaps), {} events ({} gaps), cycles {}..{}, {} bytes in {:.2} s; files: {}",
+            "recorded {} from {}: {} state messages ({} gaps, {} missing, {} bridge restarts), {} diagnostics ({} gaps), {} events ({} gaps), {} undecodable (not written), cycles {}..{}, {} bytes in {:.2} s; files: {}",
             self.keys,
             self.endpoints.join(", "),
             self.state.messages,
@@ -112,6 +114,7 @@ impl RemoteRecordSummary {
             self.diagnostics.gaps.gaps,
             self.events.messages,
             self.events.gaps.gaps,
+            self.state.undecodable + self.diagnostics.undecodable + self.events.undecodable,
             self.cycle_first.map_or("-".into(), |c| c.to_string()),
             self.cycle_last.map_or("-".into(), |c| c.to_string()),
             self.bytes,
@@ -129,7 +132,7 @@ fn wall_clock_ns() -> u64 {
 
 /// One key's subscription and counts.
 struct Channel {
-    subscriber: Subscriber<FifoChannelHandler<Sample>>,
+    subscriber: Subscriber<RingChannelHandler<Sample>>,
     gaps: GapCounter,
     counts: KeyCounts,
     kind: ChannelKind,
@@ -139,7 +142,7 @@ impl Channel {
     fn open(session: &zenoh::Session, key: String, kind: ChannelKind) -> anyhow::Result<Self> {
         let subscriber = session
             .declare_subscriber(key.clone())
-            .with(FifoChannel::new(QUEUE))
+            .with(RingChannel::new(QUEUE))
             .wait()
             .map_err(|error| anyhow::anyhow!("cannot subscribe to {key}: {error}"))?;
         Ok(Self {
