@@ -201,7 +201,7 @@ wait_screen() {
   done
   echo "--- the watch screen, never showing $*:"; screen; return 1
 }
-cycle_on_screen() { screen | grep -o ' cycle [0-9]*' | head -n 1 | tr -dc 0-9; }
+cycle_on_screen() { screen | grep -o ' cycle [0-9]*' | head -n 1 | tr -dc 0-9 || true; }
 wait_screen 20 "$site/$axis (remote" "receiving from the bridge" " cycle " || fail "watch --remote: no state on the screen"
 first_cycle=$(cycle_on_screen); sleep 1; second_cycle=$(cycle_on_screen)
 [ -n "$first_cycle" ] && [ "${second_cycle:-0}" -gt "$first_cycle" ] \

@@ -397,7 +397,7 @@ fn main() -> ExitCode {
             Ok(mut feed) => watch(tui::App::new(cli.axis.as_str()), &mut feed, timeout),
             Err(error) => {
                 eprintln!("pneuma-supervisor: {error:#}");
-                ExitCode::from(EXIT_NO_DAEMON)
+                ExitCode::FAILURE
             }
         },
         Action::Status { json } => status(&cli.axis, timeout, json),

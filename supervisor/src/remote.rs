@@ -6,6 +6,7 @@
 //! UI on a [`RemoteFeed`].
 
 use std::path::PathBuf;
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use pneuma_logger::gaps::{GapCounter, Observation};
@@ -86,8 +87,8 @@ pub struct RemoteReply {
 }
 
 impl RemoteTarget {
-    /// Opens a client session to the endpoint.
-    pub fn open(&self) -> Result<Session, RemoteError> {
+    /// The client session's options (reads the password file; checks the endpoint).
+    pub fn session_options(&self) -> Result<SessionOptions, RemoteError> {
         let auth = match &self.user {
             Some((user, path)) => Auth {
                 user: Some(user.clone()),
@@ -99,18 +100,27 @@ impl RemoteTarget {
             },
             None => Auth::default(),
         };
-        SessionOptions {
+        let options = SessionOptions {
             mode: Mode::Client,
             listen: vec![],
             connect: vec![self.endpoint.clone()],
             auth,
             access_control: None,
-        }
-        .open()
-        .map_err(|e| match e {
-            SessionError::Config { .. } => RemoteError::BadConfig(e.to_string()),
-            SessionError::Open(_) => RemoteError::Session(e.to_string()),
-        })
+        };
+        options.config().map_err(session_error)?;
+        Ok(options)
+    }
+
+    /// Opens a client session to the endpoint.
+    pub fn open(&self) -> Result<Session, RemoteError> {
+        self.session_options()?.open().map_err(session_error)
+    }
+}
+
+fn session_error(error: SessionError) -> RemoteError {
+    match error {
+        SessionError::Config { .. } => RemoteError::BadConfig(error.to_string()),
+        SessionError::Open(_) => RemoteError::Session(error.to_string()),
     }
 }
 
@@ -238,25 +248,59 @@ pub fn describe(command: &Command, outcome: &Result<RemoteReply, RemoteError>) -
     }
 }
 
-/// A state silence longer than this shows the UI's waiting screen.
+/// A state silence longer than this, or than three of the bridge's state intervals if those
+/// are longer (a low `state_hz`), shows the UI's waiting screen.
 const SILENT_AFTER: Duration = Duration::from_secs(1);
+/// How often the UI tries again to reach an endpoint it could not reach.
+const RECONNECT_EVERY: Duration = Duration::from_secs(2);
 /// Messages a subscription of the UI queues between two frames (25 Hz frames, 50 Hz state);
 /// when full the oldest goes (a gap on the status line), never zenoh's receive task waiting.
 const UI_QUEUE: usize = 1024;
 
-/// `watch --remote`: the UI's [`Feed`] from a bridge's zenoh keys. It subscribes to `state`,
-/// `diagnostics` and `events` once; zenoh reconnects a dropped client session by itself, and
-/// the UI shows the waiting screen while no state arrives, and each gap in the bridge's `seq`
-/// on its status line. Keys send their commands as [`send`] does (read-only unless allowed).
-pub struct RemoteFeed {
+/// The session and the UI's three subscriptions.
+struct Link {
     session: Session,
-    keys: Keys,
-    user: Option<String>,
     state: Subscriber<RingChannelHandler<Sample>>,
     diagnostics: Subscriber<RingChannelHandler<Sample>>,
     events: Subscriber<RingChannelHandler<Sample>>,
+}
+
+impl Link {
+    fn open(options: &SessionOptions, keys: &Keys) -> Result<Self, RemoteError> {
+        let session = options.open().map_err(session_error)?;
+        Ok(Self {
+            state: subscribe(&session, keys.state())?,
+            diagnostics: subscribe(&session, keys.diagnostics())?,
+            events: subscribe(&session, keys.events())?,
+            session,
+        })
+    }
+}
+
+/// What the connecting thread says.
+enum Connecting {
+    /// One attempt failed (retried after [`RECONNECT_EVERY`]).
+    Failed(String),
+    /// Connected.
+    Up(Link),
+}
+
+/// `watch --remote`: the UI's [`Feed`] from a bridge's zenoh keys. It connects in the
+/// background (the UI says so, and retries an unreachable endpoint every 2 s, as the local UI
+/// waits for its daemon), then subscribes to `state`, `diagnostics` and `events` once; zenoh
+/// reconnects a dropped client session by itself. The UI shows the waiting screen while no
+/// state arrives, and each gap in the bridge's `seq` on its status line. Keys send their
+/// commands as [`send`] does (read-only unless allowed).
+pub struct RemoteFeed {
+    endpoint: String,
+    keys: Keys,
+    user: Option<String>,
+    link: Option<Link>,
+    connecting: Option<mpsc::Receiver<Connecting>>,
     state_gaps: GapCounter,
     last_state_at: Option<Instant>,
+    /// The latest time between two state messages.
+    state_interval: Duration,
 }
 
 fn subscribe(
@@ -271,19 +315,64 @@ fn subscribe(
 }
 
 impl RemoteFeed {
-    /// Opens the session and the three subscriptions.
+    /// Checks the options (a bad endpoint or an unreadable password file is an error here) and
+    /// starts connecting in the background.
     pub fn open(target: &RemoteTarget) -> Result<Self, RemoteError> {
-        let session = target.open()?;
+        let options = target.session_options()?;
+        let keys = target.keys.clone();
+        let (tell, connecting) = mpsc::channel();
+        std::thread::Builder::new()
+            .name("remote-connect".into())
+            .spawn(move || loop {
+                let said = match Link::open(&options, &keys) {
+                    Ok(link) => {
+                        let _ = tell.send(Connecting::Up(link));
+                        return;
+                    }
+                    Err(error) => tell.send(Connecting::Failed(error.to_string())),
+                };
+                if said.is_err() {
+                    return; // the UI has gone
+                }
+                std::thread::sleep(RECONNECT_EVERY);
+            })
+            .map_err(|e| RemoteError::Session(format!("cannot start connecting: {e}")))?;
         Ok(Self {
-            state: subscribe(&session, target.keys.state())?,
-            diagnostics: subscribe(&session, target.keys.diagnostics())?,
-            events: subscribe(&session, target.keys.events())?,
-            session,
+            endpoint: target.endpoint.clone(),
             keys: target.keys.clone(),
             user: target.user.as_ref().map(|(u, _)| u.clone()),
+            link: None,
+            connecting: Some(connecting),
             state_gaps: GapCounter::default(),
             last_state_at: None,
+            state_interval: Duration::ZERO,
         })
+    }
+
+    /// Takes what the connecting thread said; whether connected.
+    fn connect(&mut self, app: &mut App) -> bool {
+        if self.link.is_some() {
+            return true;
+        }
+        let Some(connecting) = &self.connecting else {
+            return false;
+        };
+        while let Ok(news) = connecting.try_recv() {
+            match news {
+                Connecting::Failed(why) => app.set_message(format!(
+                    "cannot reach {} yet (retrying every {} s): {why}",
+                    self.endpoint,
+                    RECONNECT_EVERY.as_secs()
+                )),
+                Connecting::Up(link) => {
+                    app.set_message(format!("connected to {}", self.endpoint));
+                    self.link = Some(link);
+                    self.connecting = None;
+                    return true;
+                }
+            }
+        }
+        false
     }
 }
 
@@ -294,9 +383,15 @@ fn open_envelope<T: serde::de::DeserializeOwned>(sample: &Sample) -> Option<Enve
 
 impl Feed for RemoteFeed {
     fn pump(&mut self, app: &mut App) {
+        if !self.connect(app) {
+            return;
+        }
+        let Some(link) = &self.link else {
+            return;
+        };
         // what to say on the status line after the attach change below (it would hide it)
         let mut news = None;
-        while let Ok(Some(sample)) = self.state.try_recv() {
+        while let Ok(Some(sample)) = link.state.try_recv() {
             let Some(envelope) = open_envelope::<StateSample>(&sample) else {
                 news = Some(format!("undecodable message on {}", sample.key_expr()));
                 continue;
@@ -312,27 +407,35 @@ impl Feed for RemoteFeed {
                 Observation::InOrder => {}
             }
             app.on_state(envelope.message);
-            self.last_state_at = Some(Instant::now());
+            let now = Instant::now();
+            if let Some(last) = self.last_state_at {
+                self.state_interval = now - last;
+            }
+            self.last_state_at = Some(now);
         }
-        while let Ok(Some(sample)) = self.diagnostics.try_recv() {
+        while let Ok(Some(sample)) = link.diagnostics.try_recv() {
             if let Some(envelope) = open_envelope::<Diagnostics>(&sample) {
                 app.on_diagnostics(envelope.message);
             }
         }
-        while let Ok(Some(sample)) = self.events.try_recv() {
+        while let Ok(Some(sample)) = link.events.try_recv() {
             if let Some(envelope) = open_envelope::<EventRecord>(&sample) {
                 app.on_event(&envelope.message);
             }
         }
+        let silent_after = SILENT_AFTER.max(3 * self.state_interval);
         let receiving = self
             .last_state_at
-            .is_some_and(|at| at.elapsed() <= SILENT_AFTER);
+            .is_some_and(|at| at.elapsed() <= silent_after);
         if receiving != app.is_attached() {
             app.set_attached(receiving);
             app.set_message(if receiving {
-                "receiving from the bridge"
+                "receiving from the bridge".to_owned()
             } else {
-                "no state from the bridge for 1 s"
+                format!(
+                    "no state from the bridge for {:.1} s",
+                    silent_after.as_secs_f64()
+                )
             });
         }
         if let Some(news) = news {
@@ -341,8 +444,15 @@ impl Feed for RemoteFeed {
     }
 
     fn send(&mut self, command: &Command, timeout: Duration) -> String {
+        let Some(link) = &self.link else {
+            return format!(
+                "{}: not connected to {} yet: not sent",
+                command.kind().name(),
+                self.endpoint
+            );
+        };
         let outcome = send_one(
-            &self.session,
+            &link.session,
             &self.keys,
             self.user.as_deref(),
             command,

@@ -50,19 +50,25 @@ pub struct App {
     attached: bool,
     message: String,
     samples_seen: u64,
-    /// What the waiting screen says: its headline (before the axis) and the line below.
-    waiting: (&'static str, &'static str),
+    /// What the waiting screen says: its headline (before the axis), the line below, and the
+    /// header's badge.
+    waiting: Waiting,
 }
 
+/// What the waiting screen says: headline (before the axis), the line below, header badge.
+pub type Waiting = (&'static str, &'static str, &'static str);
+
 /// The waiting screen of a local UI.
-pub const WAITING_LOCAL: (&str, &str) = (
+pub const WAITING_LOCAL: Waiting = (
     "daemon not running on axis",
     "waiting for it to start... (q quits)",
+    " daemon not running ",
 );
 /// The waiting screen of a remote UI (`--remote`).
-pub const WAITING_REMOTE: (&str, &str) = (
+pub const WAITING_REMOTE: Waiting = (
     "no state from the bridge for",
-    "daemon stopped, bridge gone or link down: waiting... (q quits)",
+    "daemon stopped, bridge unreachable or link down: waiting... (q quits)",
+    " no state ",
 );
 
 impl App {
@@ -82,7 +88,7 @@ impl App {
     }
 
     /// What the waiting screen says ([`WAITING_LOCAL`], [`WAITING_REMOTE`]).
-    pub fn with_waiting(mut self, waiting: (&'static str, &'static str)) -> Self {
+    pub fn with_waiting(mut self, waiting: Waiting) -> Self {
         self.waiting = waiting;
         self
     }

@@ -71,6 +71,7 @@ fn the_remote_feed_takes_state_says_gaps_and_silence_and_unanswered_commands() {
     };
     assert!(arrived, "no state message reached the feed");
     assert!(app.is_attached());
+    // connected in the background first, then the state
     assert_eq!(app.message(), "receiving from the bridge");
 
     // five in order, then three missing
@@ -96,7 +97,7 @@ fn the_remote_feed_takes_state_says_gaps_and_silence_and_unanswered_commands() {
 
     // silence: the waiting screen
     assert!(pump_until(&mut feed, &mut app, |app| !app.is_attached()));
-    assert_eq!(app.message(), "no state from the bridge for 1 s");
+    assert_eq!(app.message(), "no state from the bridge for 1.0 s");
 
     // nobody answers the command key here: said, not hung
     let answer = feed.send(&Command::Disarm, Duration::from_millis(300));
@@ -104,4 +105,40 @@ fn the_remote_feed_takes_state_says_gaps_and_silence_and_unanswered_commands() {
         answer.starts_with("disarm: no answer on pneuma/lab/axis0/command/disarm"),
         "{answer}"
     );
+}
+
+#[test]
+fn an_unreachable_endpoint_is_said_and_retried_not_waited_for() {
+    // nobody listens on this port: the UI opens at once and says it cannot reach it yet
+    let endpoint = format!("tcp/127.0.0.1:{}", testkit::ports::free_tcp_port());
+    let target = RemoteTarget {
+        endpoint: endpoint.clone(),
+        keys: Keys::new("lab", "axis0").unwrap(),
+        user: None,
+    };
+    let mut feed = RemoteFeed::open(&target).expect("opening does not wait for the endpoint");
+    let mut app = App::new("lab/axis0");
+    let prefix = format!("cannot reach {endpoint} yet (retrying every 2 s)");
+    assert!(
+        pump_until(&mut feed, &mut app, |app| app
+            .message()
+            .starts_with(&prefix)),
+        "status line: {:?}",
+        app.message()
+    );
+    assert!(!app.is_attached());
+    let answer = feed.send(&Command::Arm, Duration::from_millis(100));
+    assert_eq!(
+        answer,
+        format!("arm: not connected to {endpoint} yet: not sent")
+    );
+    // a malformed endpoint is a usage error at once, not a retry
+    let bad = RemoteTarget {
+        endpoint: "not an endpoint".to_owned(),
+        ..target
+    };
+    assert!(matches!(
+        RemoteFeed::open(&bad),
+        Err(pneuma_supervisor::remote::RemoteError::BadConfig(_))
+    ));
 }

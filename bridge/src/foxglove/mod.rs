@@ -105,7 +105,8 @@ pub enum LiveError {
 /// by the daemon's clock, not by when the bridge happens to poll. The passes keep to a grid of
 /// one interval, and a message up to an eighth of an interval early for its slot passes: a
 /// source at the decimated rate itself (the daemon's ~1 Hz diagnostics at `diagnostics_hz = 1`)
-/// passes whole despite its jitter, and the rate over time never exceeds one per interval.
+/// passes whole despite its jitter. Two passes are at least 3/4 of an interval apart, and over
+/// time there is never more than one per interval.
 #[derive(Debug, Clone, Copy)]
 pub struct Decimator {
     interval_ns: u64,
@@ -116,7 +117,8 @@ impl Decimator {
     /// At most `rate_hz` messages per second.
     pub fn new(rate_hz: f64) -> Self {
         Self {
-            interval_ns: (1e9 / rate_hz).round() as u64,
+            // at most a day: no overflow adding it to a stamp
+            interval_ns: (1e9 / rate_hz).round().min(86_400e9) as u64,
             next_due_ns: None,
         }
     }
@@ -126,17 +128,19 @@ impl Decimator {
         let interval = self.interval_ns;
         let slack = interval / 8;
         let next_due = match self.next_due_ns {
-            None => stamp_ns + interval,
+            None => stamp_ns.saturating_add(interval),
             Some(due) => {
                 // a stamp before the last slot: a restarted daemon, its clock behind
-                let went_back = stamp_ns + interval + slack < due;
-                if !went_back && stamp_ns + slack < due {
+                let went_back = stamp_ns.saturating_add(interval + slack) < due;
+                if !went_back && stamp_ns.saturating_add(slack) < due {
                     return false;
                 }
-                if went_back || stamp_ns >= due + interval {
-                    stamp_ns + interval // off the grid (a silence): a new grid from here
+                if went_back || stamp_ns > due.saturating_add(slack) {
+                    // late for its slot (a silence, missed cycles): a new grid from here, so
+                    // the next one cannot follow at once
+                    stamp_ns.saturating_add(interval)
                 } else {
-                    due + interval
+                    due.saturating_add(interval)
                 }
             }
         };
@@ -423,6 +427,16 @@ mod tests {
         assert!(gate.pass(60_000_000_000));
         assert!(!gate.pass(60_500_000_000));
         assert!(gate.pass(61_000_000_000));
+        // missed cycles: a late pass starts a new grid, the next one waits a whole interval
+        let mut gate = Decimator::new(200.0);
+        assert!(gate.pass(0));
+        assert!(gate.pass(9_000_000)); // cycles 5-8 missing
+        assert!(!gate.pass(10_000_000));
+        assert!(gate.pass(14_000_000));
+        // a rate of nearly nothing neither overflows nor passes twice
+        let mut gate = Decimator::new(1e-12);
+        assert!(gate.pass(u64::MAX / 2));
+        assert!(!gate.pass(u64::MAX / 2 + 1));
     }
 
     #[test]

@@ -99,7 +99,7 @@ impl App {
             )));
         } else {
             spans.push(Span::styled(
-                " daemon not running ",
+                self.waiting.2,
                 Style::default().fg(Color::Black).bg(Color::Yellow),
             ));
         }
