@@ -6,7 +6,8 @@
 //! adapted by the desired-compensation form of the Slotine-Li law (eq. (P23))
 //! `M_hat' = -gamma y_d'' s`, projected onto `[min_kg, max_kg]`, and frozen while the valve
 //! saturates and while the flow adaptation is off, as the friction estimate (at a standstill
-//! the default regressor `y_d'' = 0` holds it; the `reference` one can still move on noise). The regressor is the trajectory's own acceleration `y_d''`, not
+//! the default regressor `y_d'' = 0` holds it; the `reference` one can still move on noise).
+//! The regressor is the trajectory's own acceleration `y_d''`, not
 //! `y_r'' = y_d'' - lambda y~'` of eq. (13): `y_r''` and `s` share the velocity estimate's
 //! noise, so their product has a mean `-lambda E[v~^2]` that drives `M_hat` up whatever the load
 //! (docs/model.md#mass-adaptation has the figures). `gamma` is per pneumatic law: the

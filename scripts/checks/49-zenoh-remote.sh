@@ -113,14 +113,34 @@ daemon_pid=$STACK_PID
 show_logs() { for f in bridge bridge-router router pneumad plant logger watch; do [ -f "$run/$f.log" ] && { echo "--- $f.log"; tail -n 20 "$run/$f.log"; }; done; return 0; }
 fail() { echo "49-zenoh-remote: FAIL: $*"; show_logs; exit 1; }
 
-# remote_record NAME SECONDS: pneuma-logger record --remote as the viewer, in the background
-# ($logger_pid), into $run/NAME.mcap with its summary in $run/NAME-summary.json
+# remote_record NAME SECONDS [ENDPOINT SITE]: pneuma-logger record --remote as the viewer, in
+# the background ($logger_pid), into $run/NAME.mcap with its summary in $run/NAME-summary.json
 remote_record() {
-  remote "$STACK_BIN/pneuma-logger" record --remote "$endpoint" --site "$site" --axis "$axis" \
+  remote "$STACK_BIN/pneuma-logger" record --remote "${3:-$endpoint}" --site "${4:-$site}" --axis "$axis" \
     --user viewer --password-file "$run/viewer.password" --out "$run/$1.mcap" --duration "$2" \
     --wait 40 --summary-json "$run/$1-summary.json" > "$run/logger.log" 2>&1 &
   logger_pid=$!
   STACK_PIDS+=("$logger_pid")
+}
+# record_done WHAT: waits for the remote recording, which must exit 0; prints its summary and gaps
+record_done() {
+  local status=0
+  wait "$logger_pid" || status=$?
+  [ "$status" -eq 0 ] || fail "pneuma-logger record --remote $1 exited with $status"
+  grep "recorded\|gap" "$run/logger.log" | sed 's/^[^ ]* *//' || true
+}
+# expect_one_gap NAME MIN_MISSING WHAT: the recording NAME resumed by itself after one outage:
+# exactly one gap of at least MIN_MISSING state messages, no bridge restart, >= 400 messages
+expect_one_gap() {
+  python3 - "$run/$1-summary.json" "$2" "$3" <<'EOF' || fail "the recording $3"
+import json, sys
+s = json.load(open(sys.argv[1]))["state"]
+gaps, what = s["gaps"], sys.argv[3]
+assert gaps["gaps"] == 1 and gaps["missing_cycles"] >= int(sys.argv[2]), s
+assert gaps["restarts"] == 0, s
+assert s["messages"] >= 400, s
+print(f"{what}: {s['messages']} state messages, {gaps['gaps']} gap(s), {gaps['missing_cycles']} missing, resumed to seq {gaps['last_cycle']}")
+EOF
 }
 # the bridge opens its zenoh side once it has found the daemon
 for _ in $(seq 150); do
@@ -216,9 +236,7 @@ tmux send-keys -t "$watch_session" a
 wait_screen 10 "arm: refused by the bridge" || fail "watch --remote: the arm key was not refused"
 echo "watch --remote: the law key applied (law 1), the arm key refused by the bridge"
 
-logger_status=0; wait "$logger_pid" || logger_status=$?
-[ "$logger_status" -eq 0 ] || fail "pneuma-logger record --remote exited with $logger_status"
-cat "$run/logger.log" | grep "recorded" || true
+record_done "of the first 8 s"
 python3 scripts/lib/zenoh_remote_check.py mcap "$run/remote.mcap" "$axis" 200 || fail "the remote MCAP"
 python3 - "$run/remote-summary.json" <<'EOF' || fail "the remote logger's summary"
 import json, sys
@@ -247,19 +265,9 @@ for _ in $(seq 50); do [ -s "$run/watch.status" ] && break; sleep 0.1; done
 [ "$(cat "$run/watch.status" 2>/dev/null)" = 0 ] || fail "pneuma-supervisor --remote watch exited $(cat "$run/watch.status" 2>/dev/null) on q"
 tmux kill-session -t "$watch_session" 2>/dev/null || true
 remote python3 "$check" flood "$endpoint" "$site" "$axis" viewer "view-$$" 2000 || fail "the query flood"
-logger_status=0; wait "$logger_pid" || logger_status=$?
-[ "$logger_status" -eq 0 ] || fail "pneuma-logger record --remote across the cut exited with $logger_status"
-grep "recorded\|gap" "$run/logger.log" | sed 's/^[^ ]* *//' || true
-python3 - "$run/cut-summary.json" <<'EOF' || fail "the recording across the cut"
-import json, sys
-s = json.load(open(sys.argv[1]))["state"]
-gaps = s["gaps"]
+record_done "across the cut"
 # one gap of about 12 s at 50 Hz (the session dropped after the 10 s lease), then it resumed
-assert gaps["gaps"] == 1 and gaps["missing_cycles"] >= 300, s
-assert gaps["restarts"] == 0, s
-assert s["messages"] >= 400, s
-print(f"across the cut: {s['messages']} state messages, {gaps['gaps']} gap(s), {gaps['missing_cycles']} missing, resumed to seq {gaps['last_cycle']}")
-EOF
+expect_one_gap cut 300 "across the cut"
 
 # 7. through a site's router, restarted mid-recording
 printf 'rig:rig-%s\nviewer:view-%s\n' "$$" "$$" > "$run/router-users"
@@ -300,30 +308,16 @@ done
 law=$(remote python3 "$check" law "$router_endpoint" hall "$axis" viewer "view-$$") \
   || fail "no status through the router from the second bridge"
 echo "through the router: status answered by the second bridge (law $law)"
-remote "$STACK_BIN/pneuma-logger" record --remote "$router_endpoint" --site hall --axis "$axis" \
-  --user viewer --password-file "$run/viewer.password" --out "$run/router.mcap" --duration 20 \
-  --wait 40 --summary-json "$run/router-summary.json" > "$run/logger.log" 2>&1 &
-logger_pid=$!
-STACK_PIDS+=("$logger_pid")
+remote_record router 20 "$router_endpoint" hall
 sleep 6
 stack_stop TERM "$router_pid"
 echo "router stopped at $(date +%T)"
 sleep 3
 start_router
 echo "router started again at $(date +%T)"
-logger_status=0; wait "$logger_pid" || logger_status=$?
-[ "$logger_status" -eq 0 ] || fail "pneuma-logger record --remote through the router exited with $logger_status"
-grep "recorded\|gap" "$run/logger.log" | sed 's/^[^ ]* *//' || true
-python3 - "$run/router-summary.json" <<'EOF' || fail "the recording across the router's restart"
-import json, sys
-s = json.load(open(sys.argv[1]))["state"]
-gaps = s["gaps"]
+record_done "through the router"
 # one gap: the messages of the 3 s without a router and of the reconnections after it
-assert gaps["gaps"] == 1 and gaps["missing_cycles"] >= 100, s
-assert gaps["restarts"] == 0, s
-assert s["messages"] >= 400, s
-print(f"across the router's restart: {s['messages']} state messages, {gaps['gaps']} gap(s), {gaps['missing_cycles']} missing, resumed to seq {gaps['last_cycle']}")
-EOF
+expect_one_gap router 100 "across the router's restart"
 
 # 8. the daemon's armed run ends normally
 daemon_status=0; wait "$daemon_pid" || daemon_status=$?

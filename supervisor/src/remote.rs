@@ -9,14 +9,12 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use pneuma_logger::gaps::{GapCounter, Observation};
+use pneuma_logger::gaps::Observation;
+use pneuma_logger::remote::inbox::{Inbox, Received};
 use pneuma_logger::remote::session::{read_password, Auth, Mode, SessionError, SessionOptions};
-use pneuma_logger::remote::wire::{Envelope, Keys, Status};
+use pneuma_logger::remote::wire::{Keys, Status};
 use serde::Deserialize;
 use shm_schema::{Command, Diagnostics, EventRecord, StateSample};
-use zenoh::handlers::{RingChannel, RingChannelHandler};
-use zenoh::pubsub::Subscriber;
-use zenoh::sample::Sample;
 use zenoh::{Session, Wait};
 
 use crate::tui::{App, Feed};
@@ -260,9 +258,9 @@ const UI_QUEUE: usize = 1024;
 /// The session and the UI's three subscriptions.
 struct Link {
     session: Session,
-    state: Subscriber<RingChannelHandler<Sample>>,
-    diagnostics: Subscriber<RingChannelHandler<Sample>>,
-    events: Subscriber<RingChannelHandler<Sample>>,
+    state: Inbox,
+    diagnostics: Inbox,
+    events: Inbox,
 }
 
 impl Link {
@@ -282,7 +280,7 @@ enum Connecting {
     /// One attempt failed (retried after [`RECONNECT_EVERY`]).
     Failed(String),
     /// Connected.
-    Up(Link),
+    Up(Box<Link>),
 }
 
 /// `watch --remote`: the UI's [`Feed`] from a bridge's zenoh keys. It connects in the
@@ -297,21 +295,13 @@ pub struct RemoteFeed {
     user: Option<String>,
     link: Option<Link>,
     connecting: Option<mpsc::Receiver<Connecting>>,
-    state_gaps: GapCounter,
     last_state_at: Option<Instant>,
     /// The latest time between two state messages.
     state_interval: Duration,
 }
 
-fn subscribe(
-    session: &Session,
-    key: String,
-) -> Result<Subscriber<RingChannelHandler<Sample>>, RemoteError> {
-    session
-        .declare_subscriber(key.clone())
-        .with(RingChannel::new(UI_QUEUE))
-        .wait()
-        .map_err(|e| RemoteError::Session(format!("cannot subscribe to {key}: {e}")))
+fn subscribe(session: &Session, key: String) -> Result<Inbox, RemoteError> {
+    Inbox::open(session, key, UI_QUEUE).map_err(|e| RemoteError::Session(e.to_string()))
 }
 
 impl RemoteFeed {
@@ -326,7 +316,7 @@ impl RemoteFeed {
             .spawn(move || loop {
                 let said = match Link::open(&options, &keys) {
                     Ok(link) => {
-                        let _ = tell.send(Connecting::Up(link));
+                        let _ = tell.send(Connecting::Up(Box::new(link)));
                         return;
                     }
                     Err(error) => tell.send(Connecting::Failed(error.to_string())),
@@ -343,7 +333,6 @@ impl RemoteFeed {
             user: target.user.as_ref().map(|(u, _)| u.clone()),
             link: None,
             connecting: Some(connecting),
-            state_gaps: GapCounter::default(),
             last_state_at: None,
             state_interval: Duration::ZERO,
         })
@@ -366,7 +355,7 @@ impl RemoteFeed {
                 )),
                 Connecting::Up(link) => {
                     app.set_message(format!("connected to {}", self.endpoint));
-                    self.link = Some(link);
+                    self.link = Some(*link);
                     self.connecting = None;
                     return true;
                 }
@@ -376,27 +365,26 @@ impl RemoteFeed {
     }
 }
 
-/// The message of an envelope, or `None` when it does not decode.
-fn open_envelope<T: serde::de::DeserializeOwned>(sample: &Sample) -> Option<Envelope<T>> {
-    serde_json::from_slice(&sample.payload().to_bytes()).ok()
-}
-
 impl Feed for RemoteFeed {
     fn pump(&mut self, app: &mut App) {
         if !self.connect(app) {
             return;
         }
-        let Some(link) = &self.link else {
+        let Some(link) = &mut self.link else {
             return;
         };
         // what to say on the status line after the attach change below (it would hide it)
         let mut news = None;
-        while let Ok(Some(sample)) = link.state.try_recv() {
-            let Some(envelope) = open_envelope::<StateSample>(&sample) else {
-                news = Some(format!("undecodable message on {}", sample.key_expr()));
+        while let Some(received) = link.state.try_next::<StateSample>() {
+            let Received::Message {
+                envelope,
+                observation,
+            } = received
+            else {
+                news = Some(format!("undecodable message on {}", link.state.key()));
                 continue;
             };
-            match self.state_gaps.observe(envelope.seq) {
+            match observation {
                 Observation::Gap { missing } => {
                     news = Some(format!(
                         "gap: {missing} state messages lost on the way (seq {})",
@@ -413,13 +401,13 @@ impl Feed for RemoteFeed {
             }
             self.last_state_at = Some(now);
         }
-        while let Ok(Some(sample)) = link.diagnostics.try_recv() {
-            if let Some(envelope) = open_envelope::<Diagnostics>(&sample) {
+        while let Some(received) = link.diagnostics.try_next::<Diagnostics>() {
+            if let Received::Message { envelope, .. } = received {
                 app.on_diagnostics(envelope.message);
             }
         }
-        while let Ok(Some(sample)) = link.events.try_recv() {
-            if let Some(envelope) = open_envelope::<EventRecord>(&sample) {
+        while let Some(received) = link.events.try_next::<EventRecord>() {
+            if let Received::Message { envelope, .. } = received {
                 app.on_event(&envelope.message);
             }
         }

@@ -1,6 +1,8 @@
 //! The axis over zenoh, the client side (docs/remote.md): the wire layout the bridge publishes
-//! ([`wire`]), opening a session ([`session`]) and `record --remote` ([`record`]).
+//! ([`wire`]), opening a session ([`session`]), one key's subscription with its gaps
+//! ([`inbox`]) and `record --remote` ([`record`]).
 
+pub mod inbox;
 pub mod record;
 pub mod session;
 pub mod wire;

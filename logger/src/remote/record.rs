@@ -13,15 +13,13 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use serde::Serialize;
 use shm_schema::{Diagnostics, EventRecord, StateSample};
-use zenoh::handlers::{RingChannel, RingChannelHandler};
-use zenoh::pubsub::Subscriber;
-use zenoh::sample::Sample;
 use zenoh::Wait;
 
-use crate::gaps::{GapCounter, GapStats, Observation};
+use crate::gaps::{GapStats, Observation};
 use crate::mcap_sink::{ChannelKind, McapSink, SegmentSummary, SinkOptions};
+use crate::remote::inbox::{Inbox, Received};
 use crate::remote::session::SessionOptions;
-use crate::remote::wire::{Envelope, Keys};
+use crate::remote::wire::Keys;
 
 /// Messages a subscription queues between two drains (the writer drains every millisecond).
 /// When the writer falls behind (a slow disk) the oldest queued message is dropped, so zenoh's
@@ -132,22 +130,15 @@ fn wall_clock_ns() -> u64 {
 
 /// One key's subscription and counts.
 struct Channel {
-    subscriber: Subscriber<RingChannelHandler<Sample>>,
-    gaps: GapCounter,
+    inbox: Inbox,
     counts: KeyCounts,
     kind: ChannelKind,
 }
 
 impl Channel {
     fn open(session: &zenoh::Session, key: String, kind: ChannelKind) -> anyhow::Result<Self> {
-        let subscriber = session
-            .declare_subscriber(key.clone())
-            .with(RingChannel::new(QUEUE))
-            .wait()
-            .map_err(|error| anyhow::anyhow!("cannot subscribe to {key}: {error}"))?;
         Ok(Self {
-            subscriber,
-            gaps: GapCounter::default(),
+            inbox: Inbox::open(session, key, QUEUE)?,
             counts: KeyCounts::default(),
             kind,
         })
@@ -164,18 +155,27 @@ impl Channel {
         T: serde::de::DeserializeOwned + Serialize,
     {
         let mut written = 0;
-        while let Ok(Some(sample)) = self.subscriber.try_recv() {
-            let bytes = sample.payload().to_bytes();
-            let Ok(envelope) = serde_json::from_slice::<Envelope<T>>(&bytes) else {
+        while let Some(received) = self.inbox.try_next::<T>() {
+            let Received::Message {
+                envelope,
+                observation,
+            } = received
+            else {
                 self.counts.undecodable += 1;
                 continue;
             };
-            match self.gaps.observe(envelope.seq) {
+            let key = self.inbox.key();
+            match observation {
                 Observation::Gap { missing } => {
-                    tracing::warn!(key = %sample.key_expr(), seq = envelope.seq, missing, "gap in the bridge's sequence");
+                    tracing::warn!(
+                        key,
+                        seq = envelope.seq,
+                        missing,
+                        "gap in the bridge's sequence"
+                    );
                 }
                 Observation::Restart => {
-                    tracing::warn!(key = %sample.key_expr(), seq = envelope.seq, "the bridge restarted");
+                    tracing::warn!(key, seq = envelope.seq, "the bridge restarted");
                 }
                 Observation::InOrder => {}
             }
@@ -195,7 +195,7 @@ impl Channel {
 
     fn counts(&self) -> KeyCounts {
         KeyCounts {
-            gaps: self.gaps.stats(),
+            gaps: self.inbox.gaps(),
             ..self.counts.clone()
         }
     }
@@ -253,7 +253,7 @@ pub fn record_remote(
         if last_progress.elapsed() >= Duration::from_secs(5) {
             tracing::info!(
                 state = state.counts.messages,
-                gaps = state.gaps.stats().gaps,
+                gaps = state.inbox.gaps().gaps,
                 diagnostics = diagnostics.counts.messages,
                 events = events.counts.messages,
                 "recording"
